@@ -1,0 +1,36 @@
+# EchoTrack: the two commands of a fresh machine.
+#   make run   -> sets up .venv and starts the dashboard on a bundled sample session
+#   make test  -> sets up .venv and runs ruff, mypy and the whole pytest suite
+PY ?= python3.11
+VENV := .venv
+VPY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+
+.PHONY: run test venv bench lint clean
+
+$(STAMP): requirements.txt requirements-dev.txt pyproject.toml
+	@test -x $(VPY) || $(PY) -m venv $(VENV) || python3 -m venv $(VENV)
+	$(VPY) -m pip install -q --upgrade pip
+	$(VPY) -m pip install -q -r requirements-dev.txt
+	$(VPY) -m pip install -q --no-deps -e .
+	@touch $(STAMP)
+
+venv: $(STAMP)
+
+run: $(STAMP)
+	$(VPY) -m app
+
+lint: $(STAMP)
+	$(VPY) -m ruff check pipeline app tests
+	$(VPY) -m mypy
+
+test: $(STAMP)
+	$(VPY) -m ruff check pipeline app tests
+	$(VPY) -m mypy
+	$(VPY) -m pytest; rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest collected no tests: failing"; exit 1; fi; exit $$rc
+
+bench: $(STAMP)
+	$(VPY) -m pipeline bench
+
+clean:
+	rm -rf $(VENV)

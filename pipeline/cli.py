@@ -1,0 +1,49 @@
+"""Command line: ``python -m pipeline <command> ...``.
+
+Each command lives in the module that owns it and registers itself through ``register(sub)``;
+this file only assembles them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from pydantic import ValidationError
+
+# Modules that contribute sub-commands (each defines ``register(subparsers)``; the handler is
+# stored as ``func`` on the parsed namespace and returns an exit code).
+COMMAND_MODULES: tuple[str, ...] = (
+    "pipeline.detect.cli",
+    "pipeline.sim.cli",
+    "pipeline.track.cli",
+    "pipeline.predict.cli",
+    "pipeline.bench",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m pipeline",
+        description="EchoTrack pipeline: detect, track and predict pedestrians in ultrasonic frames.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in COMMAND_MODULES:
+        module = importlib.import_module(name)
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ValidationError as exc:
+        print(f"error: invalid parameters:\n{exc}", file=sys.stderr)
+        return 2
+    except (ValueError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2

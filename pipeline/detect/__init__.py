@@ -1,0 +1,1 @@
+"""Detection front-end: blur + Otsu, near-field, PaTS, DBSCAN, occlusion, boundary, consolidation."""

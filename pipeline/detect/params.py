@@ -1,0 +1,88 @@
+"""Parameters of the detection front-end (defaults = the dissertation's values, section III.C)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+
+class _Stage(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class PreprocessParams(_Stage):
+    """Gaussian blur + Otsu binarisation and near-field suppression."""
+
+    blur_sigma_px: float = Field(7.0, ge=0.0, le=50.0, description="Gaussian sigma (pixels)")
+    near_field_m: float = Field(1.0, ge=0.0, le=10.0, description="range zeroed in the mask (m)")
+    near_field_mode: Literal["radial", "rows"] = "radial"
+
+
+class PatsParams(_Stage):
+    """Per-pixel temporal scoring."""
+
+    score_max: int = Field(10, ge=1, le=255)
+    red_min: int = Field(5, ge=1, le=255, description="s >= red_min is the red (persistent) band")
+    blue_min: int = Field(1, ge=1, le=255, description="blue band is blue_min..red_min-1")
+    hold_fraction: float = Field(0.6, ge=0.0, le=1.0, description="cluster-aware hold share")
+    protect_radius_m: float = Field(0.5, ge=0.0, le=5.0, description="ID-protection radius (m)")
+    protect_cap: int = Field(4, ge=0, le=255, description="score cap inside protection discs")
+    warmup_frames: int = Field(4, ge=0, le=1000)
+
+    @model_validator(mode="after")
+    def _bands(self) -> PatsParams:
+        if self.red_min > self.score_max:
+            raise ValueError(f"red_min ({self.red_min}) must be <= score_max ({self.score_max})")
+        if self.blue_min >= self.red_min:
+            raise ValueError(f"blue_min ({self.blue_min}) must be below red_min ({self.red_min})")
+        return self
+
+
+class ClusterParams(_Stage):
+    """DBSCAN in metres plus the oriented-extent test."""
+
+    eps_m: float = Field(0.15, gt=0.0, le=2.0)
+    min_samples: int = Field(15, ge=1, le=10000)
+    min_extent_m: float = Field(0.3, ge=0.0, le=10.0)
+    algorithm: Literal["grid", "sklearn"] = "grid"
+
+
+class OcclusionParams(_Stage):
+    """Proportional occlusion boxes behind red clusters."""
+
+    enabled: bool = True
+    area_factor: float = Field(3.0, ge=1.0, le=100.0)
+    mask_scores: bool = Field(True, description="also freeze score updates inside boxes")
+
+
+class BoundaryParams(_Stage):
+    """Object boundary filter: a rim around red structure where blue pixels are dropped."""
+
+    rim_px: int = Field(20, ge=0, le=200)
+
+
+class ConsolidateParams(_Stage):
+    """In-frame consolidation of candidates whose centroids lie within a radius."""
+
+    radius_m: float = Field(1.0, ge=0.0, le=10.0)
+
+
+class ExclusionParams(_Stage):
+    """Static site exclusion: a PNG mask file and/or polygons in metres."""
+
+    mask_path: str | None = None
+    polygons_m: list[list[tuple[float, float]]] = Field(default_factory=list)
+
+
+class DetectParams(_Stage):
+    """All detection stages."""
+
+    preprocess: PreprocessParams = Field(default_factory=PreprocessParams)
+    pats: PatsParams = Field(default_factory=PatsParams)
+    red: ClusterParams = Field(default_factory=ClusterParams)
+    occlusion: OcclusionParams = Field(default_factory=OcclusionParams)
+    boundary: BoundaryParams = Field(default_factory=BoundaryParams)
+    blue: ClusterParams = Field(default_factory=lambda: ClusterParams(min_extent_m=0.2))
+    consolidate: ConsolidateParams = Field(default_factory=ConsolidateParams)
+    exclusion: ExclusionParams = Field(default_factory=ExclusionParams)

@@ -1,0 +1,320 @@
+"""Frames and frame sources: a folder of PNGs, a zip of them, or in-memory arrays.
+
+Sensor naming ``[YYYY-MM-DD HH-MM-SS-mmm].png`` gives the timestamps; other names are sorted
+(naturally: ``f2`` before ``f10``) and spaced at the configured frame rate.
+"""
+
+from __future__ import annotations
+
+import re
+import struct
+import warnings
+import zipfile
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from datetime import datetime
+from pathlib import Path
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from pipeline.config import SensorConfig
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+DEFAULT_MAX_PIXELS = 4_000_000
+SENSOR_NAME_RE = re.compile(
+    r"^\[(\d{4})-(\d{2})-(\d{2}) (\d{2})-(\d{2})-(\d{2})-(\d{3})\]\.png$", re.IGNORECASE
+)
+
+
+class FrameError(ValueError):
+    """A frame could not be used; the message names the file and what was expected."""
+
+
+class FrameDecodeError(FrameError):
+    """The file is not a decodable PNG."""
+
+
+class FrameSizeError(FrameError):
+    """The decoded image does not have the sensor configuration's size."""
+
+
+class FrameConversionWarning(UserWarning):
+    """A frame was converted (RGB/RGBA to gray, 16-bit to 8-bit) on load."""
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One sensor image.
+
+    Attributes:
+        index: position of the frame in its source, from 0.
+        t: seconds since the first frame of the source.
+        image: uint8 array of shape (H, W); row 0 nearest the sensor.
+        name: file name (or a synthetic name for in-memory frames).
+        timestamp: wall-clock time from the sensor file name, when known.
+    """
+
+    index: int
+    t: float
+    image: NDArray[np.uint8] = field(repr=False)
+    name: str = ""
+    timestamp: datetime | None = None
+
+
+def parse_sensor_timestamp(name: str) -> datetime | None:
+    """``[2025-06-01 12-30-05-250].png`` -> datetime, or None when the name is not sensor style."""
+    m = SENSOR_NAME_RE.match(Path(name).name)
+    if not m:
+        return None
+    y, mo, d, h, mi, s, ms = (int(g) for g in m.groups())
+    try:
+        return datetime(y, mo, d, h, mi, s, ms * 1000)
+    except ValueError:
+        return None
+
+
+def sensor_name(ts: datetime) -> str:
+    """The sensor software's file name for a timestamp."""
+    return f"[{ts:%Y-%m-%d %H-%M-%S}-{ts.microsecond // 1000:03d}].png"
+
+
+def png_dimensions(data: bytes, name: str) -> tuple[int, int, int, int]:
+    """Read (width, height, bit_depth, colour_type) from the PNG header without decoding."""
+    if len(data) == 0:
+        raise FrameDecodeError(f"{name}: empty file (0 bytes), expected a PNG image")
+    if not data.startswith(PNG_SIGNATURE):
+        raise FrameDecodeError(f"{name}: not a PNG file (bad signature)")
+    if len(data) < 33 or data[12:16] != b"IHDR":
+        raise FrameDecodeError(f"{name}: truncated PNG (no complete IHDR header)")
+    width, height, depth, colour = struct.unpack(">IIBB", data[16:26])
+    return int(width), int(height), int(depth), int(colour)
+
+
+def decode_png(
+    data: bytes,
+    name: str,
+    sensor: SensorConfig | None = None,
+    max_pixels: int = DEFAULT_MAX_PIXELS,
+) -> NDArray[np.uint8]:
+    """Decode PNG bytes into a uint8 (H, W) grayscale array.
+
+    RGB/RGBA are converted to gray and 16-bit to 8-bit, each with a `FrameConversionWarning`.
+    Raises `FrameDecodeError` (naming ``name``) for anything undecodable or above ``max_pixels``,
+    and `FrameSizeError` when ``sensor`` is given and the size differs from it.
+    """
+    width, height, _depth, _colour = png_dimensions(data, name)
+    if width * height > max_pixels:
+        raise FrameDecodeError(
+            f"{name}: image of {width} x {height} px exceeds the pixel limit of {max_pixels}"
+        )
+    if sensor is not None and (width, height) != (sensor.width, sensor.height):
+        raise FrameSizeError(
+            f"{name}: image is {width} x {height} px, expected {sensor.width} x {sensor.height} px "
+            f"for sensor config '{sensor.name}'"
+        )
+    buf = np.frombuffer(data, dtype=np.uint8)
+    img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise FrameDecodeError(f"{name}: PNG data could not be decoded (truncated or corrupt)")
+    return to_gray_u8(img, name)
+
+
+def to_gray_u8(img: NDArray[np.generic], name: str) -> NDArray[np.uint8]:
+    """Convert a decoded image (gray/RGB/RGBA, 8 or 16 bit) to uint8 (H, W), warning on conversion."""
+    out = np.asarray(img)
+    if out.dtype == np.uint16:
+        warnings.warn(f"{name}: 16-bit image converted to 8-bit", FrameConversionWarning, stacklevel=3)
+        out = (out >> 8).astype(np.uint8)
+    elif out.dtype != np.uint8:
+        raise FrameDecodeError(f"{name}: unsupported pixel type {out.dtype}, expected 8 or 16 bit")
+    if out.ndim == 3:
+        channels = out.shape[2]
+        if channels == 1:
+            out = out[:, :, 0]
+        elif channels in (3, 4):
+            warnings.warn(
+                f"{name}: {'RGBA' if channels == 4 else 'RGB'} image converted to grayscale",
+                FrameConversionWarning,
+                stacklevel=3,
+            )
+            code = cv2.COLOR_BGRA2GRAY if channels == 4 else cv2.COLOR_BGR2GRAY
+            out = cv2.cvtColor(out, code)
+        else:
+            raise FrameDecodeError(f"{name}: {channels} channels, expected 1, 3 or 4")
+    elif out.ndim != 2:
+        raise FrameDecodeError(f"{name}: image has {out.ndim} dimensions, expected 2")
+    return np.ascontiguousarray(out, dtype=np.uint8)
+
+
+def encode_png(image: NDArray[np.uint8]) -> bytes:
+    """Encode a uint8 (H, W) array as PNG bytes (deterministic)."""
+    ok, buf = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 6])
+    if not ok:
+        raise FrameError("could not encode image as PNG")
+    return bytes(buf.tobytes())
+
+
+def _natural_key(name: str) -> list[object]:
+    return [int(p) if p.isdigit() else p.lower() for p in re.split(r"(\d+)", name)]
+
+
+def frame_times(names: Sequence[str], sensor: SensorConfig) -> tuple[list[str], list[float], list[datetime | None]]:
+    """Order frame names and give each its time in seconds from the first.
+
+    If every name is sensor style, frames are ordered by timestamp and t comes from it;
+    otherwise names are sorted naturally and spaced at the sensor's frame rate.
+    """
+    stamps = [parse_sensor_timestamp(n) for n in names]
+    if names and all(s is not None for s in stamps):
+        pairs = sorted(zip(stamps, names, strict=True), key=lambda p: (p[0], p[1]))
+        t0 = pairs[0][0]
+        assert t0 is not None
+        ordered = [n for _, n in pairs]
+        times = [((s - t0).total_seconds() if s is not None else 0.0) for s, _ in pairs]
+        return ordered, times, [s for s, _ in pairs]
+    ordered = sorted(names, key=_natural_key)
+    dt = sensor.frame_interval
+    return ordered, [i * dt for i in range(len(ordered))], [None] * len(ordered)
+
+
+class FrameSource:
+    """Base of frame sources: iterable of `Frame` with a known length."""
+
+    sensor: SensorConfig
+
+    def __len__(self) -> int:
+        raise NotImplementedError
+
+    def __iter__(self) -> Iterator[Frame]:
+        raise NotImplementedError
+
+    def frames(self) -> list[Frame]:
+        """All frames, decoded."""
+        return list(self)
+
+
+class FolderSource(FrameSource):
+    """PNG files in a folder (not recursive)."""
+
+    def __init__(self, folder: str | Path, sensor: SensorConfig, max_pixels: int = DEFAULT_MAX_PIXELS):
+        self.folder = Path(folder)
+        self.sensor = sensor
+        self.max_pixels = max_pixels
+        if not self.folder.is_dir():
+            raise FrameError(f"{self.folder}: not a folder of PNG frames")
+        names = [p.name for p in self.folder.iterdir() if p.is_file() and p.suffix.lower() == ".png"]
+        if not names:
+            raise FrameError(f"{self.folder}: no .png frames found")
+        self.names, self.times, self.stamps = frame_times(names, sensor)
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def __iter__(self) -> Iterator[Frame]:
+        for i, (n, t, s) in enumerate(zip(self.names, self.times, self.stamps, strict=True)):
+            path = self.folder / n
+            try:
+                data = path.read_bytes()
+            except OSError as exc:
+                raise FrameDecodeError(f"{path}: cannot read ({exc.strerror})") from exc
+            img = decode_png(data, str(path), self.sensor, self.max_pixels)
+            yield Frame(index=i, t=t, image=img, name=n, timestamp=s)
+
+
+class ZipSource(FrameSource):
+    """PNG members of a zip file (members in sub-folders are allowed; names are their base names)."""
+
+    def __init__(self, path: str | Path, sensor: SensorConfig, max_pixels: int = DEFAULT_MAX_PIXELS):
+        self.path = Path(path)
+        self.sensor = sensor
+        self.max_pixels = max_pixels
+        try:
+            with zipfile.ZipFile(self.path) as zf:
+                members = [
+                    m for m in zf.infolist() if not m.is_dir() and m.filename.lower().endswith(".png")
+                ]
+        except (zipfile.BadZipFile, OSError) as exc:
+            raise FrameError(f"{self.path}: not a readable zip file ({exc})") from exc
+        if not members:
+            raise FrameError(f"{self.path}: zip holds no .png frames")
+        by_name = {Path(m.filename).name: m.filename for m in members}
+        self.names, self.times, self.stamps = frame_times(list(by_name), sensor)
+        self._members = [by_name[n] for n in self.names]
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def __iter__(self) -> Iterator[Frame]:
+        with zipfile.ZipFile(self.path) as zf:
+            for i, member in enumerate(self._members):
+                data = zf.read(member)
+                label = f"{self.path}:{member}"
+                img = decode_png(data, label, self.sensor, self.max_pixels)
+                yield Frame(index=i, t=self.times[i], image=img, name=self.names[i], timestamp=self.stamps[i])
+
+
+class ArraySource(FrameSource):
+    """In-memory frames (for streams and tests): arrays of shape (H, W) uint8 with optional times."""
+
+    def __init__(
+        self,
+        images: Iterable[NDArray[np.uint8]],
+        sensor: SensorConfig,
+        times: Sequence[float] | None = None,
+    ):
+        self.sensor = sensor
+        self.images = [np.asarray(im) for im in images]
+        for i, im in enumerate(self.images):
+            name = f"array[{i}]"
+            if im.shape[:2] != (sensor.height, sensor.width):
+                raise FrameSizeError(
+                    f"{name}: image is {im.shape[1] if im.ndim > 1 else '?'} x {im.shape[0]} px, "
+                    f"expected {sensor.width} x {sensor.height} px"
+                )
+        if times is None:
+            self.times = [i * sensor.frame_interval for i in range(len(self.images))]
+        else:
+            if len(times) != len(self.images):
+                raise FrameError(f"times: {len(times)} values for {len(self.images)} images")
+            self.times = [float(t) for t in times]
+
+    def __len__(self) -> int:
+        return len(self.images)
+
+    def __iter__(self) -> Iterator[Frame]:
+        for i, (im, t) in enumerate(zip(self.images, self.times, strict=True)):
+            name = f"array[{i}]"
+            yield Frame(index=i, t=t, image=to_gray_u8(im, name), name=name)
+
+
+def session_sensor(path: str | Path) -> SensorConfig | None:
+    """The sensor config stored in a session folder's ``session.json``, if there is one."""
+    p = Path(path)
+    meta = p / "session.json" if p.is_dir() else None
+    if meta is None or not meta.is_file():
+        return None
+    import json
+
+    data = json.loads(meta.read_text(encoding="utf-8"))
+    sensor = data.get("sensor") if isinstance(data, dict) else None
+    return SensorConfig.model_validate(sensor) if isinstance(sensor, dict) else None
+
+
+def open_session(path: str | Path, sensor: SensorConfig | None = None) -> FrameSource:
+    """Open SESSION: a folder of frames, a folder holding ``frames/``, or a zip of PNGs.
+
+    The sensor config is, in order: the one given, the session's ``session.json``, the default.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise FrameError(f"{p}: no such session (expected a folder of PNGs, a folder with frames/, or a zip)")
+    cfg = sensor or session_sensor(p) or SensorConfig()
+    if p.is_file():
+        if zipfile.is_zipfile(p):
+            return ZipSource(p, cfg)
+        raise FrameError(f"{p}: not a zip file; expected a folder of PNGs or a zip")
+    if (p / "frames").is_dir():
+        return FolderSource(p / "frames", cfg)
+    return FolderSource(p, cfg)

@@ -1,0 +1,1 @@
+"""Metrics: tracking (library wrapper) and prediction (RMSE, hit rate)."""

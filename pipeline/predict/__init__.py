@@ -1,0 +1,1 @@
+"""+1 s path prediction: dataset builder, cv / kalman baselines, LSTM, training, checkpoints."""

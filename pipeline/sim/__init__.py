@@ -1,0 +1,1 @@
+"""Simulators: pedestrian trajectories and physically grounded ultrasonic frames with ground truth."""

@@ -1,0 +1,1 @@
+"""Multi-target tracking: nearest-neighbour (dissertation) and constant-velocity Kalman trackers."""

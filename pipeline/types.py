@@ -1,0 +1,36 @@
+"""The result of one frame through the whole pipeline."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from pipeline.detect.types import DetectionResult
+from pipeline.track.types import Track
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """A +horizon forecast for one track: position (m) at t + horizon_s."""
+
+    track_id: int
+    x: float
+    y: float
+    horizon_s: float
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    """Everything the dashboard draws and the CSVs hold for one frame.
+
+    index: frame index in the session; t: seconds since the first frame; name: frame file name.
+    detection: all detection layers; tracks: confirmed tracks; predictions: one per track id
+    (empty when prediction is off); timings_ms: per stage ("detect", "track", "predict", ...).
+    """
+
+    index: int
+    t: float
+    name: str
+    detection: DetectionResult
+    tracks: tuple[Track, ...]
+    predictions: dict[int, Prediction] = field(default_factory=dict)
+    timings_ms: dict[str, float] = field(default_factory=dict)
