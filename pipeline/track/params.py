@@ -1,10 +1,120 @@
-"""Parameters of the trackers (nearest = dissertation III.C; kalman = Discussion V.B-C)."""
+"""Parameters of the trackers (nearest = dissertation III.C; kalman = Discussion V.B-C).
+
+`TrackerParams.kind` selects the implementation; each kind has its own sub-model so that the
+dissertation's values (``nearest``) and the tuned predictive tracker (``kalman``) never share a
+knob by accident. ``TrackerParams.protect_radius_m`` is the protection radius of the active kind.
+"""
 
 from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+
+class _Kind(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class NearestParams(_Kind):
+    """Greedy global nearest neighbour from the last seen centroid (dissertation III.C)."""
+
+    gate_min_m: float = Field(
+        default=0.0, ge=0.0, le=10.0, description="lower edge of the gate (m)"
+    )
+    gate_m: float = Field(
+        default=1.2, gt=0.0, le=10.0, description="upper edge of the gate (m per frame)"
+    )
+    confirm_hits: int = Field(default=2, ge=1, le=100, description="consecutive hits to confirm")
+    max_misses: int = Field(
+        default=4, ge=0, le=100, description="consecutive misses tolerated; the next one retires"
+    )
+    protect_radius_m: float = Field(
+        default=0.5, ge=0.0, le=5.0, description="PaTS protection disc (m)"
+    )
+
+    @model_validator(mode="after")
+    def _gate(self) -> NearestParams:
+        if not self.gate_min_m < self.gate_m:
+            raise ValueError(f"gate_min_m ({self.gate_min_m}) must be below gate_m ({self.gate_m})")
+        return self
+
+
+class KalmanParams(_Kind):
+    """Constant-velocity Kalman filter per track with predictive gating (Discussion V.B-C).
+
+    Units: metres, seconds. Process noise is white acceleration of standard deviation
+    ``accel_sigma`` (m/s^2), integrated over each frame's real elapsed time.
+    """
+
+    gate: Literal["mahalanobis", "metric"] = Field(
+        default="mahalanobis",
+        description="gate around the predicted point: chi2 on the innovation or metres",
+    )
+    gate_chi2: float = Field(
+        default=13.8,
+        gt=0.0,
+        le=100.0,
+        description="Mahalanobis gate (squared; 13.8 = 99.9 % for 2 dof)",
+    )
+    gate_m: float = Field(
+        default=0.8, gt=0.0, le=10.0, description="metric gate radius around the prediction"
+    )
+    max_gate_m: float = Field(
+        default=1.2,
+        gt=0.0,
+        le=10.0,
+        description="hard metric cap on any association (both gate kinds)",
+    )
+    meas_sigma_m: float = Field(
+        default=0.12, gt=0.0, le=5.0, description="centroid noise (m, per axis)"
+    )
+    accel_sigma: float = Field(default=1.5, gt=0.0, le=50.0, description="process noise (m/s^2)")
+    init_speed_sigma: float = Field(
+        default=1.0, gt=0.0, le=20.0, description="prior velocity std of a new track (m/s)"
+    )
+    max_speed: float = Field(
+        default=3.0, gt=0.0, le=20.0, description="filter speeds are clipped to this (m/s)"
+    )
+    confirm_hits: int = Field(default=3, ge=1, le=100, description="consecutive hits to confirm")
+    min_displacement_m: float = Field(
+        default=0.25,
+        ge=0.0,
+        le=10.0,
+        description="birth-to-now displacement before a tentative gets an ID",
+    )
+    tentative_max_misses: int = Field(
+        default=0,
+        ge=0,
+        le=100,
+        description="misses a tentative survives (0 = consecutive hits needed)",
+    )
+    tentative_max_age: int = Field(
+        default=40, ge=1, le=10000, description="frames a tentative may wait for confirmation"
+    )
+    max_misses: int = Field(
+        default=4,
+        ge=0,
+        le=100,
+        description="consecutive misses a confirmed track coasts; the next retires",
+    )
+    protect_radius_m: float = Field(
+        default=0.3, ge=0.0, le=5.0, description="PaTS protection disc (m)"
+    )
+    merge_radius_m: float = Field(
+        default=0.0,
+        ge=0.0,
+        le=5.0,
+        description="a coasting track this close to a hit track is dropped (0 = off)",
+    )
+
+    @model_validator(mode="after")
+    def _gates(self) -> KalmanParams:
+        if self.gate == "metric" and self.gate_m > self.max_gate_m:
+            raise ValueError(
+                f"metric gate_m ({self.gate_m}) must not exceed max_gate_m ({self.max_gate_m})"
+            )
+        return self
 
 
 class TrackerParams(BaseModel):
@@ -13,7 +123,14 @@ class TrackerParams(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     kind: Literal["nearest", "kalman"] = "kalman"
-    gate_m: float = Field(1.2, gt=0.0, le=10.0, description="association gate (m per frame)")
-    confirm_hits: int = Field(2, ge=1, le=100, description="consecutive hits to confirm")
-    max_misses: int = Field(4, ge=0, le=100, description="consecutive misses tolerated")
-    protect_radius_m: float = Field(0.5, ge=0.0, le=5.0)
+    nearest: NearestParams = Field(default_factory=lambda: NearestParams())
+    kalman: KalmanParams = Field(default_factory=lambda: KalmanParams())
+
+    @property
+    def protect_radius_m(self) -> float:
+        """Protection radius (m) of the active kind (what PaTS uses on the first frame)."""
+        return (
+            self.nearest.protect_radius_m
+            if self.kind == "nearest"
+            else self.kalman.protect_radius_m
+        )

@@ -1,0 +1,1 @@
+"""Tests of pipeline.track and pipeline.metrics.tracking."""

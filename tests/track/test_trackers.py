@@ -1,0 +1,214 @@
+"""Scripted detection sequences with known answers, for both trackers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from pipeline.track.params import KalmanParams, NearestParams, TrackerParams
+from pipeline.track.step import Tracker, init_track_state, track_step
+from tests.track.helpers import det, ids_at, run
+
+NEAREST = TrackerParams(kind="nearest")
+KALMAN = TrackerParams(kind="kalman")
+BOTH = [NEAREST, KALMAN]
+
+
+def walker(n: int, x0: float = -2.0, y0: float = 2.0, vx: float = 1.0, vy: float = 0.0,
+           dt: float = 0.25) -> list[tuple[float, float]]:
+    return [(x0 + vx * dt * k, y0 + vy * dt * k) for k in range(n)]
+
+
+def crossing() -> list[list[tuple[float, float]]]:
+    """A goes (-2, 1) -> (2, 3) and B (-2, 3) -> (2, 1) at 4 Hz; they meet at (0, 2) in frame 8,
+    where the detector sees one merged detection, a little above the meeting point."""
+    a = walker(17, -2.0, 1.0, 1.0, 0.5)
+    b = walker(17, -2.0, 3.0, 1.0, -0.5)
+    return [[(0.0, 2.05)] if k == 8 else [a[k], b[k]] for k in range(17)]
+
+
+def test_kalman_keeps_ids_through_a_crossing() -> None:
+    outs = run(crossing(), KALMAN)
+    before = ids_at(outs[6])
+    assert len(before) == 2
+    id_low = min(before, key=lambda i: before[i][1])  # A is the lower one before the crossing
+    after = ids_at(outs[12])
+    assert set(after) == set(before)
+    assert after[id_low][1] > 2.4  # A continued upwards: it kept its ID
+    assert max(tr.id for o in outs for tr in o.tracks) == 2
+
+
+def test_nearest_swaps_ids_at_the_same_crossing() -> None:
+    # The dissertation's weakness: no motion model, so the closer last-seen centroid wins.
+    outs = run(crossing(), NEAREST)
+    before = ids_at(outs[6])
+    id_low = min(before, key=lambda i: before[i][1])
+    after = ids_at(outs[12])
+    assert after[id_low][1] < 1.6
+
+
+@pytest.mark.parametrize("params", BOTH, ids=["nearest", "kalman"])
+def test_gap_of_three_keeps_id_and_fifth_miss_retires(params: TrackerParams) -> None:
+    path = walker(30)
+    frames: list[list[tuple[float, float]]] = [[path[k]] for k in range(10)]
+    frames += [[], [], []]  # frames 10-12 missed
+    frames += [[path[k]] for k in range(13, 18)]
+    frames += [[]] * 5  # frames 18-22: misses 1..5
+    frames += [[path[23]], [path[24]], [path[25]], [path[26]]]
+    outs = run(frames, params)
+    assert [tr.id for tr in outs[9].tracks] == [1]
+    for k in (10, 11, 12):
+        (tr,) = outs[k].tracks
+        assert (tr.id, tr.status, tr.misses) == (1, "coasting", k - 9)
+    assert [(tr.id, tr.status) for tr in outs[13].tracks] == [(1, "confirmed")]
+    for k in range(18, 22):  # misses 1..4 coast
+        assert [tr.id for tr in outs[k].tracks] == [1]
+        assert outs[k].tracks[0].misses == k - 17
+        assert len(outs[k].protected_xy) == 1  # coasting tracks stay protected
+    assert outs[22].tracks == ()  # 5th consecutive miss retires
+    later = {tr.id for o in outs[23:] for tr in o.tracks}
+    assert later == {2}  # a new ID, never 1 again
+
+
+@pytest.mark.parametrize("params", BOTH, ids=["nearest", "kalman"])
+def test_clutter_without_two_consecutive_hits_never_gets_an_id(params: TrackerParams) -> None:
+    rng = np.random.default_rng(3)
+    frames: list[list[tuple[float, float]]] = []
+    for k in range(40):
+        if k % 2 == 0:  # the same spot flickers on every other frame, plus random specks
+            pts = [(1.0, 2.0)] + [(float(x), float(y)) for x, y in rng.uniform(-2.5, 2.5, (2, 2)) + [0, 1.5]]
+        else:
+            pts = []
+        frames.append(pts)
+    outs = run(frames, params)
+    assert all(o.tracks == () for o in outs)
+    assert all(o.protected_xy.shape == (0, 2) for o in outs)
+
+
+def test_static_clutter_needs_displacement_under_kalman_only() -> None:
+    frames = [[(1.0, 2.0)] for _ in range(12)]
+    assert all(o.tracks == () for o in run(frames, KALMAN))  # never moves: never an ID
+    outs = run(frames, NEAREST)
+    assert [tr.id for tr in outs[1].tracks] == [1]  # the dissertation's rule confirms it
+
+
+@pytest.mark.parametrize("params", BOTH, ids=["nearest", "kalman"])
+def test_ids_unique_contiguous_and_never_reused(params: TrackerParams) -> None:
+    # Walkers appear, vanish for good, and new ones appear at the same places.
+    frames: list[list[tuple[float, float]]] = [[] for _ in range(60)]
+    for start in (0, 12, 24, 36):
+        for lane, y in enumerate((1.2, 2.4)):
+            for k, xy in enumerate(walker(8, -1.5 + lane, y, 1.0)):
+                frames[start + k + lane].append(xy)
+    outs = run(frames, params)
+    seen: dict[int, list[int]] = {}
+    for k, o in enumerate(outs):
+        ids = [tr.id for tr in o.tracks]
+        assert len(ids) == len(set(ids))
+        for i in ids:
+            seen.setdefault(i, []).append(k)
+    assert sorted(seen) == list(range(1, 9))  # 8 walkers, numbered 1..8 on confirmation
+    for lives in seen.values():
+        assert lives == list(range(lives[0], lives[-1] + 1))  # one contiguous life each
+    first = sorted(seen, key=lambda i: seen[i][0])
+    assert first == sorted(first)  # numbered in order of confirmation
+
+
+def test_id_counter_lives_in_state_not_in_a_class() -> None:
+    frames = [[xy] for xy in walker(6)]
+    for params in BOTH:
+        a = run(frames, params)
+        b = run(frames, params)
+        assert {tr.id for o in a for tr in o.tracks} == {tr.id for o in b for tr in o.tracks} == {1}
+
+
+def test_nearest_velocity_uses_real_elapsed_time() -> None:
+    frames = [[(0.0, 2.0)], [(0.25, 2.0)], [], [(0.75, 2.0)], [(1.05, 2.0)]]
+    times = [0.0, 0.25, 0.5, 0.75, 1.05]  # frame 2 missed; the last step is 0.30 s long
+    outs = run(frames, NEAREST, times)
+    assert outs[1].tracks[0].vx == pytest.approx(1.0)
+    assert outs[2].tracks[0].status == "coasting"
+    assert outs[3].tracks[0].vx == pytest.approx(0.5 / 0.5)  # over the real 0.5 s gap
+    assert outs[4].tracks[0].vx == pytest.approx(0.30 / 0.30)
+    assert outs[4].tracks[0].v == pytest.approx(1.0)
+
+
+def test_kalman_velocity_uses_real_timestamps() -> None:
+    rng = np.random.default_rng(5)
+    times = np.cumsum(rng.uniform(0.15, 0.45, 40))  # irregular frame times
+    times[20:23] += 0.0
+    frames = [[(-2.0 + 0.8 * t, 1.0 + 0.4 * t)] if k not in (20, 21) else [] for k, t in enumerate(times)]
+    outs = run(frames, KALMAN, times.tolist())
+    tr = outs[-1].tracks[0]
+    assert tr.vx == pytest.approx(0.8, abs=0.02)
+    assert tr.vy == pytest.approx(0.4, abs=0.02)
+    coast = outs[21].tracks[0]
+    assert coast.status == "coasting"
+    assert coast.x == pytest.approx(-2.0 + 0.8 * times[21], abs=0.02)  # predicted to real t
+
+
+def test_nearest_gate_is_1_2_m_from_the_last_seen_centroid() -> None:
+    frames = [[(0.0, 2.0)], [(0.0, 2.0)], [(1.19, 2.0)], [(2.5, 2.0)]]
+    outs = run(frames, NEAREST)
+    assert ids_at(outs[2]) == {1: (1.19, 2.0)}
+    assert ids_at(outs[3])[1] == (1.19, 2.0)  # 1.31 m away: out of the gate, track coasts
+
+
+def test_nearest_greedy_matches_closest_pairs_first() -> None:
+    frames = [[(0.0, 2.0), (1.0, 2.0)], [(0.0, 2.0), (1.0, 2.0)], [(0.6, 2.0), (1.7, 2.0)]]
+    outs = run(frames, NEAREST)
+    got = ids_at(outs[2])
+    # pairs: track@1.0 -> 0.6 (0.4), track@0.0 -> 0.6 (0.6), track@1.0 -> 1.7 (0.7): greedy
+    # takes 0.4 first, so the track at 0.0 cannot reach 1.7 (1.7 m) and coasts.
+    assert got[2] == (0.6, 2.0)
+    assert got[1] == (0.0, 2.0)
+    assert [tr.status for tr in outs[2].tracks] == ["coasting", "confirmed"]
+
+
+def test_wrapper_and_pure_step_agree() -> None:
+    frames = crossing() + [[], [(2.3, 3.2)]]
+    for params in BOTH:
+        pure = run(frames, params)
+        tracker = Tracker(params)
+        wrapped = [tracker.update([det(x, y) for x, y in xy], 0.25 * k) for k, xy in enumerate(frames)]
+        for a, b in zip(pure, wrapped, strict=True):
+            assert a.tracks == b.tracks
+            np.testing.assert_array_equal(a.protected_xy, b.protected_xy)
+            np.testing.assert_array_equal(a.tentative_xy, b.tentative_xy)
+            assert a.protect_radius_m == b.protect_radius_m
+
+
+def test_protection_radius_per_kind() -> None:
+    assert NEAREST.protect_radius_m == 0.5
+    assert KALMAN.protect_radius_m < 0.5
+    out = run([[xy] for xy in walker(5)], KALMAN)[-1]
+    assert out.protect_radius_m == KALMAN.kalman.protect_radius_m
+
+
+def test_state_is_not_mutated_and_time_must_increase() -> None:
+    state = init_track_state(KALMAN)
+    s1, _ = track_step(state, [det(0, 2)], 0.0, KALMAN)
+    s2, _ = track_step(s1, [det(0.25, 2)], 0.25, KALMAN)
+    assert len(s1.tracks) == 1 and s1.tracks[0].hits == 1
+    with pytest.raises(ValueError, match="not after"):
+        track_step(s2, [], 0.25, KALMAN)
+    with pytest.raises(TypeError):
+        track_step(s2, [], 0.5, NEAREST)
+
+
+def test_params_validation() -> None:
+    with pytest.raises(ValidationError):
+        TrackerParams.model_validate({"kind": "kalman", "gate_m": 1.0})  # unknown field
+    with pytest.raises(ValidationError, match="gate_min_m"):
+        NearestParams(gate_min_m=1.5, gate_m=1.2)
+    with pytest.raises(ValidationError, match="max_gate_m"):
+        KalmanParams(gate="metric", gate_m=2.0, max_gate_m=1.2)
+    p = TrackerParams.model_validate_json(TrackerParams(kind="nearest").model_dump_json())
+    assert p == TrackerParams(kind="nearest")
+
+
+def test_metric_gate_kind_tracks_too() -> None:
+    params = TrackerParams(kind="kalman", kalman=KalmanParams(gate="metric", gate_m=0.5))
+    outs = run(crossing(), params)
+    assert {tr.id for o in outs for tr in o.tracks} == {1, 2}
