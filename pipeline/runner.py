@@ -2,22 +2,29 @@
 
 The CLI, the benchmarks and the app all use it. It holds the three stage states and calls the
 pure per-frame steps; the protection positions for the next frame come from the tracker.
+`run_session` runs it offline over a recorded session and collects the CSV rows that
+`write_session_outputs` writes (``detections.csv``, ``tracks.csv``, ``summary.json``).
 """
 
 from __future__ import annotations
 
+import csv
+import json
+import sys
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from pipeline.config import Params, SensorConfig
 from pipeline.detect.step import DetectState, detect_step, init_detect_state
-from pipeline.frames import Frame
+from pipeline.frames import Frame, open_session
 from pipeline.predict.api import make_predictor
 from pipeline.predict.types import History, Predictor
 from pipeline.track.step import TrackState, init_track_state, track_step
+from pipeline.track.types import Track
 from pipeline.types import FrameResult, Prediction
 
 
@@ -83,7 +90,7 @@ class Pipeline:
         for frame in frames:
             yield self.process(frame)
 
-    def _predict(self, tracks: tuple) -> dict[int, Prediction]:  # type: ignore[type-arg]
+    def _predict(self, tracks: tuple[Track, ...]) -> dict[int, Prediction]:
         live = {tr.id for tr in tracks}
         for dead in [k for k in self._logs if k not in live]:
             del self._logs[dead]
@@ -116,3 +123,166 @@ class Pipeline:
             tr.id: Prediction(track_id=tr.id, x=float(xy[i, 0]), y=float(xy[i, 1]), horizon_s=h)
             for i, tr in enumerate(hit)
         }
+
+
+DETECTION_COLUMNS: tuple[str, ...] = (
+    "frame", "t", "band", "x", "y", "n_points", "extent_m", "x0", "y0", "x1", "y1",
+)
+TRACK_COLUMNS: tuple[str, ...] = (
+    "t", "frame", "id", "x", "y", "vx", "vy", "v", "status", "x_pred_1s", "y_pred_1s",
+)
+
+
+def _f(v: float, nd: int = 4) -> str:
+    return f"{v:.{nd}f}"
+
+
+def detection_rows(result: FrameResult) -> list[dict[str, str | int]]:
+    """One CSV row per detection of a frame (columns `DETECTION_COLUMNS`; metres, seconds)."""
+    rows: list[dict[str, str | int]] = []
+    for d in result.detection.detections:
+        b = d.box_m
+        rows.append(
+            {
+                "frame": result.index, "t": _f(result.t), "band": d.band, "x": _f(d.x),
+                "y": _f(d.y), "n_points": d.n_points, "extent_m": _f(d.extent_m),
+                "x0": _f(b.x0), "y0": _f(b.y0), "x1": _f(b.x1), "y1": _f(b.y1),
+            }
+        )
+    return rows
+
+
+def track_rows(result: FrameResult) -> list[dict[str, str | int]]:
+    """One CSV row per confirmed track of a frame (columns `TRACK_COLUMNS`).
+
+    ``x_pred_1s``/``y_pred_1s`` hold the predictor's forecast for tracks hit this frame and are
+    empty for coasting tracks or when no predictor runs.
+    """
+    rows: list[dict[str, str | int]] = []
+    for tr in result.tracks:
+        pred = result.predictions.get(tr.id) if tr.status == "confirmed" else None
+        rows.append(
+            {
+                "t": _f(result.t), "frame": result.index, "id": tr.id, "x": _f(tr.x),
+                "y": _f(tr.y), "vx": _f(tr.vx), "vy": _f(tr.vy), "v": _f(tr.v),
+                "status": tr.status,
+                "x_pred_1s": _f(pred.x) if pred is not None else "",
+                "y_pred_1s": _f(pred.y) if pred is not None else "",
+            }
+        )
+    return rows
+
+
+@dataclass(frozen=True)
+class SessionRun:
+    """What `run_session` collected: CSV rows, per-stage mean timings and counts.
+
+    detections / tracks: rows as `detection_rows` / `track_rows` give them. timings_ms: mean
+    milliseconds per frame of each stage. wall_s: total wall time (s).
+    """
+
+    n_frames: int
+    detections: list[dict[str, str | int]]
+    tracks: list[dict[str, str | int]]
+    timings_ms: dict[str, float]
+    wall_s: float
+    predictor: str | None
+
+    @property
+    def track_ids(self) -> list[int]:
+        return sorted({int(r["id"]) for r in self.tracks})
+
+
+def run_session(
+    path: str | Path,
+    params: Params,
+    sensor: SensorConfig | None = None,
+    predictor: Predictor | None = None,
+    limit: int | None = None,
+    progress: bool = False,
+    on_result: Callable[[FrameResult], None] | None = None,
+) -> SessionRun:
+    """Run detection + tracking (+ prediction) over a recorded session, offline.
+
+    Parameters
+    ----------
+    path : a session folder (with ``frames/`` and optional ``session.json``), a folder of PNGs
+        or a zip of them (see `pipeline.frames.open_session`).
+    params : pipeline parameters. sensor : overrides the session's sensor config.
+    predictor : overrides ``make_predictor(params.predictor)``. limit : first N frames only.
+    progress : draw a tqdm progress bar on stderr. on_result : called with every FrameResult
+        (results are not kept, they hold full image layers).
+    """
+    from tqdm import tqdm
+
+    source = open_session(path, sensor)
+    pipe = Pipeline(source.sensor, params, predictor)
+    n_total = len(source) if limit is None else min(limit, len(source))
+    det_rows: list[dict[str, str | int]] = []
+    trk_rows: list[dict[str, str | int]] = []
+    sums: dict[str, float] = {}
+    n = 0
+    t0 = time.perf_counter()
+    with tqdm(total=n_total, file=sys.stderr, disable=not progress, unit="frame") as bar:
+        for frame in source:
+            if n >= n_total:
+                break
+            res = pipe.process(frame)
+            det_rows.extend(detection_rows(res))
+            trk_rows.extend(track_rows(res))
+            for k, v in res.timings_ms.items():
+                sums[k] = sums.get(k, 0.0) + v
+            if on_result is not None:
+                on_result(res)
+            n += 1
+            bar.update(1)
+    wall = time.perf_counter() - t0
+    return SessionRun(
+        n_frames=n,
+        detections=det_rows,
+        tracks=trk_rows,
+        timings_ms={k: v / max(n, 1) for k, v in sums.items()},
+        wall_s=wall,
+        predictor=None if pipe.predictor is None else pipe.predictor.name,
+    )
+
+
+def write_csv(path: Path, columns: Sequence[str], rows: Iterable[dict[str, str | int]]) -> None:
+    """Write rows (dicts keyed by column) as CSV with a header."""
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(columns))
+        w.writeheader()
+        w.writerows(rows)
+
+
+def write_session_outputs(
+    run: SessionRun, out_dir: str | Path, params: Params, session: str | Path
+) -> dict[str, object]:
+    """Write ``detections.csv``, ``tracks.csv`` and ``summary.json`` to ``out_dir``.
+
+    Returns the summary (params, counts, timings).
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    write_csv(out / "detections.csv", DETECTION_COLUMNS, run.detections)
+    write_csv(out / "tracks.csv", TRACK_COLUMNS, run.tracks)
+    n_coast = sum(1 for r in run.tracks if r["status"] == "coasting")
+    summary: dict[str, object] = {
+        "session": str(session),
+        "params": params.model_dump(mode="json"),
+        "predictor": run.predictor,
+        "counts": {
+            "frames": run.n_frames,
+            "detections": len(run.detections),
+            "track_rows": len(run.tracks),
+            "coasting_rows": n_coast,
+            "track_ids": len(run.track_ids),
+        },
+        "timings": {
+            "wall_s": round(run.wall_s, 3),
+            "fps": round(run.n_frames / run.wall_s, 2) if run.wall_s > 0 else None,
+            "mean_ms_per_frame": {k: round(v, 3) for k, v in sorted(run.timings_ms.items())},
+        },
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    return summary
