@@ -1,0 +1,610 @@
+"""Pure draw-data functions: a frame's results -> arrays the viser scene draws.
+
+Nothing here touches viser or the network: every function turns results (a `FrameView`, the
+dashboard's light copy of a `pipeline.types.FrameResult` or of a stored per-frame result) into
+numpy arrays of line segments, points, arrows and colours, and RGB images. `app.viz.scene` only
+copies these arrays into scene handles, so everything drawn is testable without a browser.
+
+Coordinates are the sensor's top-down metric frame: x to the right, y away from the sensor,
+metres, the sensor at the origin. Scene z is "up" out of the map; image layers lie at z = 0 and
+vector layers slightly above them (see `Z_*`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from pipeline.config import SensorConfig
+
+# Heights (m) above the image plane, so that later layers draw over earlier ones.
+Z_IMAGE = 0.0
+Z_BOXES = 0.002
+Z_TRACKS = 0.004
+Z_LABELS = 0.01
+
+RGB = tuple[int, int, int]
+
+COLOR_RED_BAND: RGB = (235, 45, 45)
+COLOR_BLUE_BAND: RGB = (45, 120, 255)
+COLOR_OTSU: RGB = (255, 220, 60)
+COLOR_RED_BOX: RGB = (255, 80, 80)
+COLOR_OCCLUSION: RGB = (255, 160, 0)
+COLOR_CANDIDATE: RGB = (0, 220, 220)
+COLOR_DETECTION: RGB = (255, 255, 255)
+COLOR_PREDICTION: RGB = (255, 0, 255)
+COLOR_GT: RGB = (60, 255, 90)
+COLOR_SELECTED: RGB = (255, 255, 0)
+COLOR_EXCLUSION: RGB = (160, 0, 255)
+LABEL_COLORS: dict[str, RGB] = {
+    "pedestrian": (60, 230, 90),
+    "noise": (150, 150, 150),
+    "unsure": (255, 170, 0),
+}
+PALETTE: tuple[RGB, ...] = (
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+    (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+    (188, 189, 34),
+    (23, 190, 207),
+    (255, 187, 120),
+)
+
+IMAGE_LAYERS = ("raw", "pats", "otsu", "noise_map", "exclusion")
+VECTOR_LAYERS = (
+    "red_boxes",
+    "occlusion",
+    "candidates",
+    "detections",
+    "ids",
+    "trails",
+    "velocity",
+    "predictions",
+    "ground_truth",
+)
+ALL_LAYERS = IMAGE_LAYERS + VECTOR_LAYERS
+LAYER_TITLES: dict[str, str] = {
+    "raw": "Raw frame (grayscale)",
+    "pats": "PaTS bands (red/blue)",
+    "otsu": "Otsu mask",
+    "noise_map": "Noise map",
+    "exclusion": "Exclusion mask preview",
+    "red_boxes": "Red-cluster boxes",
+    "occlusion": "Occlusion boxes",
+    "candidates": "Candidate clusters",
+    "detections": "Detections",
+    "ids": "Track IDs",
+    "trails": "Trails",
+    "velocity": "Velocity arrows",
+    "predictions": "Predicted +1 s (0.3 m circle)",
+    "ground_truth": "Ground truth",
+}
+DEFAULT_ON = frozenset(
+    {
+        "raw",
+        "pats",
+        "red_boxes",
+        "occlusion",
+        "candidates",
+        "detections",
+        "ids",
+        "trails",
+        "velocity",
+        "predictions",
+        "ground_truth",
+    }
+)
+PRESENTER_ON = frozenset({"raw", "pats", "ids", "trails", "predictions"})
+
+
+@dataclass(frozen=True)
+class TrackView:
+    """One track at one frame: id, position (m), velocity (m/s), status ("confirmed"/"coasting")."""
+
+    id: int
+    x: float
+    y: float
+    vx: float
+    vy: float
+    status: str = "confirmed"
+
+    @property
+    def speed(self) -> float:
+        return math.hypot(self.vx, self.vy)
+
+
+@dataclass(frozen=True)
+class FrameView:
+    """The vector content of one frame's result, as the dashboard draws it.
+
+    Boxes are (K, 4) float arrays of [x0, y0, x1, y1] in metres (pixel edges); ``detections`` is
+    (N, 2) [x, y] m; ``predictions`` maps track id -> (x, y) m at t + horizon; ``gt`` is (G, 3)
+    [id, x, y] of visible ground-truth pedestrians (empty when the session has none).
+    """
+
+    index: int
+    t: float
+    detections: NDArray[np.float64] = field(repr=False)
+    tracks: tuple[TrackView, ...] = ()
+    predictions: Mapping[int, tuple[float, float]] = field(default_factory=dict)
+    red_boxes: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 4)), repr=False)
+    occlusion_boxes: NDArray[np.float64] = field(
+        default_factory=lambda: np.zeros((0, 4)), repr=False
+    )
+    candidate_boxes: NDArray[np.float64] = field(
+        default_factory=lambda: np.zeros((0, 4)), repr=False
+    )
+    gt: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)), repr=False)
+
+
+@dataclass(frozen=True)
+class LayerImages:
+    """The image layers of one frame, (H, W) arrays in sensor orientation (row 0 nearest)."""
+
+    otsu_mask: NDArray[np.bool_] = field(repr=False)
+    red_mask: NDArray[np.bool_] = field(repr=False)
+    blue_mask: NDArray[np.bool_] = field(repr=False)
+
+
+@dataclass(frozen=True)
+class Segments:
+    """Line segments: points (N, 2, 3) float32 m, colors (N, 2, 3) uint8."""
+
+    points: NDArray[np.float32] = field(repr=False)
+    colors: NDArray[np.uint8] = field(repr=False)
+
+    @property
+    def n(self) -> int:
+        return int(self.points.shape[0])
+
+
+@dataclass(frozen=True)
+class Points:
+    """Points: points (N, 3) float32 m, colors (N, 3) uint8."""
+
+    points: NDArray[np.float32] = field(repr=False)
+    colors: NDArray[np.uint8] = field(repr=False)
+
+    @property
+    def n(self) -> int:
+        return int(self.points.shape[0])
+
+
+@dataclass(frozen=True)
+class Label:
+    """A text label at (x, y) m; ``key`` is stable across frames (e.g. "t12")."""
+
+    key: str
+    text: str
+    x: float
+    y: float
+
+
+@dataclass(frozen=True)
+class SceneDraw:
+    """Everything one frame draws besides the image: one entry per vector layer.
+
+    ``segments`` keys: red_boxes, occlusion, candidates, trails, predictions, ground_truth,
+    selected; ``points`` keys: detections, predictions, ground_truth; ``arrows``: velocity
+    arrows (N, 2, 3) with colours (N, 3); ``labels``: track IDs.
+    """
+
+    segments: dict[str, Segments]
+    points: dict[str, Points]
+    arrows: Segments
+    arrow_colors: NDArray[np.uint8] = field(repr=False)
+    labels: tuple[Label, ...] = ()
+
+
+def empty_segments() -> Segments:
+    return Segments(np.zeros((0, 2, 3), np.float32), np.zeros((0, 2, 3), np.uint8))
+
+
+def empty_points() -> Points:
+    return Points(np.zeros((0, 3), np.float32), np.zeros((0, 3), np.uint8))
+
+
+def track_color(track_id: int, label: str | None = None) -> RGB:
+    """Colour of a track: its label's colour when labelled, else a stable palette colour."""
+    if label is not None and label in LABEL_COLORS:
+        return LABEL_COLORS[label]
+    return PALETTE[(track_id - 1) % len(PALETTE)]
+
+
+def pixel_box_to_m(col0: int, row0: int, col1: int, row1: int, sensor: SensorConfig) -> tuple[float, float, float, float]:
+    """Inclusive pixel box -> [x0, y0, x1, y1] metres at the pixel edges."""
+    px = sensor.pixel_size
+    return (
+        sensor.fov_x[0] + col0 * px,
+        sensor.fov_y[0] + row0 * px,
+        sensor.fov_x[0] + (col1 + 1) * px,
+        sensor.fov_y[0] + (row1 + 1) * px,
+    )
+
+
+def box_segments(boxes: NDArray[np.float64], color: RGB, z: float = Z_BOXES) -> Segments:
+    """(K, 4) [x0, y0, x1, y1] boxes -> 4K outline segments at height z."""
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    if b.shape[0] == 0:
+        return empty_segments()
+    x0, y0, x1, y1 = b[:, 0], b[:, 1], b[:, 2], b[:, 3]
+    corners = np.stack(
+        [np.stack([x0, y0], 1), np.stack([x1, y0], 1), np.stack([x1, y1], 1), np.stack([x0, y1], 1)],
+        axis=1,
+    )  # (K, 4, 2)
+    start = corners
+    end = np.roll(corners, -1, axis=1)
+    seg = np.stack([start, end], axis=2).reshape(-1, 2, 2)
+    pts = np.concatenate([seg, np.full((seg.shape[0], 2, 1), z)], axis=2).astype(np.float32)
+    cols = np.broadcast_to(np.asarray(color, np.uint8), pts.shape).copy()
+    return Segments(pts, cols)
+
+
+def circle_segments(
+    centers: NDArray[np.float64], radius: float, colors: NDArray[np.uint8], n: int = 24, z: float = Z_TRACKS
+) -> Segments:
+    """Circles of ``radius`` m around (K, 2) centres as n-gon outlines; colors (K, 3)."""
+    c = np.asarray(centers, dtype=np.float64).reshape(-1, 2)
+    if c.shape[0] == 0:
+        return empty_segments()
+    a = np.linspace(0.0, 2 * math.pi, n + 1)
+    ring = np.stack([np.cos(a), np.sin(a)], 1) * radius  # (n+1, 2)
+    loops = c[:, None, :] + ring[None, :, :]  # (K, n+1, 2)
+    seg = np.stack([loops[:, :-1], loops[:, 1:]], axis=2).reshape(-1, 2, 2)
+    pts = np.concatenate([seg, np.full((seg.shape[0], 2, 1), z)], axis=2).astype(np.float32)
+    col = np.repeat(np.asarray(colors, np.uint8).reshape(-1, 3), n, axis=0)
+    return Segments(pts, np.repeat(col[:, None, :], 2, axis=1))
+
+
+def concat_segments(parts: Sequence[Segments]) -> Segments:
+    parts = [p for p in parts if p.n]
+    if not parts:
+        return empty_segments()
+    return Segments(
+        np.concatenate([p.points for p in parts]), np.concatenate([p.colors for p in parts])
+    )
+
+
+def track_histories(
+    frames: Sequence[FrameView], upto: int, seconds: float
+) -> dict[int, NDArray[np.float64]]:
+    """Positions of every track over the last ``seconds`` up to frame position ``upto``.
+
+    Returns track id -> (N, 3) [t, x, y] oldest first, only for tracks present at ``upto``;
+    a track's history stops at its earliest frame within the window.
+    """
+    if not frames or upto < 0:
+        return {}
+    upto = min(upto, len(frames) - 1)
+    now = frames[upto]
+    live = {tr.id for tr in now.tracks}
+    out: dict[int, list[tuple[float, float, float]]] = {tid: [] for tid in live}
+    i = upto
+    while i >= 0 and now.t - frames[i].t <= seconds + 1e-9:
+        for tr in frames[i].tracks:
+            if tr.id in out:
+                out[tr.id].append((frames[i].t, tr.x, tr.y))
+        i -= 1
+    return {tid: np.asarray(rows[::-1], dtype=np.float64).reshape(-1, 3) for tid, rows in out.items()}
+
+
+def trail_segments(
+    histories: Mapping[int, NDArray[np.float64]],
+    labels: Mapping[int, str],
+    seconds: float,
+    z: float = Z_TRACKS,
+) -> Segments:
+    """Polyline segments of each history, fading from the track colour (now) to dark (oldest)."""
+    parts: list[Segments] = []
+    for tid, h in histories.items():
+        if h.shape[0] < 2:
+            continue
+        t_now = h[-1, 0]
+        xy = h[:, 1:3]
+        seg = np.stack([xy[:-1], xy[1:]], axis=1)
+        pts = np.concatenate([seg, np.full((seg.shape[0], 2, 1), z)], axis=2).astype(np.float32)
+        age = np.stack([t_now - h[:-1, 0], t_now - h[1:, 0]], axis=1)
+        w = np.clip(1.0 - age / max(seconds, 1e-6), 0.15, 1.0)[..., None]
+        col = (np.asarray(track_color(tid, labels.get(tid)), np.float64) * w).astype(np.uint8)
+        parts.append(Segments(pts, col))
+    return concat_segments(parts)
+
+
+def scene_draw(
+    frame: FrameView,
+    history: Sequence[FrameView],
+    upto: int,
+    labels: Mapping[int, str],
+    trail_seconds: float = 3.0,
+    tolerance_m: float = 0.3,
+    velocity_horizon_s: float = 1.0,
+    selected: int | None = None,
+    gt_history: Mapping[int, NDArray[np.float64]] | None = None,
+    show_label_names: bool = True,
+) -> SceneDraw:
+    """All vector layers of one frame.
+
+    Parameters
+    ----------
+    frame: the frame to draw. history / upto: the run's frames and this frame's position in
+    them (for trails). labels: track id -> "pedestrian" | "noise" | "unsure". trail_seconds:
+    trail length (s). tolerance_m: radius of the circle around predicted positions (m).
+    velocity_horizon_s: arrows end where the track would be after this many seconds (m/s * s).
+    selected: highlighted track id. gt_history: ground-truth id -> (N, 3) [t, x, y] for GT trails.
+    """
+    segments: dict[str, Segments] = {
+        "red_boxes": box_segments(frame.red_boxes, COLOR_RED_BOX),
+        "occlusion": box_segments(frame.occlusion_boxes, COLOR_OCCLUSION),
+        "candidates": box_segments(frame.candidate_boxes, COLOR_CANDIDATE, z=Z_BOXES * 1.5),
+    }
+    points: dict[str, Points] = {}
+    det = np.asarray(frame.detections, np.float64).reshape(-1, 2)
+    points["detections"] = Points(
+        np.concatenate([det, np.full((det.shape[0], 1), Z_TRACKS)], 1).astype(np.float32),
+        np.broadcast_to(np.asarray(COLOR_DETECTION, np.uint8), (det.shape[0], 3)).copy(),
+    )
+
+    segments["trails"] = trail_segments(track_histories(history, upto, trail_seconds), labels, trail_seconds)
+
+    tracks = frame.tracks
+    if tracks:
+        xy = np.asarray([[tr.x, tr.y] for tr in tracks], np.float64)
+        vel = np.asarray([[tr.vx, tr.vy] for tr in tracks], np.float64)
+        cols = np.asarray([track_color(tr.id, labels.get(tr.id)) for tr in tracks], np.uint8)
+        start = np.concatenate([xy, np.full((len(tracks), 1), Z_TRACKS)], 1)
+        end = np.concatenate([xy + vel * velocity_horizon_s, np.full((len(tracks), 1), Z_TRACKS)], 1)
+        moving = np.hypot(vel[:, 0], vel[:, 1]) * velocity_horizon_s > 0.02
+        arrows = Segments(
+            np.stack([start, end], 1)[moving].astype(np.float32),
+            np.repeat(cols[moving][:, None, :], 2, axis=1),
+        )
+        arrow_colors = cols[moving]
+    else:
+        arrows, arrow_colors = empty_segments(), np.zeros((0, 3), np.uint8)
+
+    pred_ids = [tr.id for tr in tracks if tr.id in frame.predictions]
+    if pred_ids:
+        pxy = np.asarray([frame.predictions[i] for i in pred_ids], np.float64)
+        txy = np.asarray([[tr.x, tr.y] for tr in tracks if tr.id in frame.predictions], np.float64)
+        pcol = np.broadcast_to(np.asarray(COLOR_PREDICTION, np.uint8), (len(pred_ids), 3)).copy()
+        link = np.stack(
+            [
+                np.concatenate([txy, np.full((len(pred_ids), 1), Z_TRACKS)], 1),
+                np.concatenate([pxy, np.full((len(pred_ids), 1), Z_TRACKS)], 1),
+            ],
+            1,
+        ).astype(np.float32)
+        link_seg = Segments(link, (np.repeat(pcol[:, None, :], 2, axis=1) * 0.6).astype(np.uint8))
+        segments["predictions"] = concat_segments([link_seg, circle_segments(pxy, tolerance_m, pcol)])
+        points["predictions"] = Points(
+            np.concatenate([pxy, np.full((len(pred_ids), 1), Z_TRACKS)], 1).astype(np.float32), pcol
+        )
+    else:
+        segments["predictions"] = empty_segments()
+        points["predictions"] = empty_points()
+
+    gt = np.asarray(frame.gt, np.float64).reshape(-1, 3)
+    gcol = np.broadcast_to(np.asarray(COLOR_GT, np.uint8), (gt.shape[0], 3)).copy()
+    gt_parts = [circle_segments(gt[:, 1:3], 0.15, gcol, n=12)]
+    if gt_history:
+        gt_parts.append(
+            trail_segments(gt_history, {k: "pedestrian" for k in gt_history}, trail_seconds)
+        )
+    segments["ground_truth"] = concat_segments(gt_parts)
+    points["ground_truth"] = Points(
+        np.concatenate([gt[:, 1:3], np.full((gt.shape[0], 1), Z_TRACKS)], 1).astype(np.float32), gcol
+    )
+
+    sel = [tr for tr in tracks if tr.id == selected]
+    segments["selected"] = (
+        circle_segments(
+            np.asarray([[sel[0].x, sel[0].y]]), 0.45, np.asarray([COLOR_SELECTED], np.uint8), n=32
+        )
+        if sel
+        else empty_segments()
+    )
+
+    labels_out = tuple(
+        Label(
+            key=f"t{tr.id}",
+            text=_label_text(tr, labels.get(tr.id), show_label_names),
+            x=tr.x,
+            y=tr.y + 0.12,
+        )
+        for tr in tracks
+    )
+    return SceneDraw(segments, points, arrows, arrow_colors, labels_out)
+
+
+def _label_text(tr: TrackView, label: str | None, show_label_names: bool) -> str:
+    text = f"ID {tr.id}"
+    if show_label_names and label:
+        text += f" · {label}"
+    if tr.status == "coasting":
+        text += " (coast)"
+    return text
+
+
+def pick_track(
+    ray_origin: Sequence[float],
+    ray_direction: Sequence[float],
+    tracks: Sequence[TrackView],
+    max_distance_m: float = 0.5,
+) -> int | None:
+    """The track nearest to where a click ray meets the map plane z = 0, or None.
+
+    ``ray_origin``/``ray_direction``: 3-vectors in scene coordinates (metres). Returns the id of
+    the nearest track within ``max_distance_m`` of the hit point.
+    """
+    hit = ray_plane_hit(ray_origin, ray_direction)
+    if hit is None or not tracks:
+        return None
+    d = [math.hypot(tr.x - hit[0], tr.y - hit[1]) for tr in tracks]
+    k = int(np.argmin(d))
+    return tracks[k].id if d[k] <= max_distance_m else None
+
+
+def ray_plane_hit(ray_origin: Sequence[float], ray_direction: Sequence[float]) -> tuple[float, float] | None:
+    """(x, y) where a ray meets z = 0, or None when it is parallel or points away."""
+    oz, dz = float(ray_origin[2]), float(ray_direction[2])
+    if abs(dz) < 1e-9:
+        return None
+    s = -oz / dz
+    if s < 0:
+        return None
+    return float(ray_origin[0]) + s * float(ray_direction[0]), float(ray_origin[1]) + s * float(
+        ray_direction[1]
+    )
+
+
+# ----------------------------------------------------------------------------- images
+
+
+def noise_map(masks: Sequence[NDArray[np.bool_]] | NDArray[np.bool_]) -> NDArray[np.float32]:
+    """Per-pixel temporal activity (Fig. 11): the share of frames in which a pixel is foreground.
+
+    masks: (T, H, W) or a sequence of (H, W) boolean foreground masks. Returns (H, W) float32 in
+    [0, 1]; zeros when there are no frames.
+    """
+    arr = np.asarray(masks, dtype=bool)
+    if arr.ndim != 3 or arr.shape[0] == 0:
+        raise ValueError(f"masks must be (T, H, W) with T >= 1, got shape {arr.shape}")
+    return arr.mean(axis=0, dtype=np.float64).astype(np.float32)
+
+
+def exclusion_mask(noise: NDArray[np.floating], threshold: float, dilate_px: int = 0) -> NDArray[np.bool_]:
+    """Pixels whose activity exceeds ``threshold`` (share of frames in [0, 1]), optionally dilated."""
+    mask = np.asarray(noise) > threshold
+    if dilate_px > 0 and mask.any():
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * dilate_px + 1, 2 * dilate_px + 1))
+        mask = cv2.dilate(mask.astype(np.uint8), k).astype(bool)
+    return mask
+
+
+def heatmap(values: NDArray[np.floating], vmax: float | None = None) -> NDArray[np.uint8]:
+    """(H, W) non-negative values -> (H, W, 3) RGB inferno colours (0 black, vmax bright)."""
+    v = np.asarray(values, dtype=np.float64)
+    top = float(v.max()) if vmax is None else float(vmax)
+    scaled = np.clip(v / top, 0.0, 1.0) if top > 0 else np.zeros_like(v)
+    bgr = cv2.applyColorMap((scaled * 255).astype(np.uint8), cv2.COLORMAP_INFERNO)
+    return np.ascontiguousarray(bgr[..., ::-1])
+
+
+def compose_image(
+    raw: NDArray[np.uint8] | None,
+    layers: LayerImages | None,
+    visible: frozenset[str] | set[str],
+    noise: NDArray[np.floating] | None = None,
+    exclusion: NDArray[np.bool_] | None = None,
+    shape: tuple[int, int] | None = None,
+) -> NDArray[np.uint8]:
+    """Blend the visible image layers into one (H, W, 3) RGB image in sensor orientation.
+
+    Order: raw grayscale (or black) -> noise map (replaces the base where shown) -> Otsu mask
+    (translucent yellow) -> PaTS bands (red persistent, blue transient, as in Fig. 6) -> exclusion
+    preview (translucent violet). Row 0 is nearest the sensor; flip with `to_texture` for display.
+    """
+    if raw is not None:
+        h, w = raw.shape
+    elif layers is not None:
+        h, w = layers.red_mask.shape
+    elif noise is not None:
+        h, w = noise.shape
+    elif shape is not None:
+        h, w = shape
+    else:
+        raise ValueError("compose_image needs at least one of raw, layers, noise or shape")
+    if "raw" in visible and raw is not None:
+        out = np.repeat(raw[:, :, None], 3, axis=2).astype(np.float32)
+    else:
+        out = np.zeros((h, w, 3), np.float32)
+    if "noise_map" in visible and noise is not None:
+        hm = heatmap(noise).astype(np.float32)
+        active = (np.asarray(noise) > 0)[..., None]
+        out = np.where(active, 0.25 * out + 0.75 * hm, out)
+    if layers is not None:
+        if "otsu" in visible:
+            _blend(out, layers.otsu_mask, COLOR_OTSU, 0.45)
+        if "pats" in visible:
+            _blend(out, layers.blue_mask, COLOR_BLUE_BAND, 0.8)
+            _blend(out, layers.red_mask, COLOR_RED_BAND, 0.8)
+    if "exclusion" in visible and exclusion is not None:
+        _blend(out, exclusion, COLOR_EXCLUSION, 0.55)
+    return np.clip(out, 0, 255).astype(np.uint8)
+
+
+def _blend(out: NDArray[np.float32], mask: NDArray[np.bool_], color: RGB, alpha: float) -> None:
+    m = np.asarray(mask, dtype=bool)
+    if m.any():
+        out[m] = (1 - alpha) * out[m] + alpha * np.asarray(color, np.float32)
+
+
+def to_texture(rgb: NDArray[np.uint8], max_width: int | None = None) -> NDArray[np.uint8]:
+    """Sensor-orientation image -> texture for a scene plane whose top edge is the far edge.
+
+    viser draws image row 0 at the +y edge of the plane, so the rows are flipped (row 0 nearest
+    the sensor must land at the small-y edge). ``max_width`` downsamples (area) for streaming.
+    """
+    img = rgb[::-1]
+    if max_width is not None and img.shape[1] > max_width:
+        scale = max_width / img.shape[1]
+        small = cv2.resize(img, (max_width, max(1, round(img.shape[0] * scale))), interpolation=cv2.INTER_AREA)
+        return np.ascontiguousarray(small, dtype=np.uint8)
+    return np.ascontiguousarray(img)
+
+
+def image_placement(sensor: SensorConfig) -> tuple[float, float, tuple[float, float, float]]:
+    """(render_width, render_height, centre position) of the image plane in metres."""
+    w = sensor.fov_x[1] - sensor.fov_x[0]
+    h = sensor.fov_y[1] - sensor.fov_y[0]
+    c = ((sensor.fov_x[0] + sensor.fov_x[1]) / 2, (sensor.fov_y[0] + sensor.fov_y[1]) / 2, Z_IMAGE)
+    return w, h, c
+
+
+def grid_segments(sensor: SensorConfig, step_m: float = 0.5, color: RGB = (90, 90, 90)) -> Segments:
+    """A metre grid over the field of view (every ``step_m``; whole metres brighter), z just above 0."""
+    x0, x1 = sensor.fov_x
+    y0, y1 = 0.0, sensor.fov_y[1]
+    parts: list[Segments] = []
+    for xs in np.arange(math.ceil(x0 / step_m) * step_m, x1 + 1e-9, step_m):
+        bright = abs(xs - round(xs)) < 1e-9
+        parts.append(_seg_list([((xs, y0), (xs, y1))], (140, 140, 140) if bright else color, 0.001))
+    for ys in np.arange(0.0, y1 + 1e-9, step_m):
+        bright = abs(ys - round(ys)) < 1e-9
+        parts.append(_seg_list([((x0, ys), (x1, ys))], (140, 140, 140) if bright else color, 0.001))
+    return concat_segments(parts)
+
+
+def sensor_marker(size_m: float = 0.15) -> Segments:
+    """A small triangle at the origin pointing along +y (the sensor's boresight), plus its FOV edge."""
+    s = size_m
+    tri = [((-s, -s * 0.6), (s, -s * 0.6)), ((s, -s * 0.6), (0.0, s)), ((0.0, s), (-s, -s * 0.6))]
+    return _seg_list(tri, (255, 255, 255), Z_LABELS)
+
+
+def axis_ticks(sensor: SensorConfig) -> tuple[Label, ...]:
+    """Metre labels along the near edge (x) and the left edge (y), plus the axis names."""
+    out: list[Label] = []
+    for xm in range(math.ceil(sensor.fov_x[0]), math.floor(sensor.fov_x[1]) + 1):
+        out.append(Label(key=f"x{xm}", text=f"{xm} m", x=float(xm), y=-0.12))
+    for ym in range(1, math.floor(sensor.fov_y[1]) + 1):
+        out.append(Label(key=f"y{ym}", text=f"{ym} m", x=sensor.fov_x[0] - 0.3, y=float(ym)))
+    out.append(Label(key="xname", text="x (m) →", x=sensor.fov_x[1] - 0.4, y=-0.3))
+    out.append(Label(key="yname", text="y (m) ↑", x=sensor.fov_x[0] - 0.35, y=sensor.fov_y[1] + 0.2))
+    out.append(Label(key="sensor", text="sensor", x=0.0, y=-0.25))
+    return tuple(out)
+
+
+def _seg_list(pairs: Sequence[tuple[tuple[float, float], tuple[float, float]]], color: RGB, z: float) -> Segments:
+    arr = np.asarray(pairs, dtype=np.float64).reshape(-1, 2, 2)
+    pts = np.concatenate([arr, np.full((arr.shape[0], 2, 1), z)], axis=2).astype(np.float32)
+    return Segments(pts, np.broadcast_to(np.asarray(color, np.uint8), pts.shape).copy())

@@ -1,0 +1,132 @@
+"""FastAPI routes that put the viser client on the app's own origin.
+
+- ``GET /viser/`` (``?session=ID``) redirects to ``/viser/s/{ID}/`` (the latest session if none).
+- ``GET /viser/s/{sid}/`` serves the viser client bundled in the wheel (works offline) and makes
+  sure the session's viewer exists.
+- ``WS  /viser/s/{sid}/`` proxies the client's websocket to that viewer's `ViserServer`, which
+  listens on 127.0.0.1 on a free port (the subprotocol carries the viser version and is passed
+  through).
+- ``GET /viser/s/{sid}/replay.html`` downloads a standalone offline HTML replay of the session.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import viser
+import websockets
+import websockets.asyncio.client
+from fastapi import APIRouter, HTTPException, Request, WebSocket, WebSocketDisconnect
+from fastapi.responses import HTMLResponse, RedirectResponse, Response
+from starlette.concurrency import run_in_threadpool
+
+if TYPE_CHECKING:
+    from app.viz.hub import VizHub
+
+log = logging.getLogger(__name__)
+
+CLIENT_HTML = Path(viser.__file__).resolve().parent / "client" / "build" / "index.html"
+
+
+def client_html() -> str:
+    """The viser client page (a single self-contained HTML file shipped in the wheel)."""
+    return CLIENT_HTML.read_text(encoding="utf-8")
+
+
+def make_router(hub: VizHub) -> APIRouter:
+    """Routes for the dashboard viewer; ``hub`` owns the per-session viser servers."""
+    router = APIRouter(tags=["viewer"])
+    page_cache: dict[str, str] = {}
+
+    @router.get("/viser", include_in_schema=False)
+    @router.get("/viser/", include_in_schema=False)
+    def viser_root(session: int | None = None) -> Response:
+        sid = session if session is not None else hub.default_session()
+        if sid is None:
+            return HTMLResponse("<p>No sessions yet: upload one on the <a href='/'>start page</a>.</p>")
+        return RedirectResponse(f"/viser/s/{sid}/", status_code=307)
+
+    @router.get("/viser/s/{sid}", include_in_schema=False)
+    def viser_session_noslash(sid: int) -> Response:
+        return RedirectResponse(f"/viser/s/{sid}/", status_code=307)
+
+    @router.get("/viser/s/{sid}/", include_in_schema=False)
+    async def viser_session_page(sid: int) -> Response:
+        if not await run_in_threadpool(hub.session_exists, sid):
+            raise HTTPException(404, f"session {sid} not found")
+        await run_in_threadpool(hub.viewer, sid)
+        if "page" not in page_cache:
+            page_cache["page"] = client_html()
+        return HTMLResponse(page_cache["page"], headers={"Cache-Control": "no-cache"})
+
+    @router.get("/viser/s/{sid}/replay.html", summary="Standalone offline HTML replay of a session")
+    async def viser_replay(sid: int, request: Request, start: int = 0, stop: int | None = None, max_width: int = 300) -> Response:
+        if not await run_in_threadpool(hub.session_exists, sid):
+            raise HTTPException(404, f"session {sid} not found")
+        html = await run_in_threadpool(hub.replay_html, sid, start, stop, max_width)
+        return HTMLResponse(
+            html,
+            headers={"Content-Disposition": f'attachment; filename="echotrack-session-{sid}-replay.html"'},
+        )
+
+    @router.websocket("/viser/s/{sid}/")
+    async def viser_ws(websocket: WebSocket, sid: int) -> None:
+        if not await run_in_threadpool(hub.session_exists, sid):
+            await websocket.close(code=4404)
+            return
+        viewer = await run_in_threadpool(hub.viewer, sid)
+        protocols = list(websocket.scope.get("subprotocols") or [])
+        chosen = next((p for p in protocols if p.startswith("viser-v")), None)
+        url = f"ws://127.0.0.1:{viewer.port}/"
+        try:
+            upstream = await websockets.asyncio.client.connect(
+                url,
+                subprotocols=[websockets.Subprotocol(chosen)] if chosen else None,
+                max_size=None,
+                compression=None,
+                open_timeout=10,
+            )
+        except (OSError, websockets.WebSocketException) as exc:
+            log.warning("viser upstream for session %s unavailable: %s", sid, exc)
+            await websocket.close(code=1011)
+            return
+        await websocket.accept(subprotocol=chosen)
+
+        async def client_to_upstream() -> None:
+            try:
+                while True:
+                    msg = await websocket.receive()
+                    if msg["type"] == "websocket.disconnect":
+                        break
+                    if msg.get("bytes") is not None:
+                        await upstream.send(msg["bytes"])
+                    elif msg.get("text") is not None:
+                        await upstream.send(msg["text"])
+            except (WebSocketDisconnect, websockets.ConnectionClosed):
+                pass
+
+        async def upstream_to_client() -> None:
+            try:
+                async for data in upstream:
+                    if isinstance(data, bytes):
+                        await websocket.send_bytes(data)
+                    else:
+                        await websocket.send_text(data)
+            except (WebSocketDisconnect, websockets.ConnectionClosed, RuntimeError):
+                pass
+
+        tasks = [asyncio.create_task(client_to_upstream()), asyncio.create_task(upstream_to_client())]
+        try:
+            await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            for t in tasks:
+                t.cancel()
+            await upstream.close()
+            with contextlib.suppress(RuntimeError):
+                await websocket.close()
+
+    return router

@@ -1,0 +1,259 @@
+"""Scene writer: copies `app.viz.draw` arrays into viser scene handles (no computation here).
+
+`SceneLayers` owns one handle per layer under ``/map/...``; `update` sets the image, segments,
+points, arrows and labels of one frame inside one ``atomic()`` batch, and `set_visible`
+toggles layers. It works on a server-wide `viser.SceneApi`, so every viewer of a session sees
+the same scene.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+import viser
+from numpy.typing import NDArray
+
+from app.viz.draw import (
+    ALL_LAYERS,
+    DEFAULT_ON,
+    Label,
+    Points,
+    SceneDraw,
+    Segments,
+    axis_ticks,
+    grid_segments,
+    image_placement,
+    sensor_marker,
+)
+from pipeline.config import SensorConfig
+
+# Which scene nodes belong to which GUI layer toggle.
+SEGMENT_LAYER = {
+    "red_boxes": "red_boxes",
+    "occlusion": "occlusion",
+    "candidates": "candidates",
+    "trails": "trails",
+    "predictions": "predictions",
+    "ground_truth": "ground_truth",
+    "selected": "ids",
+}
+POINT_LAYER = {"detections": "detections", "predictions": "predictions", "ground_truth": "ground_truth"}
+SEGMENT_THICKNESS = {
+    "red_boxes": 0.015,
+    "occlusion": 0.012,
+    "candidates": 0.012,
+    "trails": 0.03,
+    "predictions": 0.015,
+    "ground_truth": 0.012,
+    "selected": 0.03,
+}
+
+
+def set_top_down_camera(target: Any, sensor: SensorConfig, distance: float = 5.2) -> None:
+    """Point a camera (``server.initial_camera`` or ``client.camera``) straight down at the map.
+
+    Scene up is +y (away from the sensor), so the map shows x to the right and y upwards.
+    """
+    cx = (sensor.fov_x[0] + sensor.fov_x[1]) / 2
+    cy = (0.0 + sensor.fov_y[1]) / 2
+    target.position = (cx, cy, distance)
+    target.look_at = (cx, cy, 0.0)
+    if hasattr(target, "up"):
+        target.up = (0.0, 1.0, 0.0)
+    else:
+        target.up_direction = (0.0, 1.0, 0.0)
+    target.fov = 0.9
+
+
+class SceneLayers:
+    """The map scene of one session: static decorations plus per-frame layer handles."""
+
+    def __init__(self, server: viser.ViserServer, sensor: SensorConfig, jpeg_quality: int = 85):
+        self.server = server
+        self.scene = server.scene
+        self.sensor = sensor
+        self.visible: set[str] = set(DEFAULT_ON)
+        self.font_scale = 1.0
+        self._jpeg_quality = jpeg_quality
+        self._labels: dict[str, viser.LabelHandle] = {}
+        self._segments: dict[str, viser.LineSegmentsHandle] = {}
+        self._points: dict[str, viser.PointCloudHandle] = {}
+        self._seg_n: dict[str, int] = {}
+        self._pt_n: dict[str, int] = {}
+        self._arrows: viser.ArrowsHandle | None = None
+        self._arrow_n = 0
+        self._build_static()
+
+    # -- static content --------------------------------------------------------------------
+    def _build_static(self) -> None:
+        self.scene.set_up_direction("+y")
+        w, h, centre = image_placement(self.sensor)
+        blank = np.zeros((self.sensor.height, self.sensor.width, 3), np.uint8)
+        self.image = self.scene.add_image(
+            "/map/image",
+            blank,
+            render_width=w,
+            render_height=h,
+            format="jpeg",
+            jpeg_quality=self._jpeg_quality,
+            cast_shadow=False,
+            receive_shadow=False,
+            position=centre,
+        )
+        grid = grid_segments(self.sensor)
+        self.grid = self.scene.add_line_segments(
+            "/map/grid", grid.points, grid.colors, thickness=1.0, thickness_units="screen"
+        )
+        marker = sensor_marker()
+        self.sensor_node = self.scene.add_line_segments(
+            "/map/sensor", marker.points, marker.colors, thickness=2.5, thickness_units="screen"
+        )
+        self.ticks = [
+            self.scene.add_label(
+                f"/map/axes/{lab.key}",
+                lab.text,
+                position=(lab.x, lab.y, 0.01),
+                font_screen_scale=0.8,
+                anchor="center-center",
+            )
+            for lab in axis_ticks(self.sensor)
+        ]
+
+    # -- per frame --------------------------------------------------------------------------
+    def set_image(self, texture: NDArray[np.uint8]) -> None:
+        """Set the map image (already flipped by `draw.to_texture`)."""
+        self.image.image = texture
+
+    def update(self, draw: SceneDraw, texture: NDArray[np.uint8] | None = None) -> None:
+        """Write one frame's draw data into the scene in one batch."""
+        with self.server.atomic():
+            if texture is not None:
+                self.set_image(texture)
+            for key, seg in draw.segments.items():
+                self._set_segments(key, seg)
+            for key, pts in draw.points.items():
+                self._set_points(key, pts)
+            self._set_arrows(draw.arrows, draw.arrow_colors)
+            self._set_labels(draw.labels)
+
+    def _set_segments(self, key: str, seg: Segments) -> None:
+        layer_on = SEGMENT_LAYER.get(key, key) in self.visible
+        handle = self._segments.get(key)
+        if seg.n == 0:
+            self._seg_n[key] = 0
+            if handle is not None:
+                handle.visible = False
+            return
+        if handle is None:
+            self._segments[key] = self.scene.add_line_segments(
+                f"/map/layers/{key}",
+                seg.points,
+                seg.colors,
+                thickness=SEGMENT_THICKNESS.get(key, 0.015),
+                visible=layer_on,
+            )
+        else:
+            handle.points = seg.points
+            handle.colors = seg.colors
+            handle.visible = layer_on
+        self._seg_n[key] = seg.n
+
+    def _set_points(self, key: str, pts: Points) -> None:
+        layer_on = POINT_LAYER.get(key, key) in self.visible
+        handle = self._points.get(key)
+        if pts.n == 0:
+            self._pt_n[key] = 0
+            if handle is not None:
+                handle.visible = False
+            return
+        if handle is None:
+            self._points[key] = self.scene.add_point_cloud(
+                f"/map/layers/pts_{key}",
+                pts.points,
+                pts.colors,
+                point_size=0.09 if key != "detections" else 0.07,
+                point_shape="circle",
+                point_shading="flat",
+                precision="float32",
+                visible=layer_on,
+            )
+        else:
+            handle.points = pts.points
+            handle.colors = pts.colors
+            handle.visible = layer_on
+        self._pt_n[key] = pts.n
+
+    def _set_arrows(self, arrows: Segments, colors: NDArray[np.uint8]) -> None:
+        layer_on = "velocity" in self.visible
+        self._arrow_n = arrows.n
+        if arrows.n == 0:
+            if self._arrows is not None:
+                self._arrows.visible = False
+            return
+        if self._arrows is not None:
+            # Arrow geometry is instanced per arrow; re-create when the count changes.
+            if self._arrows.points.shape[0] == arrows.n:
+                self._arrows.points = arrows.points
+                self._arrows.colors = colors
+                self._arrows.visible = layer_on
+                return
+            self._arrows.remove()
+        self._arrows = self.scene.add_arrows(
+            "/map/layers/velocity",
+            arrows.points,
+            colors,
+            shaft_radius=0.012,
+            head_radius=0.04,
+            head_length=0.08,
+            visible=layer_on,
+        )
+
+    def _set_labels(self, labels: Iterable[Label]) -> None:
+        layer_on = "ids" in self.visible
+        seen: set[str] = set()
+        for lab in labels:
+            seen.add(lab.key)
+            pos = (lab.x, lab.y, 0.02)
+            handle = self._labels.get(lab.key)
+            if handle is None:
+                self._labels[lab.key] = self.scene.add_label(
+                    f"/map/ids/{lab.key}",
+                    lab.text,
+                    position=pos,
+                    font_screen_scale=self.font_scale,
+                    anchor="bottom-center",
+                    visible=layer_on,
+                )
+            else:
+                if handle.text != lab.text:
+                    handle.text = lab.text
+                handle.position = pos
+                if handle.font_screen_scale != self.font_scale:
+                    handle.font_screen_scale = self.font_scale
+                handle.visible = layer_on
+        for key in [k for k in self._labels if k not in seen]:
+            self._labels.pop(key).remove()
+
+    # -- toggles ----------------------------------------------------------------------------
+    def set_visible(self, visible: Iterable[str]) -> None:
+        """Show exactly these layers (names from `draw.ALL_LAYERS`)."""
+        self.visible = {v for v in visible if v in ALL_LAYERS}
+        with self.server.atomic():
+            for key, handle in self._segments.items():
+                handle.visible = SEGMENT_LAYER.get(key, key) in self.visible and self._seg_n.get(key, 0) > 0
+            for key, ph in self._points.items():
+                ph.visible = POINT_LAYER.get(key, key) in self.visible and self._pt_n.get(key, 0) > 0
+            if self._arrows is not None:
+                self._arrows.visible = "velocity" in self.visible and self._arrow_n > 0
+            for lh in self._labels.values():
+                lh.visible = "ids" in self.visible
+
+    def set_font_scale(self, scale: float) -> None:
+        self.font_scale = scale
+        with self.server.atomic():
+            for lh in self._labels.values():
+                lh.font_screen_scale = scale
+            for th in self.ticks:
+                th.font_screen_scale = 0.8 * scale

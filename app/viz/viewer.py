@@ -1,0 +1,892 @@
+"""`SessionViewer`: one session's viser server, scene, GUI panels and playback.
+
+Every viewer of a session connects (through the app's proxy) to the same `viser.ViserServer`,
+whose scene and GUI are server-wide: all browsers see the same frame, layers, selection and
+labels. The viewer only reads results from the backend (`VizBackend`) and writes scene handles;
+user actions (labels, re-runs, presets, masks) go back through the backend.
+
+Threads: viser runs GUI callbacks in its pool; a render thread draws the latest requested
+state (requests coalesce); a playback thread advances the frame; a `LayerCache` thread
+recomputes image layers. Shared state is guarded by ``self._lock``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+import time
+from collections import OrderedDict
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import viser
+import viser.uplot
+from numpy.typing import NDArray
+
+from app.events import Event, Subscription
+from app.viz import draw, params_ui, tables
+from app.viz.adapt import view_from_json
+from app.viz.backend import VizBackend
+from app.viz.layers import LayerCache
+from app.viz.scene import SceneLayers, set_top_down_camera
+from pipeline.config import SensorConfig
+from pipeline.frames import decode_png
+
+log = logging.getLogger(__name__)
+
+SPEEDS = ("0.25x", "0.5x", "1x", "2x", "4x", "8x")
+NONE_OPT = "—"
+
+
+class SessionViewer:
+    """The dashboard of one session (see module doc)."""
+
+    def __init__(self, backend: VizBackend, sid: int, host: str = "127.0.0.1"):
+        self.backend = backend
+        self.sid = sid
+        info = backend.session(sid)
+        self.info = info
+        self.sensor = SensorConfig.model_validate(info["sensor"])
+        self.server = viser.ViserServer(host=host, port=0, label=f"EchoTrack · {info['name']}", verbose=False)
+        self.port = self.server.get_port()
+        self._lock = threading.RLock()
+        self._render_cv = threading.Condition()
+        self._render_pending = False
+        self._closed = False
+
+        # State.
+        self.times: list[float] = backend.frame_times(sid)
+        self.index = 0
+        self.playing = False
+        self.speed = 1.0
+        self.loop = True
+        self.follow_live = True
+        self.trail_seconds = 3.0
+        self.selected: int | None = None
+        self.run_id: int | None = None
+        self.prev_run_id: int | None = None
+        self.pending_run_id: int | None = None
+        self.results: list[dict[str, Any]] = []
+        self.views: list[draw.FrameView] = []
+        self.labels: dict[int, str] = {}
+        self.rows: list[tables.TrackRow] = []
+        self.metrics: dict[int, dict[str, Any]] = {}
+        self.params: dict[str, Any] = backend.session_params(sid) or backend.default_params()
+        self.layer_cache: LayerCache | None = None
+        self.exclusion_threshold = 0.5
+        self.presenter = False
+        self._raw_cache: OrderedDict[int, NDArray[np.uint8]] = OrderedDict()
+        self._gt_by_frame: dict[int, NDArray[np.float64]] = {}
+        self._gt_tracks: dict[int, NDArray[np.float64]] = {}
+        self._suppress = False
+        self._param_timer: threading.Timer | None = None
+        self._load_ground_truth()
+
+        server = self.server
+        set_top_down_camera(server.initial_camera, self.sensor)
+        server.gui.configure_theme(control_width="large", dark_mode=True, show_logo=False, show_share_button=False)
+        self.scene = SceneLayers(server, self.sensor)
+        self._build_gui()
+
+        @server.scene.on_click()
+        def _(event: viser.SceneClickEvent) -> None:
+            self._on_scene_click(event.ray_origin, event.ray_direction)
+
+        self._sub: Subscription = backend.bus.subscribe(self._on_event, session_id=sid)
+        self._render_thread = threading.Thread(target=self._render_loop, name=f"viz-render-{sid}", daemon=True)
+        self._render_thread.start()
+        self._play_thread = threading.Thread(target=self._play_loop, name=f"viz-play-{sid}", daemon=True)
+        self._play_thread.start()
+
+        rid = info.get("live_run_id") or info.get("latest_run_id")
+        if rid is not None:
+            self.show_run(int(rid))
+        else:
+            self.request_render()
+
+    # ------------------------------------------------------------------ data
+    def _load_ground_truth(self) -> None:
+        try:
+            rows = self.backend.ground_truth(self.sid) if self.info.get("has_ground_truth") else []
+        except LookupError:
+            rows = []
+        by_frame: dict[int, list[list[float]]] = {}
+        by_id: dict[int, list[list[float]]] = {}
+        for r in rows:
+            if int(r.get("visible", 1)):
+                by_frame.setdefault(int(r["frame"]), []).append([float(r["id"]), float(r["x"]), float(r["y"])])
+            by_id.setdefault(int(r["id"]), []).append([float(r["t"]), float(r["x"]), float(r["y"])])
+        self._gt_by_frame = {k: np.asarray(v, np.float64) for k, v in by_frame.items()}
+        self._gt_tracks = {k: np.asarray(v, np.float64) for k, v in by_id.items()}
+
+    def _gt_history(self, t: float) -> dict[int, NDArray[np.float64]]:
+        out = {}
+        for gid, arr in self._gt_tracks.items():
+            m = (arr[:, 0] <= t + 1e-9) & (arr[:, 0] >= t - self.trail_seconds)
+            if m.sum() >= 2 and abs(arr[m][-1, 0] - t) < 0.2:
+                out[gid] = arr[m]
+        return out
+
+    def raw_frame(self, index: int) -> NDArray[np.uint8] | None:
+        with self._lock:
+            img = self._raw_cache.get(index)
+            if img is not None:
+                self._raw_cache.move_to_end(index)
+                return img
+        try:
+            img = decode_png(self.backend.frame_png(self.sid, index), f"frame {index}", self.sensor)
+        except (LookupError, ValueError, OSError):
+            return None
+        with self._lock:
+            self._raw_cache[index] = img
+            while len(self._raw_cache) > 64:
+                self._raw_cache.popitem(last=False)
+        return img
+
+    def show_run(self, rid: int) -> None:
+        """Load a run's stored results and show them (keeps the current frame position)."""
+        run = self.backend.run(rid)
+        results = self.backend.results(rid)
+        labels = self.backend.labels(rid)
+        with self._lock:
+            if self.run_id is not None and self.run_id != rid:
+                self.prev_run_id = self.run_id
+            self.run_id = rid
+            self.run = run
+            self.results = results
+            self.views = [self._view(r) for r in results]
+            self.labels = labels
+            self.rows = tables.track_rows(results, labels)
+            self.params = run.get("params") or self.params
+            self.times = self.backend.frame_times(self.sid)
+            if self.layer_cache is not None:
+                self.layer_cache.stop()
+            self.layer_cache = LayerCache(
+                self.sensor,
+                self.params,
+                frame_png=lambda i: self.backend.frame_png(self.sid, i),
+                frame_count=lambda: len(self.times),
+                frame_time=lambda i: self.times[i],
+                on_progress=self._on_layer_progress,
+            )
+        try:
+            self.metrics[rid] = self.backend.metrics(rid)
+        except (LookupError, ValueError) as exc:
+            self.metrics[rid] = {"error": str(exc)}
+        self._refresh_panels()
+        self.request_render()
+
+    def _view(self, result: dict[str, Any]) -> draw.FrameView:
+        idx = int(result["index"])
+        return view_from_json(result, self.sensor, gt=self._gt_by_frame.get(idx))
+
+    # ------------------------------------------------------------------ events
+    def _on_event(self, ev: Event) -> None:
+        if self._closed:
+            return
+        kind = ev.kind
+        if kind == "frame_stored":
+            with self._lock:
+                idx = int(ev.payload["index"])
+                while len(self.times) <= idx:
+                    self.times.append(float(ev.payload.get("t", 0.0)))
+                self.times[idx] = float(ev.payload.get("t", 0.0))
+            if self.layer_cache is not None:
+                self.layer_cache.poke()
+            self._update_frame_slider()
+        elif kind == "frame_processed":
+            res = ev.payload.get("result")
+            if res is None:
+                return
+            with self._lock:
+                if self.run_id is None and ev.run_id is not None:
+                    threading.Thread(target=self.show_run, args=(int(ev.run_id),), daemon=True).start()
+                    return
+                if ev.run_id != self.run_id:
+                    return
+                idx = int(res["index"])
+                if idx == len(self.results):
+                    self.results.append(dict(res))
+                    self.views.append(self._view(res))
+                elif idx < len(self.results):
+                    self.results[idx] = dict(res)
+                    self.views[idx] = self._view(res)
+                else:
+                    return
+                if self.follow_live:
+                    self.index = idx
+            self._update_frame_slider()
+            if self.follow_live:
+                self.request_render()
+        elif kind in ("run_progress", "run_started") and ev.run_id == self.pending_run_id:
+            done = int(ev.payload.get("done", 0))
+            total = max(1, int(ev.payload.get("total", 1)))
+            self.gui_progress.value = 100.0 * done / total  # type: ignore[misc]
+            self.gui_run_status.content = f"Re-running (run {ev.run_id}): {done}/{total} frames"
+        elif kind == "run_done":
+            if ev.run_id == self.pending_run_id:
+                self.pending_run_id = None
+                self.gui_progress.value = 100.0  # type: ignore[misc]
+                self.gui_run_status.content = f"Run {ev.run_id} done."
+                threading.Thread(target=self.show_run, args=(int(ev.run_id or 0),), daemon=True).start()
+            self._refresh_run_dropdown()
+        elif kind in ("run_failed", "run_cancelled"):
+            if ev.run_id == self.pending_run_id:
+                self.pending_run_id = None
+                err = ev.payload.get("error", kind)
+                self.gui_run_status.content = f"Run {ev.run_id}: {kind.replace('run_', '')} {err if kind == 'run_failed' else ''}"
+        elif kind == "run_created":
+            self._refresh_run_dropdown()
+        elif kind == "label_changed" and ev.run_id == self.run_id:
+            tid = int(ev.payload["track_id"])
+            lab = ev.payload.get("label")
+            with self._lock:
+                if lab is None:
+                    self.labels.pop(tid, None)
+                else:
+                    self.labels[tid] = str(lab)
+                self.rows = tables.track_rows(self.results, self.labels)
+            if self.run_id is not None:
+                try:
+                    self.metrics[self.run_id] = self.backend.metrics(self.run_id)
+                except (LookupError, ValueError):
+                    pass
+            self._refresh_panels()
+            self.request_render()
+
+    def _on_layer_progress(self, done: int, total: int) -> None:
+        if self._closed:
+            return
+        self.gui_layer_status.content = f"Image layers: {done}/{total} frames"
+        if done == total or done % 100 == 0:
+            self.request_render()
+
+    # ------------------------------------------------------------------ rendering
+    def request_render(self) -> None:
+        with self._render_cv:
+            self._render_pending = True
+            self._render_cv.notify()
+
+    def _render_loop(self) -> None:
+        while not self._closed:
+            with self._render_cv:
+                while not self._render_pending and not self._closed:
+                    self._render_cv.wait(timeout=1.0)
+                self._render_pending = False
+            if self._closed:
+                return
+            try:
+                self.render()
+            except Exception:  # noqa: BLE001 - keep drawing subsequent frames
+                log.exception("render failed")
+
+    def frame_images(self, index: int) -> tuple[draw.LayerImages | None, NDArray[np.float32] | None]:
+        cache = self.layer_cache
+        if cache is None:
+            return None, None
+        return cache.get(index), cache.noise_map()
+
+    def compose(self, index: int) -> NDArray[np.uint8]:
+        """The map image of frame ``index`` with the visible image layers (sensor orientation)."""
+        raw = self.raw_frame(index) if 0 <= index < len(self.times) else None
+        layers, noise = self.frame_images(index)
+        vis = self.scene.visible
+        excl = draw.exclusion_mask(noise, self.exclusion_threshold) if (noise is not None and "exclusion" in vis) else None
+        return draw.compose_image(raw, layers, vis, noise=noise, exclusion=excl, shape=(self.sensor.height, self.sensor.width))
+
+    def render(self) -> None:
+        with self._lock:
+            index = self.index
+            pos = self._position(index)
+            views = self.views
+            frame = views[pos] if pos is not None else None
+            labels = dict(self.labels)
+            selected = self.selected
+            t = self.times[index] if 0 <= index < len(self.times) else 0.0
+        image = draw.to_texture(self.compose(index))
+        if frame is None:
+            frame = draw.FrameView(index=index, t=t, detections=np.zeros((0, 2)), gt=self._gt_by_frame.get(index, np.zeros((0, 3))))
+            history: list[draw.FrameView] = [frame]
+            upto = 0
+        else:
+            history = views
+            upto = pos if pos is not None else 0
+        sd = draw.scene_draw(
+            frame,
+            history,
+            upto,
+            labels,
+            trail_seconds=self.trail_seconds,
+            selected=selected,
+            gt_history=self._gt_history(t) if self._gt_tracks else None,
+            show_label_names=not self.presenter,
+        )
+        self.scene.update(sd, image)
+        n = len(frame.tracks)
+        self.gui_frame_info.content = (
+            f"**Frame {index + 1}/{max(len(self.times), 1)}** · t = {t:.2f} s · "
+            f"{len(frame.detections)} detections · {n} tracks"
+        )
+
+    def _position(self, index: int) -> int | None:
+        """Position in ``self.views`` of frame ``index`` (results are in index order)."""
+        views = self.views
+        if 0 <= index < len(views) and views[index].index == index:
+            return index
+        for i, v in enumerate(views):
+            if v.index == index:
+                return i
+        return None
+
+    # ------------------------------------------------------------------ playback
+    def set_index(self, index: int, from_slider: bool = False) -> None:
+        n = len(self.times)
+        if n == 0:
+            return
+        with self._lock:
+            self.index = max(0, min(n - 1, index))
+        if not from_slider:
+            self._suppress_set(self.gui_slider, self.index)
+        self.request_render()
+
+    def _play_loop(self) -> None:
+        while not self._closed:
+            if not self.playing or len(self.times) < 2:
+                time.sleep(0.05)
+                continue
+            with self._lock:
+                i = self.index
+                n = len(self.times)
+                dt = (self.times[i + 1] - self.times[i]) if i + 1 < n else self.sensor.frame_interval
+            time.sleep(max(1 / 60, min(2.0, dt if dt > 0 else self.sensor.frame_interval) / self.speed))
+            if not self.playing:
+                continue
+            if i + 1 >= n:
+                if self.loop:
+                    self.set_index(0)
+                else:
+                    self.playing = False
+                    self._suppress_set(self.gui_play, "Play")
+                continue
+            self.set_index(i + 1)
+
+    def _suppress_set(self, handle: Any, value: Any) -> None:
+        self._suppress = True
+        try:
+            handle.value = value
+        finally:
+            self._suppress = False
+
+    def _update_frame_slider(self) -> None:
+        n = max(1, len(self.times))
+        if self.gui_slider.max != n - 1:
+            self.gui_slider.max = n - 1
+        if self.follow_live and self.info.get("source") == "stream":
+            self._suppress_set(self.gui_slider, min(self.index, n - 1))
+
+    # ------------------------------------------------------------------ GUI
+    def _build_gui(self) -> None:
+        gui = self.server.gui
+        n = max(1, len(self.times))
+        tabs = gui.add_tab_group()
+
+        # ---- View tab
+        with tabs.add_tab("View", viser.Icon.EYE):
+            self.gui_frame_info = gui.add_markdown("Loading…")
+            self.gui_play = gui.add_button_group("Playback", ("Play", "Pause", "◀ Step", "Step ▶"))
+            self.gui_slider = gui.add_slider("Frame", min=0, max=n - 1, step=1, initial_value=0)
+            self.gui_speed = gui.add_dropdown("Speed", SPEEDS, initial_value="1x")
+            self.gui_loop = gui.add_checkbox("Loop", initial_value=True)
+            self.gui_follow = gui.add_checkbox("Follow live stream", initial_value=True)
+            self.gui_run = gui.add_dropdown("Run shown", (NONE_OPT,), initial_value=NONE_OPT)
+            with gui.add_folder("Layers"):
+                self.gui_layers: dict[str, viser.GuiCheckboxHandle] = {}
+                for key in draw.ALL_LAYERS:
+                    self.gui_layers[key] = gui.add_checkbox(draw.LAYER_TITLES[key], initial_value=key in draw.DEFAULT_ON)
+                self.gui_trail = gui.add_slider("Trail length (s)", min=0.5, max=20.0, step=0.5, initial_value=3.0)
+            gui.add_markdown(
+                "Red = persistent (PaTS s ≥ red_min), blue = transient; magenta = +1 s prediction with "
+                "0.3 m tolerance circle; green = ground truth; yellow ring = selected track. "
+                "Click a track in the map to select it."
+            )
+
+        @self.gui_play.on_click
+        def _(ev: viser.GuiEvent) -> None:
+            v = self.gui_play.value
+            if v == "Play":
+                self.playing = True
+            elif v == "Pause":
+                self.playing = False
+            elif v.startswith("◀"):
+                self.playing = False
+                self.set_index(self.index - 1)
+            else:
+                self.playing = False
+                self.set_index(self.index + 1)
+
+        @self.gui_slider.on_update
+        def _(ev: viser.GuiEvent) -> None:
+            if self._suppress or ev.client is None:
+                return
+            self.set_index(int(self.gui_slider.value), from_slider=True)
+
+        @self.gui_speed.on_update
+        def _(ev: viser.GuiEvent) -> None:
+            self.speed = float(self.gui_speed.value.rstrip("x"))
+
+        @self.gui_loop.on_update
+        def _(ev: viser.GuiEvent) -> None:
+            self.loop = bool(self.gui_loop.value)
+
+        @self.gui_follow.on_update
+        def _(ev: viser.GuiEvent) -> None:
+            self.follow_live = bool(self.gui_follow.value)
+
+        @self.gui_run.on_update
+        def _(ev: viser.GuiEvent) -> None:
+            if self._suppress or ev.client is None or self.gui_run.value == NONE_OPT:
+                return
+            rid = int(self.gui_run.value.split()[1])
+            threading.Thread(target=self.show_run, args=(rid,), daemon=True).start()
+
+        for cb in self.gui_layers.values():
+            cb.on_update(self._on_layer_toggle_event)
+
+        @self.gui_trail.on_update
+        def _(ev: viser.GuiEvent) -> None:
+            self.trail_seconds = float(self.gui_trail.value)
+            self.request_render()
+
+        # ---- Tune tab
+        with tabs.add_tab("Tune", viser.Icon.ADJUSTMENTS):
+            self.gui_run_status = gui.add_markdown("Change a parameter to re-run the session.")
+            self.gui_progress = gui.add_progress_bar(0.0, animated=False)
+            self.gui_auto = gui.add_checkbox("Re-run on change", initial_value=True)
+            rerun = gui.add_button("Re-run now", icon=viser.Icon.PLAYER_PLAY)
+            reset = gui.add_button("Reset to defaults", icon=viser.Icon.REFRESH)
+            self.gui_params: dict[str, tuple[params_ui.ParamSpec, Any]] = {}
+            for group, specs in params_ui.groups(params_ui.param_specs()).items():
+                with gui.add_folder(group, expand_by_default=group in ("detect.pats",)):
+                    for spec in specs:
+                        self.gui_params[spec.key] = (spec, self._add_param_control(gui, spec))
+            with gui.add_folder("Presets"):
+                self.gui_preset_name = gui.add_text("Preset name", initial_value="my-preset")
+                save_preset = gui.add_button("Save preset")
+                self.gui_preset_list = gui.add_dropdown("Saved presets", (NONE_OPT,), initial_value=NONE_OPT)
+                load_preset = gui.add_button("Load preset")
+            with gui.add_folder("Site exclusion mask"):
+                gui.add_markdown("Derived from the noise map: pixels active in more than the threshold share of frames.")
+                self.gui_excl = gui.add_slider("Activity threshold", min=0.05, max=1.0, step=0.01, initial_value=0.5)
+                self.gui_excl_preview = gui.add_checkbox("Preview mask", initial_value=False)
+                save_mask = gui.add_button("Save mask with session params")
+                self.gui_mask_status = gui.add_markdown("")
+            with gui.add_folder("Last two runs"):
+                self.gui_compare = gui.add_markdown("_No runs yet._")
+
+        @rerun.on_click
+        def _(ev: viser.GuiEvent) -> None:
+            self.start_rerun()
+
+        @reset.on_click
+        def _(ev: viser.GuiEvent) -> None:
+            self.set_params(self.backend.default_params(), rerun=True)
+
+        @save_preset.on_click
+        def _(ev: viser.GuiEvent) -> None:
+            name = self.gui_preset_name.value.strip()
+            if name:
+                self.backend.save_preset(name, self.params)
+                self._refresh_presets(select=name)
+
+        @load_preset.on_click
+        def _(ev: viser.GuiEvent) -> None:
+            name = self.gui_preset_list.value
+            if name != NONE_OPT:
+                self.set_params(self.backend.preset(name), rerun=True)
+
+        @self.gui_excl.on_update
+        def _(ev: viser.GuiEvent) -> None:
+            self.exclusion_threshold = float(self.gui_excl.value)
+            self._update_mask_status()
+            if "exclusion" in self.scene.visible:
+                self.request_render()
+
+        @self.gui_excl_preview.on_update
+        def _(ev: viser.GuiEvent) -> None:
+            self._suppress_set(self.gui_layers["exclusion"], bool(self.gui_excl_preview.value))
+            self._on_layer_toggle()
+
+        @save_mask.on_click
+        def _(ev: viser.GuiEvent) -> None:
+            self.save_exclusion_mask()
+
+        # ---- Label tab
+        with tabs.add_tab("Label", viser.Icon.TAG):
+            self.gui_counts = gui.add_markdown("")
+            self.gui_track = gui.add_dropdown("Track", (NONE_OPT,), initial_value=NONE_OPT)
+            self.gui_unlabelled = gui.add_checkbox("Only unlabelled", initial_value=False)
+            self.gui_track_info = gui.add_markdown("_Select a track (click it in the map or pick it here)._")
+            self.gui_label_buttons = gui.add_button_group("Mark as", tables.LABELS)
+            clear = gui.add_button("Clear label")
+            nxt = gui.add_button("Next unlabelled ▶")
+            goto = gui.add_button("Jump to its first frame")
+            self.gui_export = gui.add_markdown("")
+            with gui.add_folder("All tracks", expand_by_default=True):
+                self.gui_track_table = gui.add_markdown("")
+
+        @self.gui_track.on_update
+        def _(ev: viser.GuiEvent) -> None:
+            if self._suppress or ev.client is None:
+                return
+            v = self.gui_track.value
+            self.select_track(None if v == NONE_OPT else int(v))
+
+        @self.gui_unlabelled.on_update
+        def _(ev: viser.GuiEvent) -> None:
+            self._refresh_track_dropdown()
+
+        @self.gui_label_buttons.on_click
+        def _(ev: viser.GuiEvent) -> None:
+            if self.selected is not None:
+                self.set_label(self.selected, self.gui_label_buttons.value)
+
+        @clear.on_click
+        def _(ev: viser.GuiEvent) -> None:
+            if self.selected is not None:
+                self.set_label(self.selected, None)
+
+        @nxt.on_click
+        def _(ev: viser.GuiEvent) -> None:
+            nid = tables.next_unlabelled(self.rows, self.selected)
+            if nid is not None:
+                self.select_track(nid, jump=True)
+
+        @goto.on_click
+        def _(ev: viser.GuiEvent) -> None:
+            if self.selected is not None:
+                self.select_track(self.selected, jump=True)
+
+        # ---- Metrics tab
+        with tabs.add_tab("Metrics", viser.Icon.CHART_LINE):
+            x0 = np.zeros(2)
+            self.gui_counts_plot = gui.add_uplot(
+                (x0, x0, x0),
+                (
+                    viser.uplot.Series(label="t (s)"),
+                    viser.uplot.Series(label="detections", stroke="#ffffff", width=1),
+                    viser.uplot.Series(label="tracks", stroke="#ff9f1c", width=2),
+                ),
+                title="Per-frame counts",
+                aspect=2.0,
+            )
+            self.gui_err_plot = gui.add_uplot(
+                (x0, x0),
+                (
+                    viser.uplot.Series(label="t (s)"),
+                    viser.uplot.Series(label="+1 s error (m)", stroke="#ff00ff", width=2, spanGaps=False),
+                ),
+                title="Prediction error over time",
+                aspect=2.0,
+            )
+            self.gui_metrics = gui.add_markdown("")
+
+        # ---- Demo tab
+        with tabs.add_tab("Demo", viser.Icon.PRESENTATION):
+            self.gui_presenter = gui.add_checkbox("Presenter mode", initial_value=False)
+            gui.add_markdown("Clean layers, autoplay loop and large labels for an audience.")
+            export = gui.add_button("Export standalone HTML replay", icon=viser.Icon.DOWNLOAD)
+            gui.add_markdown(
+                f"Or download it directly: [replay.html](/viser/s/{self.sid}/replay.html) "
+                "(plays offline in any browser)."
+            )
+            self.gui_layer_status = gui.add_markdown("")
+
+        @self.gui_presenter.on_update
+        def _(ev: viser.GuiEvent) -> None:
+            self.set_presenter(bool(self.gui_presenter.value))
+
+        @export.on_click
+        def _(ev: viser.GuiEvent) -> None:
+            if ev.client is None:
+                return
+            from app.viz.replay import replay_html
+
+            html = replay_html(self, 0, None, 300)
+            ev.client.send_file_download(f"echotrack-session-{self.sid}-replay.html", html.encode("utf-8"))
+
+        self._refresh_presets()
+        self._refresh_run_dropdown()
+
+    def _add_param_control(self, gui: viser.GuiApi, spec: params_ui.ParamSpec) -> Any:
+        value = params_ui.get_path(self.params, spec.path) if self._has_path(spec.path) else spec.default
+        hint = spec.description or None
+        h: Any
+        if spec.kind in ("int", "float"):
+            assert spec.lo is not None and spec.hi is not None and spec.step is not None
+            h = gui.add_slider(spec.name, min=spec.lo, max=spec.hi, step=spec.step, initial_value=float(value), hint=hint)
+        elif spec.kind == "bool":
+            h = gui.add_checkbox(spec.name, initial_value=bool(value), hint=hint)
+        elif spec.kind == "choice":
+            h = gui.add_dropdown(spec.name, spec.choices, initial_value=str(value), hint=hint)
+        else:
+            h = gui.add_text(spec.name, initial_value="" if value is None else str(value), hint=hint)
+
+        def on_change(ev: viser.GuiEvent, spec: params_ui.ParamSpec = spec, h: Any = h) -> None:
+            if self._suppress:
+                return
+            self.params = params_ui.set_path(self.params, spec.path, params_ui.coerce(spec, h.value))
+            if self.gui_auto.value:
+                self._schedule_rerun()
+
+        h.on_update(on_change)
+        return h
+
+    def _has_path(self, path: tuple[str, ...]) -> bool:
+        try:
+            params_ui.get_path(self.params, path)
+            return True
+        except (KeyError, TypeError):
+            return False
+
+    # ------------------------------------------------------------------ actions
+    def _on_layer_toggle_event(self, ev: viser.GuiEvent) -> None:
+        if not self._suppress:
+            self._on_layer_toggle()
+
+    def _on_layer_toggle(self) -> None:
+        vis = {k for k, cb in self.gui_layers.items() if cb.value}
+        self.scene.set_visible(vis)
+        self.request_render()
+
+    def _on_scene_click(self, origin: tuple[float, float, float], direction: tuple[float, float, float]) -> None:
+        with self._lock:
+            pos = self._position(self.index)
+            tracks = self.views[pos].tracks if pos is not None else ()
+        tid = draw.pick_track(origin, direction, tracks)
+        if tid is not None:
+            self.select_track(tid)
+
+    def select_track(self, tid: int | None, jump: bool = False) -> None:
+        self.selected = tid
+        if jump and tid is not None:
+            row = next((r for r in self.rows if r.id == tid), None)
+            if row is not None:
+                self.playing = False
+                self.set_index(row.first_frame)
+        self._refresh_label_panel()
+        self.request_render()
+
+    def set_label(self, tid: int, label: str | None) -> None:
+        """Save a label through the backend at once (the bus event refreshes every viewer)."""
+        if self.run_id is None:
+            return
+        self.backend.set_label(self.run_id, tid, label)
+        with self._lock:
+            if label is None:
+                self.labels.pop(tid, None)
+            else:
+                self.labels[tid] = label
+            self.rows = tables.track_rows(self.results, self.labels)
+        self._refresh_label_panel()
+        self.request_render()
+
+    def set_params(self, params: dict[str, Any], rerun: bool) -> None:
+        self.params = json.loads(json.dumps(params))
+        self._suppress = True
+        try:
+            for spec, h in self.gui_params.values():
+                if self._has_path(spec.path):
+                    v = params_ui.get_path(self.params, spec.path)
+                    h.value = ("" if v is None else str(v)) if spec.kind == "text" else (float(v) if spec.kind in ("int", "float") else v)
+        finally:
+            self._suppress = False
+        if rerun:
+            self.start_rerun()
+
+    def _schedule_rerun(self) -> None:
+        if self._param_timer is not None:
+            self._param_timer.cancel()
+        self._param_timer = threading.Timer(0.6, self.start_rerun)
+        self._param_timer.daemon = True
+        self._param_timer.start()
+
+    def start_rerun(self) -> None:
+        """Start a background re-run of the session with the current params."""
+        try:
+            if self.pending_run_id is not None:
+                self.backend.cancel_run(self.pending_run_id)
+            run = self.backend.start_run(self.sid, self.params, name="dashboard")
+        except (ValueError, LookupError) as exc:
+            self.gui_run_status.content = f"**Invalid parameters:** {exc}"
+            return
+        self.pending_run_id = int(run["id"])
+        self.gui_progress.value = 0.0  # type: ignore[misc]
+        self.gui_run_status.content = f"Re-running (run {run['id']})…"
+        if run.get("status") == "done":
+            self.pending_run_id = None
+            threading.Thread(target=self.show_run, args=(int(run["id"]),), daemon=True).start()
+
+    def save_exclusion_mask(self) -> None:
+        noise = self.layer_cache.noise_map() if self.layer_cache is not None else None
+        if noise is None:
+            self.gui_mask_status.content = "No noise map yet (image layers still computing)."
+            return
+        mask = draw.exclusion_mask(noise, self.exclusion_threshold)
+        folder = Path(self.backend.mask_dir(self.sid))
+        folder.mkdir(parents=True, exist_ok=True)
+        path = folder / f"exclusion_{int(round(self.exclusion_threshold * 100)):03d}.png"
+        cv2.imwrite(str(path), mask.astype(np.uint8) * 255)
+        params = params_ui.set_path(self.params, ("detect", "exclusion", "mask_path"), str(path))
+        self.backend.set_session_params(self.sid, params)
+        self.gui_mask_status.content = f"Saved `{path.name}` ({int(mask.sum())} px) with the session's params."
+        self.set_params(params, rerun=True)
+
+    def _update_mask_status(self) -> None:
+        noise = self.layer_cache.noise_map() if self.layer_cache is not None else None
+        if noise is not None:
+            n = int(draw.exclusion_mask(noise, self.exclusion_threshold).sum())
+            self.gui_mask_status.content = f"{n} px ({100 * n / noise.size:.1f} %) above the threshold."
+
+    def set_presenter(self, on: bool) -> None:
+        self.presenter = on
+        vis = draw.PRESENTER_ON if on else draw.DEFAULT_ON
+        self._suppress = True
+        try:
+            for k, cb in self.gui_layers.items():
+                cb.value = k in vis  # type: ignore[misc]
+        finally:
+            self._suppress = False
+        self.scene.set_font_scale(2.0 if on else 1.0)
+        self.scene.set_visible(vis)
+        if on:
+            self.loop = True
+            self.playing = True
+            self._suppress_set(self.gui_loop, True)
+        self.request_render()
+
+    # ------------------------------------------------------------------ panels
+    def _refresh_panels(self) -> None:
+        self._refresh_run_dropdown()
+        self._refresh_label_panel()
+        self._refresh_plots()
+        self._refresh_metrics()
+        self._update_frame_slider()
+
+    def _refresh_run_dropdown(self) -> None:
+        try:
+            runs = self.backend.runs(self.sid)
+        except LookupError:
+            return
+        opts = tuple(f"run {r['id']} · {r.get('status', '')}" + (f" · {r['name']}" if r.get("name") else "") for r in runs) or (NONE_OPT,)
+        cur = next((o for o in opts if self.run_id is not None and o.startswith(f"run {self.run_id} ")), opts[0])
+        self._suppress = True
+        try:
+            self.gui_run.options = opts
+            self.gui_run.value = cur  # type: ignore[misc]
+        finally:
+            self._suppress = False
+
+    def _refresh_presets(self, select: str | None = None) -> None:
+        names = tuple(self.backend.presets()) or (NONE_OPT,)
+        self.gui_preset_list.options = names
+        if select is not None and select in names:
+            self.gui_preset_list.value = select  # type: ignore[misc]
+
+    def _refresh_track_dropdown(self) -> None:
+        rows = self.rows
+        if self.gui_unlabelled.value:
+            rows = [r for r in rows if r.label is None]
+        opts = tuple(str(r.id) for r in rows) or (NONE_OPT,)
+        if self.selected is not None and str(self.selected) not in opts:
+            opts = (str(self.selected),) + opts
+        self._suppress = True
+        try:
+            self.gui_track.options = opts
+            self.gui_track.value = str(self.selected) if self.selected is not None else opts[0]  # type: ignore[misc]
+        finally:
+            self._suppress = False
+
+    def _refresh_label_panel(self) -> None:
+        rows = self.rows
+        self._refresh_track_dropdown()
+        sel = next((r for r in rows if r.id == self.selected), None)
+        if sel is None:
+            self.gui_track_info.content = "_Select a track (click it in the map or pick it here)._"
+        else:
+            self.gui_track_info.content = (
+                f"**ID {sel.id}** · label: **{sel.label or 'unlabelled'}** · {sel.n_points} frames "
+                f"({sel.duration_s:.1f} s) · mean {sel.mean_speed:.2f} m/s · path {sel.path_m:.1f} m  \n"
+                f"Suggested: _{sel.suggestion}_ ({sel.reason}); not applied until you click."
+            )
+        counts = tables.label_counts(rows)
+        share = tables.noise_share(counts)
+        pm = self._pedestrian_prediction_metrics()
+        self.gui_counts.content = (
+            f"{counts['total']} tracks · {counts['pedestrian']} pedestrian · {counts['noise']} noise · "
+            f"{counts['unsure']} unsure · {counts['unlabelled']} unlabelled  \n"
+            f"Noise-ID share: **{tables.fmt(share * 100 if share is not None else None, 1)} %**"
+            + (f" · pedestrian +1 s RMSE {pm}" if pm else "")
+        )
+        self.gui_track_table.content = tables.track_table_md(rows, self.selected)
+        if self.run_id is not None:
+            self.gui_export.content = (
+                f"[Export labelled dataset (CSV)](/api/runs/{self.run_id}/export.csv) · "
+                f"[tracks.csv](/api/runs/{self.run_id}/tracks.csv)"
+            )
+
+    def _pedestrian_prediction_metrics(self) -> str:
+        ped = {tid for tid, lab in self.labels.items() if lab == "pedestrian"}
+        if not ped:
+            return ""
+        _, err = tables.prediction_errors(self.results, only_ids=ped)
+        m = self.metrics.get(self.run_id or -1, {})
+        pred = m.get("prediction") if isinstance(m, dict) else None
+        if isinstance(pred, dict) and pred.get("rmse") is not None:
+            return f"**{tables.fmt(pred.get('rmse'))} m**, hit rate **{tables.fmt(pred.get('hit_rate'))}**"
+        good = err[~np.isnan(err)]
+        return f"≈ **{float(np.sqrt(np.mean(good**2))):.3f} m** ({len(good)} frames)" if len(good) else ""
+
+    def _refresh_plots(self) -> None:
+        res = self.results
+        if len(res) < 2:
+            return
+        t, d, k = tables.frame_series(res)
+        self.gui_counts_plot.data = (t, d, k)
+        te, err = tables.prediction_errors(res)
+        self.gui_err_plot.data = (te, err)
+
+    def _refresh_metrics(self) -> None:
+        rid, prev = self.run_id, self.prev_run_id
+        if rid is None:
+            return
+        cur = self.metrics.get(rid)
+        self.gui_metrics.content = f"#### Run {rid} metrics\n" + tables.metrics_md(cur)
+        if prev is None:
+            try:
+                runs = [r for r in self.backend.runs(self.sid) if r["id"] != rid and r.get("status") == "done"]
+            except LookupError:
+                runs = []
+            if runs:
+                prev = int(runs[-1]["id"])
+        if prev is not None and prev not in self.metrics:
+            try:
+                self.metrics[prev] = self.backend.metrics(prev)
+            except (LookupError, ValueError):
+                self.metrics[prev] = {}
+        self.gui_compare.content = tables.compare_md(
+            self.metrics.get(prev) if prev is not None else None, cur, f"run {prev}" if prev else "—", f"run {rid}"
+        )
+
+    # ------------------------------------------------------------------ life cycle
+    def close(self) -> None:
+        self._closed = True
+        self.playing = False
+        self._sub.close()
+        if self.layer_cache is not None:
+            self.layer_cache.stop()
+        with self._render_cv:
+            self._render_cv.notify_all()
+        self.server.stop()
