@@ -14,9 +14,9 @@ velocities are the filter's posterior (smoothed) estimates.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -30,70 +30,75 @@ from pipeline.track.types import Track, TrackOutput
 F64 = NDArray[np.float64]
 
 
-@dataclass(frozen=True)
-class KalmanTrack:
-    """One filtered track.
+_I64 = NDArray[np.int64]
 
-    id: 0 while tentative, else the confirmed ID. x: (4,) state [x, y, vx, vy] (m, m/s) at time
-    t (s); P: (4, 4) covariance. birth_x, birth_y: first detection (m). streak: consecutive
-    hits; hits: total hits; misses: consecutive misses; age: frames since birth.
-    """
 
-    id: int
-    x: F64 = field(repr=False)
-    P: F64 = field(repr=False)
-    t: float
-    birth_x: float
-    birth_y: float
-    streak: int
-    hits: int
-    misses: int
-    age: int
+def _ro(a: NDArray[Any]) -> NDArray[Any]:
+    a = np.ascontiguousarray(a)
+    a.setflags(write=False)
+    return a
 
 
 @dataclass(frozen=True)
 class KalmanState:
-    """Whole tracker state: the live tracks, the next ID to hand out and the frame count."""
+    """Whole tracker state, one row per live track (tentative or confirmed), arrays read-only.
 
-    tracks: tuple[KalmanTrack, ...] = ()
+    ids: (N,) 0 while tentative, else the confirmed ID. X: (N, 4) state [x, y, vx, vy]
+    (m, m/s) at time ``t`` (s; every track is kept at the last frame's time). P: (N, 4, 4)
+    covariances. birth: (N, 2) first detection (m). streak: (N,) consecutive hits; hits: (N,)
+    total hits; misses: (N,) consecutive misses; age: (N,) frames since birth.
+    next_id: the next ID to hand out; frames: frames seen.
+    """
+
+    ids: _I64 = field(default_factory=lambda: _ro(np.zeros(0, np.int64)), repr=False)
+    X: F64 = field(default_factory=lambda: _ro(np.zeros((0, 4))), repr=False)
+    P: F64 = field(default_factory=lambda: _ro(np.zeros((0, 4, 4))), repr=False)
+    birth: F64 = field(default_factory=lambda: _ro(np.zeros((0, 2))), repr=False)
+    streak: _I64 = field(default_factory=lambda: _ro(np.zeros(0, np.int64)), repr=False)
+    hits: _I64 = field(default_factory=lambda: _ro(np.zeros(0, np.int64)), repr=False)
+    misses: _I64 = field(default_factory=lambda: _ro(np.zeros(0, np.int64)), repr=False)
+    age: _I64 = field(default_factory=lambda: _ro(np.zeros(0, np.int64)), repr=False)
     next_id: int = 1
     frames: int = 0
     t: float | None = None
+
+    @property
+    def n(self) -> int:
+        return int(self.ids.shape[0])
 
 
 def init_kalman_state() -> KalmanState:
     return KalmanState()
 
 
-def _clip_speed(x: F64, vmax: float) -> F64:
-    v = np.hypot(x[..., 2], x[..., 3])
-    scale = np.where(v > vmax, vmax / np.maximum(v, 1e-12), 1.0)
-    out = x.copy()
-    out[..., 2] *= scale
-    out[..., 3] *= scale
-    return out
+def _clip_speed(X: F64, vmax: float) -> F64:
+    v = np.hypot(X[:, 2], X[:, 3])
+    over = v > vmax
+    if not over.any():
+        return X
+    X = X.copy()
+    X[over, 2:] *= (vmax / v[over])[:, None]
+    return X
 
 
-def _frozen(a: F64) -> F64:
-    a = np.ascontiguousarray(a, dtype=np.float64)
-    a.setflags(write=False)
-    return a
+def _gate_costs(X: F64, P: F64, det_xy: F64, r2: float, p: KalmanParams) -> tuple[F64, NDArray[np.bool_]]:
+    """Association cost (T, D) and gate mask (T, D) for predicted states X (T, 4), P (T, 4, 4).
 
-
-def _gate_costs(
-    X: F64, P: F64, det_xy: F64, R: F64, p: KalmanParams
-) -> tuple[F64, NDArray[np.bool_]]:
-    """Association cost (T, D) and gate mask (T, D) for predicted states X (T, 4), P (T, 4, 4)."""
-    y = det_xy[None, :, :] - X[:, None, :2]  # (T, D, 2)
-    dist = np.sqrt(np.einsum("tdk,tdk->td", y, y))
+    Mahalanobis: cost = d^2 + ln det S (the negative log-likelihood up to a constant, so an
+    uncertain coasting track does not win by its wide gate alone); metric: cost = distance.
+    """
+    y0 = det_xy[None, :, 0] - X[:, None, 0]
+    y1 = det_xy[None, :, 1] - X[:, None, 1]
+    dist = np.sqrt(y0 * y0 + y1 * y1)
     if p.gate == "metric":
         return dist, dist <= p.gate_m
-    S = P[:, :2, :2] + R  # (T, 2, 2)
-    Sinv = np.linalg.inv(S)
-    d2 = np.einsum("tdi,tij,tdj->td", y, Sinv, y)
-    logdet = np.log(np.linalg.det(S))[:, None]
+    a = (P[:, 0, 0] + r2)[:, None]
+    b = P[:, 0, 1][:, None]
+    d = (P[:, 1, 1] + r2)[:, None]
+    det = a * d - b * b
+    d2 = (d * y0 * y0 - 2.0 * b * y0 * y1 + a * y1 * y1) / det
     valid = (d2 <= p.gate_chi2) & (dist <= p.max_gate_m)
-    return d2 + logdet, valid
+    return d2 + np.log(det), valid
 
 
 def kalman_step(
@@ -102,133 +107,107 @@ def kalman_step(
     """Advance the tracker by one frame at time ``t`` (s) with this frame's detections."""
     if state.t is not None and t <= state.t:
         raise ValueError(f"frame time {t} s is not after the previous frame's {state.t} s")
-    R = np.eye(2) * p.meas_sigma_m**2
+    r2 = p.meas_sigma_m**2
+    R = np.eye(2) * r2
+    n_det = len(detections)
     det_xy = np.array([(d.x, d.y) for d in detections], dtype=np.float64).reshape(-1, 2)
-    tracks = state.tracks
-    n = len(tracks)
+    n = state.n
+    ids = state.ids
 
     # 1. predict every track to this frame's real timestamp
-    if n:
-        dt = np.array([t - tr.t for tr in tracks])
-        X0 = np.stack([tr.x for tr in tracks])
-        P0 = np.stack([tr.P for tr in tracks])
-        X, P = km.predict(X0, P0, km.cv_transition(dt), km.cv_process_noise(dt, p.accel_sigma))
+    X, P = state.X, state.P
+    if n and state.t is not None:
+        dt = t - state.t
+        X, P = km.predict(X, P, km.cv_transition(dt), km.cv_process_noise(dt, p.accel_sigma))
         X = _clip_speed(X, p.max_speed)
-    else:
-        X, P = np.zeros((0, 4)), np.zeros((0, 4, 4))
 
     # 2. gate and assign: confirmed tracks first, then tentative ones on what is left
-    match: dict[int, int] = {}
-    if n and det_xy.shape[0]:
-        cost, valid = _gate_costs(X, P, det_xy, R, p)
-        confirmed = np.array([tr.id > 0 for tr in tracks])
-        for group in (np.flatnonzero(confirmed), np.flatnonzero(~confirmed)):
-            if group.size == 0:
+    det_of = np.full(n, -1, dtype=np.int64)
+    free = np.ones(n_det, dtype=bool)
+    if n and n_det:
+        cost, valid = _gate_costs(X, P, det_xy, r2, p)
+        for group in (np.flatnonzero(ids > 0), np.flatnonzero(ids == 0)):
+            if group.size == 0 or not free.any():
                 continue
-            free = np.array([j not in match.values() for j in range(det_xy.shape[0])])
-            sub_valid = valid[group] & free[None, :]
-            for gi, j in optimal_assignment(cost[group], sub_valid):
-                match[int(group[gi])] = j
+            for gi, j in optimal_assignment(cost[group], valid[group] & free[None, :]):
+                det_of[group[gi]] = j
+                free[j] = False
 
     # 3. update matched tracks
-    if match:
-        rows = np.array(sorted(match))
-        z = det_xy[[match[int(i)] for i in rows]]
-        Xu, Pu = km.update(X[rows], P[rows], z, R)
+    m = det_of >= 0
+    if m.any():
+        rows = np.flatnonzero(m)
+        Xu, Pu = km.update(X[rows], P[rows], det_xy[det_of[rows]], R)
         X = X.copy()
         P = P.copy()
         X[rows] = _clip_speed(Xu, p.max_speed)
         P[rows] = Pu
 
     # 4. bookkeeping: confirmation, coasting, retirement
+    streak = np.where(m, state.streak + 1, 0)
+    hits = state.hits + m
+    misses = np.where(m, 0, state.misses + 1)
+    age = state.age + 1
+    ids = ids.copy()
+    tentative = ids == 0
+    moved = np.hypot(X[:, 0] - state.birth[:, 0], X[:, 1] - state.birth[:, 1])
+    promote = tentative & m & (streak >= p.confirm_hits) & (moved >= p.min_displacement_m)
+    k = int(promote.sum())
     next_id = state.next_id
-    new_tracks: list[KalmanTrack] = []
-    det_of: list[int] = []
-    for i, tr in enumerate(tracks):
-        j = match.get(i, -1)
-        age = tr.age + 1
-        if j < 0:
-            misses = tr.misses + 1
-            limit = p.max_misses if tr.id > 0 else p.tentative_max_misses
-            if misses > limit:
-                continue
-            if tr.id == 0 and age >= p.tentative_max_age:
-                continue
-            new_tracks.append(
-                KalmanTrack(tr.id, _frozen(X[i]), _frozen(P[i]), t, tr.birth_x, tr.birth_y,
-                            0, tr.hits, misses, age)
-            )
-            det_of.append(-1)
-            continue
-        streak, hits, tid = tr.streak + 1, tr.hits + 1, tr.id
-        if tid == 0:
-            moved = math.hypot(X[i, 0] - tr.birth_x, X[i, 1] - tr.birth_y)
-            if streak >= p.confirm_hits and moved >= p.min_displacement_m:
-                tid, next_id = next_id, next_id + 1
-            elif age >= p.tentative_max_age:
-                continue
-        new_tracks.append(
-            KalmanTrack(tid, _frozen(X[i]), _frozen(P[i]), t, tr.birth_x, tr.birth_y,
-                        streak, hits, 0, age)
-        )
-        det_of.append(j)
+    ids[promote] = np.arange(next_id, next_id + k)
+    next_id += k
+    keep = np.where(ids > 0, misses <= p.max_misses, misses <= p.tentative_max_misses)
+    keep &= ~((ids == 0) & (age >= p.tentative_max_age))
 
     # 5. unmatched detections start tentative tracks
-    used = set(match.values())
-    P_birth = np.diag(
-        [p.meas_sigma_m**2, p.meas_sigma_m**2, p.init_speed_sigma**2, p.init_speed_sigma**2]
+    born = np.flatnonzero(free)
+    nb = born.size
+    b_ids = np.zeros(nb, dtype=np.int64)
+    if nb and p.confirm_hits <= 1 and p.min_displacement_m <= 0.0:
+        b_ids = np.arange(next_id, next_id + nb, dtype=np.int64)
+        next_id += nb
+    bX = np.zeros((nb, 4))
+    bX[:, :2] = det_xy[born]
+    P_birth = np.diag([r2, r2, p.init_speed_sigma**2, p.init_speed_sigma**2])
+    one = np.ones(nb, dtype=np.int64)
+
+    new = KalmanState(
+        ids=_ro(np.concatenate([ids[keep], b_ids])),
+        X=_ro(np.concatenate([X[keep], bX])),
+        P=_ro(np.concatenate([P[keep], np.broadcast_to(P_birth, (nb, 4, 4))])),
+        birth=_ro(np.concatenate([state.birth[keep], det_xy[born]])),
+        streak=_ro(np.concatenate([streak[keep], one])),
+        hits=_ro(np.concatenate([hits[keep], one])),
+        misses=_ro(np.concatenate([misses[keep], 0 * one])),
+        age=_ro(np.concatenate([age[keep], 0 * one])),
+        next_id=next_id,
+        frames=state.frames + 1,
+        t=t,
     )
-    for j, d in enumerate(detections):
-        if j in used:
-            continue
-        tid = 0
-        if p.confirm_hits <= 1 and p.min_displacement_m <= 0.0:
-            tid, next_id = next_id, next_id + 1
-        new_tracks.append(
-            KalmanTrack(tid, _frozen(np.array([d.x, d.y, 0.0, 0.0])), _frozen(P_birth.copy()), t,
-                        d.x, d.y, 1, 1, 0, 0)
-        )
-        det_of.append(j)
+    det_rows = np.concatenate([det_of[keep], born])
 
-    # 6. optional clean-up: a coasting track sitting on a hit track is a duplicate
-    if p.merge_radius_m > 0.0:
-        hit_xy = [tr.x[:2] for tr, j in zip(new_tracks, det_of, strict=True) if tr.id > 0 and j >= 0]
-        keep = []
-        for tr, j in zip(new_tracks, det_of, strict=True):
-            dup = (
-                tr.id > 0
-                and j < 0
-                and any(float(np.hypot(*(tr.x[:2] - h))) < p.merge_radius_m for h in hit_xy)
-            )
-            keep.append(not dup)
-        new_tracks = [tr for tr, k in zip(new_tracks, keep, strict=True) if k]
-        det_of = [j for j, k in zip(det_of, keep, strict=True) if k]
-
+    conf = np.flatnonzero(new.ids > 0)
+    conf = conf[np.argsort(new.ids[conf], kind="stable")]
+    Xc = new.X[conf].tolist()
     out_tracks = tuple(
         Track(
-            id=tr.id,
+            id=int(new.ids[i]),
             t=t,
-            x=float(tr.x[0]),
-            y=float(tr.x[1]),
-            vx=float(tr.x[2]),
-            vy=float(tr.x[3]),
-            status="confirmed" if tr.misses == 0 else "coasting",
-            hits=tr.hits,
-            misses=tr.misses,
-            detection_index=j,
+            x=xc[0],
+            y=xc[1],
+            vx=xc[2],
+            vy=xc[3],
+            status="confirmed" if new.misses[i] == 0 else "coasting",
+            hits=int(new.hits[i]),
+            misses=int(new.misses[i]),
+            detection_index=int(det_rows[i]),
         )
-        for tr, j in zip(new_tracks, det_of, strict=True)
-        if tr.id > 0
+        for i, xc in zip(conf.tolist(), Xc, strict=True)
     )
-    tentative = np.array(
-        [tr.x[:2] for tr in new_tracks if tr.id == 0], dtype=np.float64
-    ).reshape(-1, 2)
-    protected = np.array([(tr.x, tr.y) for tr in out_tracks], dtype=np.float64).reshape(-1, 2)
-    new_state = KalmanState(tuple(new_tracks), next_id, state.frames + 1, t)
     out = TrackOutput(
-        tracks=tuple(sorted(out_tracks, key=lambda tr: tr.id)),
-        tentative_xy=tentative,
-        protected_xy=protected,
+        tracks=out_tracks,
+        tentative_xy=new.X[new.ids == 0, :2].copy(),
+        protected_xy=new.X[conf, :2].copy(),
         protect_radius_m=p.protect_radius_m,
     )
-    return new_state, out
+    return new, out

@@ -101,12 +101,6 @@ class KalmanParams(_Kind):
     protect_radius_m: float = Field(
         default=0.3, ge=0.0, le=5.0, description="PaTS protection disc (m)"
     )
-    merge_radius_m: float = Field(
-        default=0.0,
-        ge=0.0,
-        le=5.0,
-        description="a coasting track this close to a hit track is dropped (0 = off)",
-    )
 
     @model_validator(mode="after")
     def _gates(self) -> KalmanParams:

@@ -190,7 +190,7 @@ def test_state_is_not_mutated_and_time_must_increase() -> None:
     state = init_track_state(KALMAN)
     s1, _ = track_step(state, [det(0, 2)], 0.0, KALMAN)
     s2, _ = track_step(s1, [det(0.25, 2)], 0.25, KALMAN)
-    assert len(s1.tracks) == 1 and s1.tracks[0].hits == 1
+    assert s1.n == 1 and int(s1.hits[0]) == 1
     with pytest.raises(ValueError, match="not after"):
         track_step(s2, [], 0.25, KALMAN)
     with pytest.raises(TypeError):
