@@ -1,0 +1,78 @@
+"""Route dependencies and error mapping."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import FastAPI, Request, WebSocket
+from fastapi.encoders import jsonable_encoder
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+
+from app.live import LiveQueueFull
+from app.services import BadInput, Conflict, NotFound, ParamsInvalid, Services, TooLarge
+
+ERRORS: dict[int | str, dict[str, Any]] = {
+    404: {"description": "Unknown id (the message names it)"},
+    422: {"description": "Invalid input (the message names the field or file)"},
+}
+
+
+def get_services(request: Request) -> Services:
+    return request.app.state.services  # type: ignore[no-any-return]
+
+
+def ws_services(ws: WebSocket) -> Services:
+    return ws.app.state.services  # type: ignore[no-any-return]
+
+
+def error_status(exc: BaseException) -> int:
+    """HTTP status for a services exception (500 for anything unexpected)."""
+    if isinstance(exc, NotFound):
+        return 404
+    if isinstance(exc, Conflict):
+        return 409
+    if isinstance(exc, TooLarge):
+        return 413
+    if isinstance(exc, BadInput | ParamsInvalid):
+        return 422
+    if isinstance(exc, LiveQueueFull):
+        return 503
+    return 500
+
+
+def _field(loc: Any) -> str:
+    parts = [str(p) for p in loc]
+    if parts and parts[0] in ("body", "query", "path", "header", "form"):
+        parts = parts[1:]
+    return ".".join(parts)
+
+
+def install_error_handlers(app: FastAPI) -> None:
+    async def simple(_: Request, exc: Exception) -> JSONResponse:
+        return JSONResponse({"detail": str(exc).strip("'\"")}, status_code=error_status(exc))
+
+    async def params_invalid(_: Request, exc: Exception) -> JSONResponse:
+        assert isinstance(exc, ParamsInvalid)
+        return JSONResponse(
+            {"detail": exc.errors, "message": str(exc)}, status_code=422
+        )
+
+    async def validation(_: Request, exc: Exception) -> JSONResponse:
+        assert isinstance(exc, RequestValidationError)
+        errs = []
+        for e in exc.errors():
+            e = dict(e)
+            e.pop("ctx", None) if not isinstance(e.get("ctx"), dict) else None
+            e["field"] = _field(e.get("loc", ()))
+            errs.append(e)
+        message = "; ".join(f"{e['field'] or 'body'}: {e.get('msg', '')}" for e in errs)
+        return JSONResponse(
+            jsonable_encoder({"detail": errs, "message": message}, custom_encoder={Exception: str}),
+            status_code=422,
+        )
+
+    for cls in (NotFound, Conflict, TooLarge, BadInput, LiveQueueFull):
+        app.add_exception_handler(cls, simple)
+    app.add_exception_handler(ParamsInvalid, params_invalid)
+    app.add_exception_handler(RequestValidationError, validation)

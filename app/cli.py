@@ -1,0 +1,63 @@
+"""Command line of ``python -m app``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+
+def _serve_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m app",
+        description="EchoTrack dashboard server. Sub-commands: 'ingest' (stream a folder), "
+        "'bench' (measure). Settings also come from ECHOTRACK_* environment variables.",
+    )
+    p.add_argument("--host", default=None, help="bind address (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=None, help="port (default 8000; 0 = any free)")
+    p.add_argument("--data-dir", type=Path, default=None, help="data directory (default per user)")
+    p.add_argument("--log-level", default="warning")
+    return p
+
+
+def serve(argv: Sequence[str]) -> int:
+    import uvicorn
+
+    from app.main import create_app
+    from app.settings import load_settings
+
+    args = _serve_parser().parse_args(argv)
+    settings = load_settings(host=args.host, port=args.port, data_dir=args.data_dir)
+    app = create_app(settings)
+    config = uvicorn.Config(app, host=settings.host, port=settings.port, log_level=args.log_level)
+    server = uvicorn.Server(config)
+
+    def announce() -> None:
+        while not server.started and not server.should_exit:
+            time.sleep(0.05)
+        if server.started and server.servers:
+            host, port = server.servers[0].sockets[0].getsockname()[:2]
+            shown = f"[{host}]" if ":" in str(host) else host
+            print(f"EchoTrack: http://{shown}:{port}/", flush=True)
+
+    threading.Thread(target=announce, daemon=True).start()
+    server.run()
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == "ingest":
+        from app.ingest import main as ingest_main
+
+        return ingest_main(argv[1:])
+    if argv and argv[0] == "bench":
+        from app.bench import main as bench_main
+
+        return bench_main(argv[1:])
+    if argv and argv[0] == "serve":
+        argv = argv[1:]
+    return serve(argv)

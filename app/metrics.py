@@ -1,0 +1,65 @@
+"""Metrics over stored runs: tracking vs ground truth, prediction baselines on labelled tracks.
+
+Thin adapters from the app's stored dicts to `pipeline.metrics` / `pipeline.predict`; they
+raise ImportError while those stages are missing (the services report it as a note).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from app import results as R
+from pipeline.config import SensorConfig
+
+
+def tracking_metrics(
+    gt_rows: Sequence[Mapping[str, Any]],
+    frames: Sequence[Mapping[str, Any]],
+    sensor: SensorConfig,
+) -> dict[str, Any]:
+    """MOT metrics of a run's confirmed tracks against the session's visible ground truth."""
+    from pipeline.metrics import tracking  # noqa: F401 - ImportError until it lands
+
+    raise ImportError("pipeline.metrics.tracking adapter not wired yet")
+
+
+def baseline_errors(
+    kind: str,
+    points: Mapping[int, Sequence[Mapping[str, Any]]],
+    track_ids: Sequence[int],
+    frame_interval: float,
+) -> list[float]:
+    """+1 s errors (m) of a baseline predictor ('cv' or 'kalman') on the given tracks.
+
+    For each row with a +1 s target in its gap-free segment, the predictor sees the segment's
+    rows up to and including that row.
+    """
+    from pipeline.predict.api import make_predictor
+    from pipeline.predict.params import PredictorParams
+    from pipeline.predict.types import History
+
+    predictor = make_predictor(PredictorParams.model_validate({"kind": kind}))
+    if predictor is None:
+        return []
+    k1 = max(1, round(1.0 / frame_interval))
+    histories: list[History] = []
+    targets: list[tuple[float, float]] = []
+    for tid in track_ids:
+        for seg in R.segments(points.get(tid, ()), frame_interval):
+            arr = {k: np.asarray([p[k] for p in seg], dtype=np.float64) for k in ("t", "x", "y", "vx", "vy")}
+            for i in range(len(seg) - k1):
+                histories.append(
+                    History(
+                        t=arr["t"][: i + 1], x=arr["x"][: i + 1], y=arr["y"][: i + 1],
+                        vx=arr["vx"][: i + 1], vy=arr["vy"][: i + 1],
+                    )
+                )
+                targets.append((float(seg[i + k1]["x"]), float(seg[i + k1]["y"])))
+    if not histories:
+        return []
+    xy = np.asarray(predictor.predict(histories), dtype=np.float64)
+    tg = np.asarray(targets, dtype=np.float64)
+    return [float(e) for e in np.hypot(xy[:, 0] - tg[:, 0], xy[:, 1] - tg[:, 1])]

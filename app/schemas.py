@@ -1,0 +1,289 @@
+"""Pydantic models returned by `app.services.Services` and the REST API (see docs/app.md)."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from pipeline.config import Params, SensorConfig
+
+Label = Literal["pedestrian", "noise", "unsure"]
+RunStatus = Literal["queued", "running", "done", "failed", "cancelled"]
+RunKind = Literal["batch", "live"]
+
+
+class _Out(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class Health(_Out):
+    status: Literal["ok"]
+    version: str
+
+
+class SessionOut(_Out):
+    """A session: its frames live on disk, everything else in the database."""
+
+    id: int
+    name: str
+    source: str = Field(description="'upload', 'stream', 'api' or 'sample:<folder>'")
+    sensor: SensorConfig
+    created_at: float = Field(description="unix time (s)")
+    frame_count: int
+    duration_s: float = Field(description="t of the last frame (s); 0 when empty")
+    has_ground_truth: bool
+    run_count: int
+    latest_run_id: int | None = Field(None, description="most recent batch run, if any")
+    live_run_id: int | None = Field(None, description="live run of the stream, if any")
+
+
+class SessionCreate(BaseModel):
+    """Create an empty session (frames come later through the stream endpoints)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    name: str = Field(min_length=1, max_length=200)
+    sensor: SensorConfig = Field(default_factory=lambda: SensorConfig.model_validate({}))
+
+
+class UploadOut(_Out):
+    upload_id: str
+    session: SessionOut
+    warnings: list[str] = Field(default_factory=list)
+
+
+class FramesInfo(_Out):
+    session_id: int
+    count: int
+    times: list[float] = Field(description="t of each frame (s), index order")
+
+
+class BoxM(_Out):
+    x0: float
+    y0: float
+    x1: float
+    y1: float
+
+
+class BoxPx(_Out):
+    col0: int
+    row0: int
+    col1: int
+    row1: int
+
+
+class ClusterOut(_Out):
+    band: Literal["red", "blue"]
+    x: float
+    y: float
+    n_points: int
+    extent_m: float
+    box_m: BoxM
+    box_px: BoxPx
+
+
+class RemovalOut(_Out):
+    stage: str
+    reason: str
+    cluster: ClusterOut
+
+
+class DetectionOut(_Out):
+    x: float
+    y: float
+    n_points: int
+    extent_m: float
+    box_m: BoxM
+    band: Literal["red", "blue"]
+    cluster_index: int
+
+
+class TrackStateOut(_Out):
+    id: int
+    t: float
+    x: float
+    y: float
+    vx: float
+    vy: float
+    v: float
+    status: Literal["confirmed", "coasting"]
+    hits: int
+    misses: int
+    detection_index: int
+
+
+class PredictionOut(_Out):
+    track_id: int
+    x: float
+    y: float
+    horizon_s: float
+
+
+class FrameResultOut(_Out):
+    """One frame's results (the vector layers; pixel layers via `Services.frame_layers`)."""
+
+    index: int
+    t: float
+    name: str
+    otsu_threshold: float
+    warming_up: bool
+    detections: list[DetectionOut]
+    candidates: list[ClusterOut]
+    red_clusters: list[ClusterOut]
+    removed: list[RemovalOut]
+    occlusion_boxes: list[BoxPx]
+    tracks: list[TrackStateOut]
+    predictions: list[PredictionOut]
+    timings_ms: dict[str, float]
+
+
+class FrameStored(_Out):
+    session_id: int
+    index: int
+    t: float
+    name: str
+    warnings: list[str] = Field(default_factory=list)
+    result: FrameResultOut | None = Field(None, description="present when ?wait=true")
+
+
+class RunCreate(BaseModel):
+    """Start a batch run. ``params`` may be partial (missing fields take defaults); when only
+    ``preset`` is given its params are used; with neither, the defaults."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    params: Params | None = None
+    preset: str | None = Field(None, max_length=100)
+    name: str | None = Field(None, max_length=200)
+
+
+class RunOut(_Out):
+    id: int
+    session_id: int
+    kind: RunKind
+    name: str | None
+    status: RunStatus
+    done: int = Field(description="frames processed")
+    total: int = Field(description="frames to process")
+    progress: float = Field(description="done / total in [0, 1]")
+    params: dict[str, Any]
+    error: str | None
+    timings: dict[str, float] = Field(description="wall_s, fps, mean_ms_<stage>, ...")
+    created_at: float
+    started_at: float | None
+    finished_at: float | None
+
+
+class ResultsOut(_Out):
+    run_id: int
+    start: int
+    stop: int
+    frames: list[FrameResultOut]
+
+
+class TrackPoint(_Out):
+    frame: int
+    t: float
+    x: float
+    y: float
+    vx: float
+    vy: float
+    v: float
+    status: Literal["confirmed", "coasting"]
+    x_pred_1s: float | None
+    y_pred_1s: float | None
+
+
+class TrackOut(_Out):
+    id: int
+    label: Label | None
+    first_frame: int
+    last_frame: int
+    t_start: float
+    t_end: float
+    n_points: int
+    n_confirmed: int
+    mean_speed: float = Field(description="mean |v| over confirmed points (m/s)")
+    path_length_m: float
+    points: list[TrackPoint]
+
+
+class TracksOut(_Out):
+    run_id: int
+    tracks: list[TrackOut]
+
+
+class LabelOut(_Out):
+    track_id: int
+    label: Label
+    changed_at: float
+
+
+class LabelsOut(_Out):
+    run_id: int
+    labels: list[LabelOut] = Field(description="current label of each labelled track")
+    history: list[LabelOut] | None = Field(None, description="every change, oldest first")
+
+
+class LabelPut(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    label: Label
+
+
+class LabelsPut(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    labels: dict[int, Label]
+
+
+class PresetOut(_Out):
+    name: str
+    params: dict[str, Any]
+    created_at: float
+    updated_at: float
+
+
+class PresetPut(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    params: Params
+
+
+class ParamsValid(_Out):
+    valid: Literal[True]
+    params: dict[str, Any] = Field(description="the full, normalised params")
+
+
+class LabelCounts(_Out):
+    tracks: int
+    labelled: int
+    pedestrian: int
+    noise: int
+    unsure: int
+    unlabelled: int
+    noise_id_share: float | None = Field(
+        description="noise / (pedestrian + noise) among labelled tracks; None when none"
+    )
+
+
+class PredictionScore(_Out):
+    rmse_m: float | None
+    hit_rate: float | None = Field(description="share of rows with error <= 0.30 m")
+    n: int
+
+
+class MetricsOut(_Out):
+    run_id: int
+    counts: LabelCounts
+    tracking: dict[str, float | int | None] | None
+    tracking_note: str | None = None
+    prediction: dict[str, PredictionScore] | None = Field(
+        None, description="'online' (the run's predictions), 'cv', 'kalman' on pedestrian tracks"
+    )
+    prediction_note: str | None = None
+
+
+class ErrorOut(_Out):
+    detail: str

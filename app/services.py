@@ -1,0 +1,1099 @@
+"""`Services`: the one facade over storage, jobs, live streams and the event bus.
+
+The REST routes and the viser dashboard both call this object (``app.state.services``); every
+method is thread-safe. Errors: `NotFound` (404), `Conflict` (409), `BadInput` (422/413 with a
+message naming the problem), `ParamsInvalid` (422 with field paths). See docs/app.md.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import logging
+import math
+import os
+import re
+import shutil
+import threading
+import time
+import uuid
+import warnings
+import zipfile
+from collections import OrderedDict
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from datetime import datetime, timedelta
+from pathlib import Path, PurePosixPath
+from typing import Any, BinaryIO
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import ValidationError
+
+from app import results as R
+from app.cache import FrameCache
+from app.db import Database
+from app.events import EventBus
+from app.jobs import Job, JobManager
+from app.live import LiveSession, Pending
+from app.schemas import (
+    FrameResultOut,
+    FramesInfo,
+    FrameStored,
+    LabelCounts,
+    LabelOut,
+    LabelsOut,
+    MetricsOut,
+    PredictionScore,
+    PresetOut,
+    ResultsOut,
+    RunOut,
+    SessionOut,
+    TracksOut,
+    UploadOut,
+)
+from app.settings import Settings
+from app.store import Conflict, NotFound, Store
+from pipeline.config import Params, SensorConfig
+from pipeline.frames import (
+    Frame,
+    FrameConversionWarning,
+    FrameError,
+    decode_png,
+    encode_png,
+    frame_times,
+    parse_sensor_timestamp,
+    png_dimensions,
+)
+
+log = logging.getLogger(__name__)
+
+__all__ = ["BadInput", "Conflict", "NotFound", "ParamsInvalid", "Services", "TooLarge"]
+
+LABELS = ("pedestrian", "noise", "unsure")
+PRESET_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9 _.\-]{0,63}$")
+GT_COLUMNS = ("frame", "t", "id", "x", "y", "vx", "vy", "visible")
+HIT_RADIUS_M = 0.30
+
+PipelineFactory = Callable[[SensorConfig, Params], Any]
+
+
+class BadInput(ValueError):
+    """Input that cannot be used; the message names the file / field and the problem (422)."""
+
+
+class TooLarge(BadInput):
+    """Input above a configured limit; the message names the limit setting (413)."""
+
+
+class ParamsInvalid(ValueError):
+    """Invalid params; ``errors`` is a list of {field, msg, type} with dotted field paths."""
+
+    def __init__(self, errors: list[dict[str, Any]]):
+        self.errors = errors
+        super().__init__("; ".join(f"{e['field']}: {e['msg']}" for e in errors))
+
+
+@dataclass(frozen=True)
+class UploadFile:
+    """One uploaded file: its client-side name (metadata only, never a path) and contents."""
+
+    filename: str
+    data: bytes
+
+
+def default_sensor() -> SensorConfig:
+    """The default sensor profile (Table I)."""
+    return SensorConfig.model_validate({})
+
+
+def _default_pipeline_factory(sensor: SensorConfig, params: Params) -> Any:
+    from pipeline.runner import Pipeline
+
+    return Pipeline(sensor, params)
+
+
+def params_errors(exc: ValidationError, prefix: Sequence[str | int] = ()) -> list[dict[str, Any]]:
+    """Pydantic errors as {field: 'detect.pats.red_min', msg, type}."""
+    out = []
+    for e in exc.errors():
+        loc = [*prefix, *e.get("loc", ())]
+        out.append(
+            {
+                "field": ".".join(str(p) for p in loc) or "params",
+                "loc": list(loc),
+                "msg": str(e.get("msg", "")),
+                "type": str(e.get("type", "")),
+            }
+        )
+    return out
+
+
+def check_api_params(params: Params, prefix: str = "") -> Params:
+    """Reject params fields that name server files: requests never choose paths."""
+    errs = []
+    if params.detect.exclusion.mask_path is not None:
+        errs.append(
+            {
+                "field": f"{prefix}detect.exclusion.mask_path",
+                "loc": [*prefix.strip(".").split(".")[:1], "detect", "exclusion", "mask_path"]
+                if prefix
+                else ["detect", "exclusion", "mask_path"],
+                "msg": "file paths are not accepted over the API; use detect.exclusion.polygons_m",
+                "type": "value_error",
+            }
+        )
+    if params.predictor.model_path is not None:
+        errs.append(
+            {
+                "field": f"{prefix}predictor.model_path",
+                "loc": [*prefix.strip(".").split(".")[:1], "predictor", "model_path"]
+                if prefix
+                else ["predictor", "model_path"],
+                "msg": "file paths are not accepted over the API; leave null for the shipped model",
+                "type": "value_error",
+            }
+        )
+    if errs:
+        raise ParamsInvalid(errs)
+    return params
+
+
+class _LayerCursor:
+    """A pipeline positioned after some frame of a run, to serve pixel layers in order."""
+
+    def __init__(self, pipeline: Any, first_index: int):
+        self.pipeline = pipeline
+        self.next_index = first_index
+        self.last: Any = None
+        self.lock = threading.Lock()
+
+
+class Services:
+    """Facade over the store, the frame cache, background jobs, live streams and the bus.
+
+    Build with `Services.open(settings)`; call `start()` once (registers sample sessions,
+    marks runs left unfinished by a previous process as failed) and `close()` at the end.
+    """
+
+    def __init__(
+        self,
+        settings: Settings,
+        store: Store,
+        bus: EventBus | None = None,
+        pipeline_factory: PipelineFactory | None = None,
+    ):
+        self.settings = settings
+        self.store = store
+        self.bus = bus if bus is not None else EventBus()
+        self.jobs = JobManager(settings.workers)
+        self.cache = FrameCache(settings.cache_bytes)
+        self._pipeline_factory = pipeline_factory or _default_pipeline_factory
+        self._live: dict[int, LiveSession] = {}
+        self._live_lock = threading.Lock()
+        self._cursors: OrderedDict[int, _LayerCursor] = OrderedDict()
+        self._cursors_lock = threading.Lock()
+        self._closed = False
+
+    @classmethod
+    def open(
+        cls,
+        settings: Settings,
+        bus: EventBus | None = None,
+        pipeline_factory: PipelineFactory | None = None,
+    ) -> Services:
+        """Open (creating and migrating) the database in ``settings.data_dir``."""
+        settings.data_dir.mkdir(parents=True, exist_ok=True)
+        db = Database(settings.db_path())
+        return cls(settings, Store(db, settings.data_dir), bus, pipeline_factory)
+
+    def start(self) -> None:
+        failed = self.store.interrupt_unfinished_runs("interrupted: the server stopped during the run")
+        if failed:
+            log.warning("marked %d unfinished runs as failed: %s", len(failed), failed)
+        if self.settings.register_samples and self.settings.samples_dir is not None:
+            self.register_samples(self.settings.samples_dir, run=self.settings.sample_default_runs)
+
+    def close(self) -> None:
+        """Stop live sessions and jobs (unfinished batch runs become 'cancelled'), close the DB."""
+        if self._closed:
+            return
+        self._closed = True
+        with self._live_lock:
+            lives = list(self._live.values())
+            self._live.clear()
+        for live in lives:
+            live.stop()
+            self.store.update_run(live.run_id, status="done", finished_at=time.time())
+        active = self.jobs.active()
+        self.jobs.shutdown()
+        for rid in active:
+            row = self.store.run_row(rid)
+            if row["status"] in ("queued", "running"):
+                self.store.update_run(
+                    rid, status="cancelled", error="server shut down", finished_at=time.time()
+                )
+        self.store.db.close()
+
+    # ---- helpers ----------------------------------------------------------------------------
+    def _sensor(self, sid: int) -> SensorConfig:
+        return SensorConfig.model_validate_json(self.store.session_row(sid)["sensor"])
+
+    def _session_out(self, row: Any) -> SessionOut:
+        stats = self.store.session_stats(int(row["id"]))
+        return SessionOut(
+            id=int(row["id"]),
+            name=str(row["name"]),
+            source=str(row["source"]),
+            sensor=SensorConfig.model_validate_json(row["sensor"]),
+            created_at=float(row["created_at"]),
+            **stats,
+        )
+
+    def _run_out(self, row: Any) -> RunOut:
+        done, total = int(row["done"]), int(row["total"])
+        return RunOut(
+            id=int(row["id"]),
+            session_id=int(row["session_id"]),
+            kind=row["kind"],
+            name=row["name"],
+            status=row["status"],
+            done=done,
+            total=total,
+            progress=(min(1.0, done / total) if total else (1.0 if row["status"] == "done" else 0.0)),
+            params=json.loads(row["params"]),
+            error=row["error"],
+            timings=json.loads(row["timings"] or "{}"),
+            created_at=float(row["created_at"]),
+            started_at=row["started_at"],
+            finished_at=row["finished_at"],
+        )
+
+    def _decode(self, data: bytes, label: str, sensor: SensorConfig) -> tuple[NDArray[np.uint8], list[str]]:
+        if len(data) > self.settings.max_frame_bytes:
+            raise TooLarge(
+                f"{label}: {len(data)} bytes exceeds max_frame_bytes={self.settings.max_frame_bytes}"
+            )
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", FrameConversionWarning)
+            try:
+                img = decode_png(data, label, sensor, self.settings.max_pixels)
+            except FrameError as exc:
+                raise BadInput(str(exc)) from exc
+        notes = [str(w.message) for w in caught if issubclass(w.category, FrameConversionWarning)]
+        return img, notes
+
+    # ---- sessions ---------------------------------------------------------------------------
+    def list_sessions(self) -> list[SessionOut]:
+        """All sessions, oldest first."""
+        return [self._session_out(r) for r in self.store.session_rows()]
+
+    def get_session(self, sid: int) -> SessionOut:
+        return self._session_out(self.store.session_row(sid))
+
+    def find_session(self, name: str) -> SessionOut | None:
+        """The session with this name, or None."""
+        sid = self.store.session_id_by_name(name)
+        return None if sid is None else self.get_session(sid)
+
+    def create_session(
+        self, name: str, sensor: SensorConfig | None = None, source: str = "api"
+    ) -> SessionOut:
+        """An empty session (frames come from the stream endpoints). 409 if the name is taken."""
+        name = self._check_name(name)
+        sensor = sensor or default_sensor()
+        sid = self.store.create_session(name, sensor.model_dump_json(), source)
+        out = self.get_session(sid)
+        self.bus.emit("session_created", session_id=sid, session=out.model_dump(mode="json"))
+        return out
+
+    @staticmethod
+    def _check_name(name: str) -> str:
+        name = name.strip()
+        if not name or len(name) > 200 or any(ord(c) < 32 for c in name):
+            raise BadInput("name: 1-200 printable characters expected")
+        return name
+
+    def delete_session(self, sid: int) -> None:
+        """Delete a session, its frames (files), runs and labels; cancels its jobs first."""
+        self.store.session_row(sid)
+        with self._live_lock:
+            live = self._live.pop(sid, None)
+        if live is not None:
+            live.stop()
+        for row in self.store.run_rows(sid):
+            if self.jobs.cancel(int(row["id"])):
+                try:
+                    self.jobs.wait(int(row["id"]), timeout=30)
+                except Exception:  # noqa: BLE001 - the job records its own failure
+                    pass
+        with self._cursors_lock:
+            for rid in [r for r, c in self._cursors.items() if getattr(c, "session_id", None) == sid]:
+                self._cursors.pop(rid, None)
+        self.cache.drop(sid)
+        self.store.delete_session(sid)
+        self.bus.emit("session_deleted", session_id=sid)
+
+    # ---- uploads ----------------------------------------------------------------------------
+    def import_upload(
+        self,
+        name: str,
+        files: Sequence[UploadFile],
+        sensor: SensorConfig | None = None,
+        upload_id: str | None = None,
+    ) -> UploadOut:
+        """Create a session from one zip of PNGs or several PNG files.
+
+        Everything is validated before anything is stored (a bad file -> `BadInput` naming it,
+        no session created). A zip may also hold ``session.json`` (with "sensor") and
+        ``ground_truth.csv``. Progress: ``upload_progress`` events {upload_id, stage, done,
+        total} on the bus.
+        """
+        upload_id = upload_id or uuid.uuid4().hex[:12]
+        name = self._check_name(name)
+        if self.store.session_id_by_name(name) is not None:
+            raise Conflict(f"a session named {name!r} already exists")
+        if not files:
+            raise BadInput("files: no files uploaded; send one zip or PNG files in field 'files'")
+        total_bytes = sum(len(f.data) for f in files)
+        if total_bytes > self.settings.max_upload_bytes:
+            raise TooLarge(
+                f"upload of {total_bytes} bytes exceeds max_upload_bytes={self.settings.max_upload_bytes}"
+            )
+        members: list[tuple[str, bytes]] = []
+        gt_text: str | None = None
+        zip_sensor: SensorConfig | None = None
+        if len(files) == 1 and files[0].data[:4] == b"PK\x03\x04":
+            members, gt_text, zip_sensor = self._read_zip(files[0])
+        else:
+            for f in files:
+                base = PurePosixPath(f.filename.replace("\\", "/")).name or "unnamed.png"
+                members.append((base, f.data))
+        if not members:
+            raise BadInput(f"{files[0].filename}: no .png frames found")
+        if len(members) > self.settings.max_frames_per_session:
+            raise TooLarge(
+                f"{len(members)} frames exceed max_frames_per_session={self.settings.max_frames_per_session}"
+            )
+        names = [m[0] for m in members]
+        dupes = sorted({n for n in names if names.count(n) > 1})
+        if dupes:
+            raise BadInput(f"duplicate frame names: {', '.join(dupes[:5])}")
+        cfg = sensor or zip_sensor or default_sensor()
+        ordered, times, stamps = frame_times(names, cfg)
+        by_name = dict(members)
+        decoded: list[tuple[str, float, datetime | None, bytes, NDArray[np.uint8]]] = []
+        notes: list[str] = []
+        n = len(ordered)
+        for i, (fname, t, ts) in enumerate(zip(ordered, times, stamps, strict=True)):
+            data = by_name[fname]
+            img, w = self._decode(data, fname, cfg)
+            if w:
+                notes.extend(w)
+                data = encode_png(img)
+            decoded.append((fname, t, ts, data, img))
+            if i % 25 == 0 or i == n - 1:
+                self.bus.emit("upload_progress", upload_id=upload_id, stage="validating", done=i + 1, total=n)
+        gt_rows = self._parse_ground_truth(gt_text) if gt_text is not None else []
+
+        sid = self.store.create_session(name, cfg.model_dump_json(), "upload")
+        try:
+            rows = []
+            frames = []
+            for i, (fname, t, ts, data, img) in enumerate(decoded):
+                self.store.write_frame_file(sid, i, data)
+                rows.append((i, t, fname, ts.isoformat() if ts else None, len(data)))
+                frames.append(Frame(index=i, t=t, image=img, name=fname, timestamp=ts))
+                if i % 25 == 0 or i == n - 1:
+                    self.bus.emit(
+                        "upload_progress", session_id=sid, upload_id=upload_id, stage="storing",
+                        done=i + 1, total=n,
+                    )
+            self.store.add_frames_bulk(sid, rows)
+            if stamps and stamps[0] is not None:
+                self.store.set_session_field(sid, "t0", stamps[0].isoformat())
+            if gt_rows:
+                self.store.add_ground_truth(sid, gt_rows)
+        except BaseException:
+            self.store.delete_session(sid)
+            raise
+        self.cache.put(sid, frames)
+        out = self.get_session(sid)
+        self.bus.emit("session_created", session_id=sid, session=out.model_dump(mode="json"))
+        self.bus.emit("upload_progress", session_id=sid, upload_id=upload_id, stage="done", done=n, total=n)
+        return UploadOut(upload_id=upload_id, session=out, warnings=notes[:100])
+
+    def _read_zip(self, f: UploadFile) -> tuple[list[tuple[str, bytes]], str | None, SensorConfig | None]:
+        try:
+            zf = zipfile.ZipFile(io.BytesIO(f.data))
+        except zipfile.BadZipFile as exc:
+            raise BadInput(f"{f.filename}: not a readable zip file ({exc})") from exc
+        with zf:
+            infos = [i for i in zf.infolist() if not i.is_dir()]
+            if len(infos) > self.settings.max_zip_members:
+                raise TooLarge(
+                    f"{f.filename}: {len(infos)} members exceed max_zip_members={self.settings.max_zip_members}"
+                )
+            declared = sum(i.file_size for i in infos)
+            if declared > self.settings.max_zip_uncompressed_bytes:
+                raise TooLarge(
+                    f"{f.filename}: {declared} bytes uncompressed exceed "
+                    f"max_zip_uncompressed_bytes={self.settings.max_zip_uncompressed_bytes}"
+                )
+            members: list[tuple[str, bytes]] = []
+            gt_text: str | None = None
+            sensor: SensorConfig | None = None
+            budget = self.settings.max_zip_uncompressed_bytes
+            for info in infos:
+                raw = info.filename
+                p = PurePosixPath(raw.replace("\\", "/"))
+                if raw.startswith(("/", "\\")) or re.match(r"^[A-Za-z]:", raw) or ".." in p.parts:
+                    raise BadInput(f"{f.filename}: member {raw!r} has an absolute or parent path")
+                base = p.name
+                if base.startswith(".") or "__MACOSX" in p.parts:
+                    continue
+                low = base.lower()
+                if not (low.endswith(".png") or low in ("ground_truth.csv", "session.json")):
+                    continue
+                data = self._read_member(zf, info, budget, f.filename)
+                budget -= len(data)
+                if low.endswith(".png"):
+                    members.append((base, data))
+                elif low == "ground_truth.csv":
+                    gt_text = data.decode("utf-8", errors="replace")
+                else:
+                    sensor = self._sensor_from_json(data, f"{f.filename}:{raw}")
+            return members, gt_text, sensor
+
+    def _read_member(self, zf: zipfile.ZipFile, info: zipfile.ZipInfo, budget: int, label: str) -> bytes:
+        limit = min(budget, self.settings.max_frame_bytes * 4)
+        with zf.open(info) as fh:
+            data = fh.read(limit + 1)
+        if len(data) > limit:
+            raise TooLarge(
+                f"{label}: member {info.filename!r} decompresses beyond the limits "
+                f"(max_zip_uncompressed_bytes / max_frame_bytes)"
+            )
+        return data
+
+    @staticmethod
+    def _sensor_from_json(data: bytes, label: str) -> SensorConfig | None:
+        try:
+            meta = json.loads(data.decode("utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise BadInput(f"{label}: not valid JSON ({exc})") from exc
+        s = meta.get("sensor") if isinstance(meta, dict) else None
+        if s is None:
+            return None
+        try:
+            return SensorConfig.model_validate(s)
+        except ValidationError as exc:
+            raise BadInput(f"{label}: invalid sensor: {exc.errors()[0].get('msg')}") from exc
+
+    @staticmethod
+    def _parse_ground_truth(text: str) -> list[tuple[int, float, int, float, float, float, float, int]]:
+        reader = csv.DictReader(io.StringIO(text))
+        missing = [c for c in GT_COLUMNS if c not in (reader.fieldnames or [])]
+        if missing:
+            raise BadInput(f"ground_truth.csv: missing columns {', '.join(missing)}")
+        rows = []
+        for n, r in enumerate(reader, start=2):
+            try:
+                vals = (
+                    int(r["frame"]), float(r["t"]), int(r["id"]), float(r["x"]), float(r["y"]),
+                    float(r["vx"]), float(r["vy"]), int(float(r["visible"])),
+                )
+            except (TypeError, ValueError) as exc:
+                raise BadInput(f"ground_truth.csv line {n}: {exc}") from exc
+            if not all(math.isfinite(v) for v in vals):
+                raise BadInput(f"ground_truth.csv line {n}: non-finite value")
+            rows.append(vals)
+        return rows
+
+    # ---- sample sessions --------------------------------------------------------------------
+    def register_samples(self, samples_dir: Path, run: bool = True) -> list[int]:
+        """Register each ``<samples_dir>/<name>/frames/`` folder once (remembered by folder
+        name, so a deleted sample stays deleted); frames are hard-linked or copied in. Starts a
+        default run for each new one when ``run``. Returns the new session ids."""
+        root = Path(samples_dir)
+        if not root.is_dir():
+            return []
+        new: list[int] = []
+        for folder in sorted(p for p in root.iterdir() if (p / "frames").is_dir()):
+            key = f"sample:{folder.name}"
+            if self.store.get_meta(key) is not None:
+                continue
+            try:
+                sid = self._register_sample(folder)
+            except (BadInput, FrameError, OSError, ValueError) as exc:
+                log.warning("sample session %s not registered: %s", folder, exc)
+                continue
+            self.store.set_meta(key, str(sid))
+            new.append(sid)
+            if run and self.store.frame_count(sid):
+                self.create_run(sid, name="default")
+        return new
+
+    def _register_sample(self, folder: Path) -> int:
+        sensor = default_sensor()
+        meta_file = folder / "session.json"
+        if meta_file.is_file():
+            sensor = self._sensor_from_json(meta_file.read_bytes(), str(meta_file)) or sensor
+        names = [p.name for p in (folder / "frames").iterdir() if p.suffix.lower() == ".png"]
+        if not names:
+            raise BadInput(f"{folder}: no frames")
+        ordered, times, stamps = frame_times(names, sensor)
+        first = (folder / "frames" / ordered[0]).read_bytes()
+        w, h, _, _ = png_dimensions(first, ordered[0])
+        if (w, h) != (sensor.width, sensor.height):
+            raise BadInput(f"{folder}: frames are {w} x {h}, sensor expects {sensor.width} x {sensor.height}")
+        gt = folder / "ground_truth.csv"
+        gt_rows = self._parse_ground_truth(gt.read_text(encoding="utf-8")) if gt.is_file() else []
+        name = folder.name
+        if self.store.session_id_by_name(name) is not None:
+            name = f"{folder.name} (sample)"
+        sid = self.store.create_session(name, sensor.model_dump_json(), f"sample:{folder.name}")
+        rows = []
+        for i, (fname, t, ts) in enumerate(zip(ordered, times, stamps, strict=True)):
+            src = folder / "frames" / fname
+            nbytes = src.stat().st_size
+            self._link_frame(sid, i, src)
+            rows.append((i, t, fname, ts.isoformat() if ts else None, nbytes))
+        self.store.add_frames_bulk(sid, rows)
+        if stamps and stamps[0] is not None:
+            self.store.set_session_field(sid, "t0", stamps[0].isoformat())
+        if gt_rows:
+            self.store.add_ground_truth(sid, gt_rows)
+        self.bus.emit("session_created", session_id=sid, session=self.get_session(sid).model_dump(mode="json"))
+        return sid
+
+    def _link_frame(self, sid: int, index: int, src: Path) -> None:
+        dst = self.store.frame_path(sid, index)
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        if dst.exists():
+            dst.unlink()
+        try:
+            os.link(src, dst)
+        except OSError:
+            shutil.copyfile(src, dst)
+
+    # ---- frames -----------------------------------------------------------------------------
+    def frames_info(self, sid: int) -> FramesInfo:
+        """Count and times (s) of a session's frames."""
+        self.store.session_row(sid)
+        rows = self.store.frame_rows(sid)
+        return FramesInfo(session_id=sid, count=len(rows), times=[r.t for r in rows])
+
+    def frame_png(self, sid: int, index: int) -> bytes:
+        """The stored PNG bytes of one frame."""
+        self.store.session_row(sid)
+        return self.store.read_frame(sid, index)
+
+    def session_frames(self, sid: int) -> list[Frame]:
+        """All decoded frames of a session (from the in-memory cache; loads on a miss)."""
+        sensor = self._sensor(sid)
+
+        def load() -> list[Frame]:
+            out = []
+            for r in self.store.frame_rows(sid):
+                data = self.store.read_frame(sid, r.index)
+                img, _ = self._decode(data, f"session {sid} frame {r.index}", sensor)
+                ts = datetime.fromisoformat(r.timestamp) if r.timestamp else None
+                out.append(Frame(index=r.index, t=r.t, image=img, name=r.name, timestamp=ts))
+            return out
+
+        return self.cache.get(sid, load)
+
+    def frame_image(self, sid: int, index: int) -> NDArray[np.uint8]:
+        """One decoded frame, (H, W) uint8."""
+        frames = self.session_frames(sid)
+        if not 0 <= index < len(frames):
+            raise NotFound(f"frame {index} of session {sid} not found")
+        return frames[index].image
+
+    def add_frame(
+        self,
+        sid: int,
+        data: bytes,
+        t: float | None = None,
+        name: str | None = None,
+        timestamp: datetime | None = None,
+        wait: bool = False,
+        timeout: float = 30.0,
+    ) -> FrameStored:
+        """Store one streamed PNG frame durably, then queue it for the live pipeline.
+
+        Time, in order of precedence: ``t`` (s since the session's first frame), ``timestamp``
+        or a sensor-style ``name`` (``[YYYY-MM-DD HH-MM-SS-mmm].png``, relative to the
+        session's first timestamp), else the previous frame's t + 1/frame_rate. Times must
+        increase (`Conflict` otherwise). With ``wait`` the result is returned too.
+        """
+        arrived = time.perf_counter()
+        sensor = self._sensor(sid)
+        label = name or "frame"
+        img, notes = self._decode(data, label, sensor)
+        if notes:
+            data = encode_png(img)
+        if t is not None and not math.isfinite(t):
+            raise BadInput("t: must be a finite number of seconds")
+        ts = timestamp or (parse_sensor_timestamp(name) if name else None)
+        with self.store.frame_lock(sid):
+            row = self.store.session_row(sid)
+            last = self.store.last_frame(sid)
+            count = 0 if last is None else last.index + 1
+            if count >= self.settings.max_frames_per_session:
+                raise TooLarge(
+                    f"session {sid} holds {count} frames: max_frames_per_session="
+                    f"{self.settings.max_frames_per_session}"
+                )
+            if t is None and ts is not None:
+                t0s = row["t0"]
+                if t0s is None:
+                    t0 = ts if last is None else ts - timedelta(seconds=last.t + sensor.frame_interval)
+                    self.store.set_session_field(sid, "t0", t0.isoformat())
+                else:
+                    t0 = datetime.fromisoformat(t0s)
+                t = (ts - t0).total_seconds()
+            if t is None:
+                t = 0.0 if last is None else last.t + sensor.frame_interval
+            if last is not None and t <= last.t:
+                raise Conflict(
+                    f"frame time t={t:.6g} s is not after the last frame's t={last.t:.6g} s "
+                    f"(frame {last.index}); times must increase"
+                )
+            if last is None and t < 0:
+                raise BadInput(f"t: {t} s is negative")
+            fname = PurePosixPath(name.replace("\\", "/")).name if name else f"{count}.png"
+            index = self.store.add_frame(
+                sid, data, t, fname[:200], ts.isoformat() if ts else None, index=count
+            )
+            frame = Frame(index=index, t=t, image=img, name=fname, timestamp=ts)
+            self.cache.append(sid, frame)
+        self.bus.emit("frame_stored", session_id=sid, index=index, t=t, name=fname)
+        pending = self._live_session(sid, sensor).submit(frame, arrived)
+        result = None
+        if wait:
+            result = self._wait_pending(pending, timeout)
+        return FrameStored(
+            session_id=sid, index=index, t=t, name=fname, warnings=notes,
+            result=FrameResultOut.model_validate(result) if result is not None else None,
+        )
+
+    @staticmethod
+    def _wait_pending(pending: Pending, timeout: float) -> dict[str, Any] | None:
+        if not pending.done.wait(timeout):
+            return None
+        if pending.error is not None:
+            raise RuntimeError(f"frame {pending.frame.index}: processing failed: {pending.error}")
+        return pending.result
+
+    # ---- live -------------------------------------------------------------------------------
+    def _live_params(self, sid: int) -> Params:
+        raw = self.store.session_row(sid)["live_params"]
+        return Params.model_validate_json(raw) if raw else Params()
+
+    def _live_session(self, sid: int, sensor: SensorConfig) -> LiveSession:
+        with self._live_lock:
+            live = self._live.get(sid)
+            if live is not None:
+                return live
+            params = self._live_params(sid)
+            count = self.store.frame_count(sid)
+            rid = self.store.create_run(
+                sid, "live", params.model_dump_json(), total=count, name="live", status="running"
+            )
+            self.store.update_run(rid, started_at=time.time())
+            pipe = self._pipeline_factory(sensor, params)
+            live = LiveSession(sid, rid, pipe, self.store, self.bus, self.settings.live_queue_frames)
+            self._live[sid] = live
+        self.bus.emit("run_created", session_id=sid, run_id=rid, run=self.get_run(rid).model_dump(mode="json"))
+        return live
+
+    def live_run_id(self, sid: int) -> int | None:
+        """The run receiving this session's streamed results in this process, if any."""
+        with self._live_lock:
+            live = self._live.get(sid)
+        return None if live is None else live.run_id
+
+    def set_live_params(self, sid: int, params: Params) -> None:
+        """Params for the session's live pipeline; the current live run (if any) is finished
+        and the next streamed frame starts a new one."""
+        check_api_params(params)
+        self.store.set_session_field(sid, "live_params", params.model_dump_json())
+        with self._live_lock:
+            live = self._live.pop(sid, None)
+        if live is not None:
+            live.stop()
+            self.store.update_run(live.run_id, status="done", finished_at=time.time())
+            self.bus.emit("run_done", session_id=sid, run_id=live.run_id, run=self.get_run(live.run_id).model_dump(mode="json"))
+
+    def live_latencies_ms(self, sid: int) -> list[float]:
+        """Arrival-to-result latencies (ms) of the frames processed live in this process."""
+        with self._live_lock:
+            live = self._live.get(sid)
+        return [] if live is None else list(live.latencies_ms)
+
+    # ---- params & presets -------------------------------------------------------------------
+    @staticmethod
+    def default_params() -> Params:
+        return Params()
+
+    @staticmethod
+    def params_schema() -> dict[str, Any]:
+        return Params.model_json_schema()
+
+    @staticmethod
+    def validate_params(data: Any) -> Params:
+        """Validate a (possibly partial) params mapping; `ParamsInvalid` names each bad field."""
+        try:
+            params = Params.model_validate(data)
+        except ValidationError as exc:
+            raise ParamsInvalid(params_errors(exc)) from exc
+        return check_api_params(params)
+
+    def _preset_out(self, row: Any) -> PresetOut:
+        return PresetOut(
+            name=row["name"], params=json.loads(row["params"]),
+            created_at=row["created_at"], updated_at=row["updated_at"],
+        )
+
+    def list_presets(self) -> list[PresetOut]:
+        return [self._preset_out(r) for r in self.store.preset_rows()]
+
+    def get_preset(self, name: str) -> PresetOut:
+        return self._preset_out(self.store.preset_row(name))
+
+    def put_preset(self, name: str, params: Params) -> PresetOut:
+        """Create or replace a named preset (names: letters, digits, space _ . -; <= 64)."""
+        if not PRESET_NAME_RE.match(name):
+            raise BadInput(f"preset name {name!r}: use 1-64 letters, digits, space, _ . - (starting with a letter or digit)")
+        check_api_params(params)
+        self.store.put_preset(name, params.model_dump_json())
+        self.bus.emit("preset_changed", name=name, deleted=False)
+        return self.get_preset(name)
+
+    def delete_preset(self, name: str) -> None:
+        self.store.delete_preset(name)
+        self.bus.emit("preset_changed", name=name, deleted=True)
+
+    # ---- runs -------------------------------------------------------------------------------
+    def create_run(
+        self,
+        sid: int,
+        params: Params | None = None,
+        preset: str | None = None,
+        name: str | None = None,
+    ) -> RunOut:
+        """Queue a batch run of the session's frames (params, else the preset's, else defaults)."""
+        self.store.session_row(sid)
+        if params is None and preset is not None:
+            params = Params.model_validate_json(self.store.preset_row(preset)["params"])
+        params = check_api_params(params or Params())
+        total = self.store.frame_count(sid)
+        rid = self.store.create_run(sid, "batch", params.model_dump_json(), total, name or preset)
+        run = self.get_run(rid)
+        self.bus.emit("run_created", session_id=sid, run_id=rid, run=run.model_dump(mode="json"))
+        self.jobs.submit(rid, lambda job: self._run_job(job, sid, params))
+        return run
+
+    def _run_job(self, job: Job, sid: int, params: Params) -> None:
+        rid = job.run_id
+        if job.cancelled:
+            self._finish_run(sid, rid, "cancelled", None, {})
+            return
+        started = time.time()
+        self.store.update_run(rid, status="running", started_at=started)
+        self.bus.emit("run_started", session_id=sid, run_id=rid)
+        t_wall = time.perf_counter()
+        try:
+            sensor = self._sensor(sid)
+            frames = self.session_frames(sid)
+            total = len(frames)
+            t_loaded = time.perf_counter()
+            self.store.update_run(rid, total=total)
+            pipe = self._pipeline_factory(sensor, params)
+            batch: list[tuple[int, float, str]] = []
+            sums: dict[str, float] = {}
+            last_flush = time.perf_counter()
+            done = 0
+            for fr in frames:
+                if job.cancelled:
+                    if batch:
+                        self.store.add_run_frames(rid, batch, done=done)
+                    self._finish_run(sid, rid, "cancelled", None, self._timing_summary(sums, done, t_wall, t_loaded))
+                    return
+                r = pipe.process(fr)
+                for k, v in r.timings_ms.items():
+                    sums[k] = sums.get(k, 0.0) + float(v)
+                d = R.frame_result_dict(r)
+                batch.append((d["index"], d["t"], json.dumps(d)))
+                done += 1
+                job.progress(done, total)
+                now = time.perf_counter()
+                if len(batch) >= 100 or now - last_flush > 0.5:
+                    self.store.add_run_frames(rid, batch, done=done)
+                    batch = []
+                    last_flush = now
+                    self.bus.emit("run_progress", session_id=sid, run_id=rid, done=done, total=total)
+            if batch:
+                self.store.add_run_frames(rid, batch, done=done)
+            self.bus.emit("run_progress", session_id=sid, run_id=rid, done=done, total=total)
+            self._finish_run(sid, rid, "done", None, self._timing_summary(sums, done, t_wall, t_loaded))
+        except Exception as exc:  # noqa: BLE001 - the run records why it failed
+            log.exception("run %d failed", rid)
+            self._finish_run(sid, rid, "failed", f"{type(exc).__name__}: {exc}", {})
+
+    @staticmethod
+    def _timing_summary(sums: Mapping[str, float], done: int, t_wall: float, t_loaded: float) -> dict[str, float]:
+        wall = time.perf_counter() - t_wall
+        out = {"wall_s": wall, "load_s": t_loaded - t_wall, "frames": float(done)}
+        out["fps"] = done / (wall - (t_loaded - t_wall)) if done and wall > t_loaded - t_wall else 0.0
+        for k, v in sums.items():
+            out[f"mean_ms_{k}"] = v / done if done else 0.0
+        return out
+
+    def _finish_run(self, sid: int, rid: int, status: str, error: str | None, timings: Mapping[str, float]) -> None:
+        try:
+            self.store.update_run(
+                rid, status=status, error=error, timings=json.dumps(dict(timings)), finished_at=time.time()
+            )
+        except Exception:  # noqa: BLE001 - the session may have been deleted meanwhile
+            log.warning("could not record the end of run %d", rid)
+            return
+        kind = {"done": "run_done", "failed": "run_failed", "cancelled": "run_cancelled"}[status]
+        try:
+            run = self.get_run(rid).model_dump(mode="json")
+        except NotFound:
+            return
+        self.bus.emit(kind, session_id=sid, run_id=rid, run=run, error=error)
+
+    def list_runs(self, sid: int) -> list[RunOut]:
+        """All runs of a session, oldest first."""
+        self.store.session_row(sid)
+        return [self._run_out(r) for r in self.store.run_rows(sid)]
+
+    def get_run(self, rid: int) -> RunOut:
+        out = self._run_out(self.store.run_row(rid))
+        job = self.jobs.get(rid)
+        if job is not None and out.status == "running" and job.done > out.done:
+            out = out.model_copy(update={"done": job.done, "progress": job.done / max(1, job.total)})
+        return out
+
+    def cancel_run(self, rid: int) -> RunOut:
+        """Ask a queued/running batch run to stop; returns the run (finished runs unchanged)."""
+        self.store.run_row(rid)
+        self.jobs.cancel(rid)
+        return self.get_run(rid)
+
+    def wait_run(self, rid: int, timeout: float | None = 60.0) -> RunOut:
+        """Block until a batch run is no longer queued/running (for scripts and tests)."""
+        self.store.run_row(rid)
+        self.jobs.wait(rid, timeout=timeout)
+        return self.get_run(rid)
+
+    def results(self, rid: int, start: int = 0, stop: int | None = None) -> ResultsOut:
+        """Per-frame results of frames ``start <= index < stop`` (at most
+        ``max_results_per_request`` frames)."""
+        self.store.run_row(rid)
+        if start < 0 or (stop is not None and stop < start):
+            raise BadInput(f"start={start}, stop={stop}: need 0 <= start <= stop")
+        cap = self.settings.max_results_per_request
+        stop_eff = start + cap if stop is None else min(stop, start + cap)
+        frames = self.store.run_frames(rid, start, stop_eff)
+        return ResultsOut(
+            run_id=rid, start=start, stop=stop_eff,
+            frames=[FrameResultOut.model_validate(f) for f in frames],
+        )
+
+    def frame_result(self, rid: int, index: int) -> FrameResultOut | None:
+        """One frame's stored result, or None if the run has not produced it (yet)."""
+        self.store.run_row(rid)
+        got = self.store.run_frames(rid, index, index + 1)
+        return FrameResultOut.model_validate(got[0]) if got else None
+
+    def frame_layers(self, rid: int, index: int) -> Any:
+        """The full `pipeline.types.FrameResult` (pixel layers included) of frame ``index`` of
+        a run, recomputed with the run's params. Sequential calls (index, index+1, ...) cost
+        one frame each; going backwards replays from the run's first frame."""
+        row = self.store.run_row(rid)
+        sid = int(row["session_id"])
+        first = self.store.run_frames(rid, 0, None)[:1]
+        first_index = int(first[0]["index"]) if first else 0
+        frames = self.session_frames(sid)
+        if not first_index <= index < len(frames):
+            raise NotFound(f"frame {index} of run {rid} not found")
+        with self._cursors_lock:
+            cur = self._cursors.get(rid)
+            if cur is None or cur.next_index > index + 1 or (cur.next_index == index + 1 and cur.last is None):
+                params = Params.model_validate_json(row["params"])
+                cur = _LayerCursor(self._pipeline_factory(self._sensor(sid), params), first_index)
+                cur.session_id = sid  # type: ignore[attr-defined]
+                self._cursors[rid] = cur
+            self._cursors.move_to_end(rid)
+            while len(self._cursors) > 4:
+                self._cursors.popitem(last=False)
+        with cur.lock:
+            if cur.next_index == index + 1 and cur.last is not None:
+                return cur.last
+            if cur.next_index > index:
+                cur.pipeline = self._pipeline_factory(self._sensor(sid), Params.model_validate_json(row["params"]))
+                cur.next_index = first_index
+            while cur.next_index <= index:
+                cur.last = cur.pipeline.process(frames[cur.next_index])
+                cur.next_index += 1
+            return cur.last
+
+    # ---- tracks & exports -------------------------------------------------------------------
+    def _points(self, rid: int) -> dict[int, list[dict[str, Any]]]:
+        return R.track_points(self.store.run_frames(rid))
+
+    def _labels_map(self, rid: int) -> dict[int, str]:
+        return {int(r["track_id"]): str(r["label"]) for r in self.store.current_labels(rid)}
+
+    def tracks(self, rid: int, points: bool = True) -> TracksOut:
+        """Every track of a run with its label and (optionally) its rows."""
+        self.store.run_row(rid)
+        summaries = R.track_summaries(self._points(rid), self._labels_map(rid), with_points=points)
+        return TracksOut.model_validate({"run_id": rid, "tracks": summaries})
+
+    def tracks_csv(self, rid: int) -> str:
+        """All track rows: t,frame,id,x,y,vx,vy,v,status,x_pred_1s,y_pred_1s."""
+        self.store.run_row(rid)
+        return R.tracks_csv(self._points(rid))
+
+    def _dataset(self, rid: int, track_ids: Iterable[int] | None = None) -> list[dict[str, Any]]:
+        row = self.store.run_row(rid)
+        sensor = self._sensor(int(row["session_id"]))
+        pts = self._points(rid)
+        if track_ids is None:
+            labels = self._labels_map(rid)
+            track_ids = [t for t, lab in labels.items() if lab == "pedestrian" and t in pts]
+        return R.dataset_rows(pts, track_ids, sensor.frame_interval)
+
+    def export_csv(self, rid: int) -> str:
+        """Pedestrian-labelled tracks as a trajectory dataset
+        (t,id,x,y,vx,vy,x_025s,y_025s,x_1s,y_1s), for ``python -m pipeline train --init``."""
+        return R.dataset_csv(self._dataset(rid))
+
+    # ---- labels -----------------------------------------------------------------------------
+    def _track_ids(self, rid: int) -> set[int]:
+        return set(self._points(rid))
+
+    def labels(self, rid: int, history: bool = False) -> LabelsOut:
+        self.store.run_row(rid)
+        cur = [LabelOut(track_id=r["track_id"], label=r["label"], changed_at=r["changed_at"]) for r in self.store.current_labels(rid)]
+        hist = (
+            [LabelOut(track_id=r["track_id"], label=r["label"], changed_at=r["changed_at"]) for r in self.store.label_history(rid)]
+            if history
+            else None
+        )
+        return LabelsOut(run_id=rid, labels=cur, history=hist)
+
+    def set_label(self, rid: int, track_id: int, label: str) -> LabelOut:
+        """Label one track of a run (pedestrian / noise / unsure); history is kept."""
+        out = self.set_labels(rid, {track_id: label})
+        return next(lab for lab in out.labels if lab.track_id == track_id)
+
+    def set_labels(self, rid: int, labels: Mapping[int, str]) -> LabelsOut:
+        """Label several tracks at once (all or nothing)."""
+        row = self.store.run_row(rid)
+        known = self._track_ids(rid)
+        for tid, lab in labels.items():
+            if lab not in LABELS:
+                raise BadInput(f"label {lab!r} for track {tid}: expected one of {', '.join(LABELS)}")
+            if int(tid) not in known:
+                raise NotFound(f"track {tid} not found in run {rid}")
+        now = self.store.set_labels(rid, int(row["session_id"]), {int(k): v for k, v in labels.items()})
+        for tid, lab in labels.items():
+            self.bus.emit(
+                "label_changed", session_id=int(row["session_id"]), run_id=rid,
+                track_id=int(tid), label=lab, changed_at=now,
+            )
+        return self.labels(rid)
+
+    # ---- metrics ----------------------------------------------------------------------------
+    def metrics(self, rid: int) -> MetricsOut:
+        """Label counts, tracking metrics vs ground truth (if any), prediction scores on
+        pedestrian-labelled tracks (the run's online predictions and cv / kalman baselines)."""
+        row = self.store.run_row(rid)
+        sid = int(row["session_id"])
+        sensor = self._sensor(sid)
+        pts = self._points(rid)
+        labels = {t: lab for t, lab in self._labels_map(rid).items() if t in pts}
+        n = {k: sum(1 for v in labels.values() if v == k) for k in LABELS}
+        pn = n["pedestrian"] + n["noise"]
+        counts = LabelCounts(
+            tracks=len(pts), labelled=len(labels), pedestrian=n["pedestrian"], noise=n["noise"],
+            unsure=n["unsure"], unlabelled=len(pts) - len(labels),
+            noise_id_share=(n["noise"] / pn) if pn else None,
+        )
+        tracking, tracking_note = self._tracking_metrics(sid, rid, sensor)
+        prediction, prediction_note = self._prediction_metrics(rid, pts, labels, sensor)
+        return MetricsOut(
+            run_id=rid, counts=counts, tracking=tracking, tracking_note=tracking_note,
+            prediction=prediction, prediction_note=prediction_note,
+        )
+
+    def _tracking_metrics(self, sid: int, rid: int, sensor: SensorConfig) -> tuple[dict[str, Any] | None, str | None]:
+        gt = self.store.ground_truth(sid)
+        if not gt:
+            return None, "no ground truth for this session"
+        try:
+            from app.metrics import tracking_metrics
+        except ImportError as exc:  # pragma: no cover - depends on pipeline.metrics landing
+            return None, f"tracking metrics unavailable: {exc}"
+        try:
+            return tracking_metrics([dict(r) for r in gt], self.store.run_frames(rid), sensor), None
+        except ImportError as exc:
+            return None, f"tracking metrics unavailable: {exc}"
+
+    def _prediction_metrics(
+        self,
+        rid: int,
+        pts: Mapping[int, list[dict[str, Any]]],
+        labels: Mapping[int, str],
+        sensor: SensorConfig,
+    ) -> tuple[dict[str, PredictionScore] | None, str | None]:
+        peds = [t for t, lab in labels.items() if lab == "pedestrian"]
+        if not peds:
+            return None, "label tracks as pedestrian to score predictions"
+        rows = R.dataset_rows(pts, peds, sensor.frame_interval)
+        target = [r for r in rows if r["x_1s"] is not None]
+        if not target:
+            return None, "no pedestrian rows with a +1 s position in the same gap-free track"
+        out: dict[str, PredictionScore] = {}
+        online = [
+            math.hypot(r["x_pred_1s"] - r["x_1s"], r["y_pred_1s"] - r["y_1s"])
+            for r in target
+            if r["x_pred_1s"] is not None
+        ]
+        out["online"] = _score(online)
+        try:
+            from app.metrics import baseline_errors
+        except ImportError:  # pragma: no cover
+            return out, "baselines unavailable"
+        note = None
+        for kind in ("cv", "kalman"):
+            try:
+                out[kind] = _score(baseline_errors(kind, pts, peds, sensor.frame_interval))
+            except ImportError as exc:
+                note = f"baselines unavailable: {exc}"
+        return out, note
+
+
+def _score(errors: Sequence[float]) -> PredictionScore:
+    if not errors:
+        return PredictionScore(rmse_m=None, hit_rate=None, n=0)
+    e = np.asarray(errors, dtype=np.float64)
+    return PredictionScore(
+        rmse_m=float(np.sqrt(np.mean(e**2))), hit_rate=float(np.mean(e <= HIT_RADIUS_M)), n=int(e.size)
+    )
+
+
+def read_upload_stream(fh: BinaryIO, limit: int, label: str) -> bytes:
+    """Read an uploaded file up to ``limit`` bytes (`TooLarge` beyond it)."""
+    data = fh.read(limit + 1)
+    if len(data) > limit:
+        raise TooLarge(f"{label}: upload exceeds max_upload_bytes={limit}")
+    return bytes(data)
