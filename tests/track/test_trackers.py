@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
+from pipeline.track.kalman import KalmanState
 from pipeline.track.params import KalmanParams, NearestParams, TrackerParams
 from pipeline.track.step import Tracker, init_track_state, track_step
 from tests.track.helpers import det, ids_at, run
@@ -190,6 +191,7 @@ def test_state_is_not_mutated_and_time_must_increase() -> None:
     state = init_track_state(KALMAN)
     s1, _ = track_step(state, [det(0, 2)], 0.0, KALMAN)
     s2, _ = track_step(s1, [det(0.25, 2)], 0.25, KALMAN)
+    assert isinstance(s1, KalmanState)
     assert s1.n == 1 and int(s1.hits[0]) == 1
     with pytest.raises(ValueError, match="not after"):
         track_step(s2, [], 0.25, KALMAN)
