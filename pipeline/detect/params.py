@@ -17,6 +17,9 @@ class PreprocessParams(_Stage):
     blur_sigma_px: float = Field(7.0, ge=0.0, le=50.0, description="Gaussian sigma (pixels)")
     near_field_m: float = Field(1.0, ge=0.0, le=10.0, description="range zeroed in the mask (m)")
     near_field_mode: Literal["radial", "rows"] = "radial"
+    exact_cv2_blur: bool = Field(
+        False, description="use cv2.GaussianBlur instead of the equivalent separable filter"
+    )
 
 
 class PatsParams(_Stage):
@@ -53,7 +56,12 @@ class OcclusionParams(_Stage):
 
     enabled: bool = True
     area_factor: float = Field(3.0, ge=1.0, le=100.0)
-    mask_scores: bool = Field(True, description="also freeze score updates inside boxes")
+    mask_scores: bool = Field(
+        True, description="also mask the foreground inside boxes (minus red boxes) for scoring"
+    )
+    straddle: Literal["centred", "bbox"] = Field(
+        "centred", description="horizontal growth of boxes straddling the midline"
+    )
 
 
 class BoundaryParams(_Stage):

@@ -1,0 +1,91 @@
+"""Site calibration: the noise map and static exclusion masks.
+
+The noise map is the per-pixel share of frames in which the pixel is foreground (after the
+near-field cut), accumulated incrementally in the detection state. Exclusion masks (a PNG
+mask, non-zero = excluded, and/or polygons in metres) remove pixels before candidate selection.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from pipeline.config import SensorConfig
+from pipeline.frames import FrameError, decode_png, encode_png
+from pipeline.geometry import m_to_px
+
+
+def noise_share(counts: NDArray[np.uint32], n_frames: int) -> NDArray[np.float64]:
+    """Foreground share per pixel, float (H, W) in [0, 1] (zeros before the first frame)."""
+    if n_frames <= 0:
+        return np.zeros(counts.shape, dtype=np.float64)
+    return counts.astype(np.float64) / float(n_frames)
+
+
+def exclusion_from_noise_map(
+    noise: NDArray[np.floating], threshold: float, grow_px: int = 0
+) -> NDArray[np.bool_]:
+    """Exclusion mask of pixels whose noise share is >= ``threshold``, bool (H, W), optionally
+    grown by ``grow_px`` pixels (elliptical element)."""
+    if not 0.0 <= threshold <= 1.0:
+        raise ValueError(f"threshold: {threshold} is outside [0, 1]")
+    mask = np.asarray(noise) >= threshold
+    if grow_px > 0 and mask.any():
+        size = 2 * grow_px + 1
+        el = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
+        mask = cv2.dilate(mask.view(np.uint8), el).view(bool)
+    return mask
+
+
+def polygons_mask(
+    polygons_m: Sequence[Sequence[tuple[float, float]]], sensor: SensorConfig
+) -> NDArray[np.bool_]:
+    """Rasterise polygons given in metres ((x, y) vertices) to bool (H, W) with cv2.fillPoly
+    (1/256-pixel vertex precision; pixels whose centres fall inside are set)."""
+    out = np.zeros((sensor.height, sensor.width), dtype=np.uint8)
+    shift = 8
+    polys = []
+    for k, poly in enumerate(polygons_m):
+        pts = np.asarray(poly, dtype=np.float64).reshape(-1, 2)
+        if pts.shape[0] < 3:
+            raise ValueError(f"exclusion.polygons_m[{k}]: a polygon needs at least 3 vertices")
+        rows, cols = m_to_px(pts[:, 0], pts[:, 1], sensor)
+        fixed = np.round(np.column_stack((cols, rows)) * (1 << shift)).astype(np.int32)
+        polys.append(fixed.reshape(-1, 1, 2))
+    if polys:
+        cv2.fillPoly(out, polys, 1, lineType=cv2.LINE_8, shift=shift)
+    return out.view(bool)
+
+
+def load_mask_png(path: str | Path, sensor: SensorConfig) -> NDArray[np.bool_]:
+    """A PNG mask (non-zero = excluded) of the sensor's size, as bool (H, W)."""
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise FrameError(f"{p}: cannot read exclusion mask ({exc.strerror})") from exc
+    return decode_png(data, str(p), sensor) > 0
+
+
+def save_mask_png(mask: NDArray[np.bool_], path: str | Path) -> None:
+    """Write a bool mask as an 8-bit PNG (255 = excluded)."""
+    Path(path).write_bytes(encode_png(np.where(mask, 255, 0).astype(np.uint8)))
+
+
+def exclusion_mask(
+    mask_path: str | None,
+    polygons_m: Sequence[Sequence[tuple[float, float]]],
+    sensor: SensorConfig,
+) -> NDArray[np.bool_] | None:
+    """The static exclusion mask from a PNG and/or polygons, or None when neither is given."""
+    out: NDArray[np.bool_] | None = None
+    if mask_path:
+        out = load_mask_png(mask_path, sensor)
+    if polygons_m:
+        poly = polygons_mask(polygons_m, sensor)
+        out = poly if out is None else (out | poly)
+    return out

@@ -1,0 +1,92 @@
+"""From DBSCAN labels to `Cluster` objects (centroid, oriented extent, boxes) and the extent test."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pipeline.config import SensorConfig
+from pipeline.detect.dbscan import DbscanResult
+from pipeline.detect.types import Band, Cluster, MetreBox, PixelBox, Removal
+
+
+def oriented_extent(x: NDArray[np.float64], y: NDArray[np.float64]) -> float:
+    """Span (m) of points (x, y) along their principal axis (first right-singular vector of the
+    centred points, i.e. the top eigenvector of their scatter matrix); 0 for one point."""
+    if x.shape[0] < 2:
+        return 0.0
+    dx = x - x.mean()
+    dy = y - y.mean()
+    sxx = float(dx @ dx)
+    syy = float(dy @ dy)
+    sxy = float(dx @ dy)
+    # top eigenvector of [[sxx, sxy], [sxy, syy]]
+    theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+    proj = dx * np.cos(theta) + dy * np.sin(theta)
+    return float(proj.max() - proj.min())
+
+
+def pixel_box_m(box: PixelBox, sensor: SensorConfig) -> MetreBox:
+    """Metre box of a pixel box (pixel edges)."""
+    px = sensor.pixel_size
+    return MetreBox(
+        x0=sensor.fov_x[0] + box.col0 * px,
+        y0=sensor.fov_y[0] + box.row0 * px,
+        x1=sensor.fov_x[0] + (box.col1 + 1) * px,
+        y1=sensor.fov_y[0] + (box.row1 + 1) * px,
+    )
+
+
+def make_cluster(
+    band: Band, rows: NDArray[np.int32], cols: NDArray[np.int32], sensor: SensorConfig
+) -> Cluster:
+    """A `Cluster` of the given pixels (int32 (N,) each, N >= 1)."""
+    px = sensor.pixel_size
+    x = sensor.fov_x[0] + (cols.astype(np.float64) + 0.5) * px
+    y = sensor.fov_y[0] + (rows.astype(np.float64) + 0.5) * px
+    box = PixelBox(int(cols.min()), int(rows.min()), int(cols.max()), int(rows.max()))
+    return Cluster(
+        band=band,
+        rows=rows,
+        cols=cols,
+        x=float(x.mean()),
+        y=float(y.mean()),
+        extent_m=oriented_extent(x, y),
+        box_px=box,
+        box_m=pixel_box_m(box, sensor),
+    )
+
+
+def clusters_from_dbscan(res: DbscanResult, band: Band, sensor: SensorConfig) -> list[Cluster]:
+    """One `Cluster` per DBSCAN label (core and border points; noise dropped), in label order."""
+    if res.n_clusters == 0:
+        return []
+    keep = res.labels >= 0
+    labels = res.labels[keep]
+    rows = res.rows[keep]
+    cols = res.cols[keep]
+    order = np.argsort(labels, kind="stable")
+    bounds = np.searchsorted(labels[order], np.arange(res.n_clusters + 1))
+    out = []
+    for i in range(res.n_clusters):
+        sel = order[bounds[i] : bounds[i + 1]]
+        out.append(make_cluster(band, rows[sel], cols[sel], sensor))
+    return out
+
+
+def extent_filter(
+    clusters: Sequence[Cluster], min_extent_m: float, stage: str
+) -> tuple[list[Cluster], list[Removal]]:
+    """Keep clusters whose oriented extent is >= ``min_extent_m``; the rest become removals."""
+    kept: list[Cluster] = []
+    removed: list[Removal] = []
+    for cl in clusters:
+        if cl.extent_m >= min_extent_m - 1e-9:
+            kept.append(cl)
+        else:
+            removed.append(
+                Removal(cl, stage, f"extent {cl.extent_m:.3f} m < {min_extent_m:g} m")
+            )
+    return kept, removed

@@ -1,0 +1,307 @@
+"""The detection front-end as one pure per-frame step, and a thin stateful wrapper.
+
+Order of operations in one frame (dissertation section III.C, notes.md "Detection details"):
+
+1. blur (Gaussian, sigma 7 px) and Otsu -> ``otsu_mask``; near-field pixels zeroed ->
+   ``foreground``; the noise-map counters add ``foreground``;
+2. cluster-aware hold: a red cluster of the previous frame with >= 60 % of its pixels in
+   ``foreground`` now has none of its pixels decremented;
+3. occlusion masking of the score update: the foreground used for scoring is zeroed inside the
+   previous frame's occlusion boxes, except inside the red clusters' own bounding boxes (the
+   reflector itself keeps being scored); ``occlusion.mask_scores=False`` skips this (the
+   candidate-only variant);
+4. PaTS update (+1 / -1 in [0, score_max]), then the ID-protection cap (s <= 4 in discs of
+   ``protect_radius_m`` around ``protected_xy``); red band s >= 5, blue band 1..4;
+5. DBSCAN of red pixels in metres (eps 0.15 m, min_samples 15) and the oriented-extent test
+   (>= 0.3 m) -> red clusters; their occlusion boxes (nested suppression);
+6. candidate pixels: blue band minus the red rim (20 px), red and occlusion boxes and the
+   static exclusion mask; DBSCAN of candidates and the extent test (>= 0.2 m);
+7. consolidation of candidates within 1.0 m (transitive), keeping the most points, then the
+   largest extent; during warm-up (the first 4 frames) every surviving candidate is removed
+   with reason "warmup" and no detection is emitted.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pipeline.config import SensorConfig
+from pipeline.detect import boundary, calibration, occlusion, pats, preprocess
+from pipeline.detect.clusters import clusters_from_dbscan, extent_filter
+from pipeline.detect.consolidate import consolidate
+from pipeline.detect.dbscan import dbscan_mask
+from pipeline.detect.params import DetectParams
+from pipeline.detect.types import Cluster, Detection, DetectionResult, PixelBox, Removal
+from pipeline.frames import Frame, FrameSizeError
+
+
+@dataclass(frozen=True)
+class DetectGeometry:
+    """Per-sensor / per-params constants cached in the state.
+
+    key: what they were computed from; near_field: bool (H, W); exclusion: bool (H, W) or None;
+    col_x: (W,) and row_y: (H,) pixel-centre coordinates in metres.
+    """
+
+    key: tuple[object, ...]
+    near_field: NDArray[np.bool_] = field(repr=False)
+    exclusion: NDArray[np.bool_] | None = field(repr=False)
+    col_x: NDArray[np.float64] = field(repr=False)
+    row_y: NDArray[np.float64] = field(repr=False)
+
+
+@dataclass(frozen=True)
+class DetectState:
+    """State carried between frames (never mutated by `detect_step`).
+
+    scores: uint8 (H, W) PaTS scores; prev_red: red clusters of the previous frame;
+    prev_boxes: their occlusion boxes; frame_count: frames processed; fg_counts: uint32 (H, W)
+    frames in which each pixel was foreground; geometry: cached constants.
+    """
+
+    scores: NDArray[np.uint8] = field(repr=False)
+    prev_red: tuple[Cluster, ...]
+    prev_boxes: tuple[PixelBox, ...]
+    frame_count: int
+    fg_counts: NDArray[np.uint32] = field(repr=False)
+    geometry: DetectGeometry = field(repr=False)
+
+
+def _geometry_key(sensor: SensorConfig, params: DetectParams) -> tuple[object, ...]:
+    pre = params.preprocess
+    ex = params.exclusion
+    polys = tuple(tuple((float(x), float(y)) for x, y in poly) for poly in ex.polygons_m)
+    return (sensor, pre.near_field_m, pre.near_field_mode, ex.mask_path, polys)
+
+
+def make_geometry(sensor: SensorConfig, params: DetectParams) -> DetectGeometry:
+    """Compute the cached per-sensor constants (near-field mask, exclusion mask, coordinates)."""
+    pre = params.preprocess
+    px = sensor.pixel_size
+    return DetectGeometry(
+        key=_geometry_key(sensor, params),
+        near_field=preprocess.near_field_mask(sensor, pre.near_field_m, pre.near_field_mode),
+        exclusion=calibration.exclusion_mask(
+            params.exclusion.mask_path, params.exclusion.polygons_m, sensor
+        ),
+        col_x=sensor.fov_x[0] + (np.arange(sensor.width) + 0.5) * px,
+        row_y=sensor.fov_y[0] + (np.arange(sensor.height) + 0.5) * px,
+    )
+
+
+def init_detect_state(sensor: SensorConfig, params: DetectParams) -> DetectState:
+    """Fresh state: zero scores, no previous clusters, empty noise counters."""
+    shape = (sensor.height, sensor.width)
+    return DetectState(
+        scores=np.zeros(shape, dtype=np.uint8),
+        prev_red=(),
+        prev_boxes=(),
+        frame_count=0,
+        fg_counts=np.zeros(shape, dtype=np.uint32),
+        geometry=make_geometry(sensor, params),
+    )
+
+
+def noise_map(state: DetectState) -> NDArray[np.float64]:
+    """Per-pixel share of processed frames in which the pixel was foreground, float (H, W)."""
+    return calibration.noise_share(state.fg_counts, state.frame_count)
+
+
+def detect_step(
+    state: DetectState,
+    frame: Frame,
+    params: DetectParams,
+    sensor: SensorConfig,
+    protected_xy: NDArray[np.float64] | None = None,
+    protect_radius_m: float | None = None,
+) -> tuple[DetectState, DetectionResult]:
+    """Process one frame: returns the new state and every layer of the frame's detection.
+
+    Parameters
+    ----------
+    state : state from `init_detect_state` or the previous call (not modified)
+    frame : `Frame` with a uint8 (H, W) image of the sensor's size
+    params : detection parameters
+    sensor : sensor configuration (pixel size, field of view)
+    protected_xy : (P, 2) metres, positions of confirmed tracks (ID protection); None = none
+    protect_radius_m : protection disc radius (m); None = ``params.pats.protect_radius_m``
+    """
+    timings: dict[str, float] = {}
+    t_prev = time.perf_counter()
+
+    def lap(name: str) -> None:
+        nonlocal t_prev
+        now = time.perf_counter()
+        timings[name] = (now - t_prev) * 1e3
+        t_prev = now
+
+    shape = (sensor.height, sensor.width)
+    image = np.asarray(frame.image)
+    if image.shape != shape:
+        raise FrameSizeError(
+            f"{frame.name or f'frame {frame.index}'}: image is "
+            f"{image.shape[1] if image.ndim > 1 else '?'} x {image.shape[0]} px, "
+            f"expected {sensor.width} x {sensor.height} px"
+        )
+    if image.dtype != np.uint8:
+        raise ValueError(f"{frame.name or f'frame {frame.index}'}: image dtype {image.dtype}, expected uint8")
+    if state.scores.shape != shape:
+        raise ValueError(
+            f"detection state is for {state.scores.shape[1]} x {state.scores.shape[0]} px frames, "
+            f"sensor is {sensor.width} x {sensor.height} px"
+        )
+    geo = state.geometry
+    if geo.key != _geometry_key(sensor, params):
+        geo = make_geometry(sensor, params)
+    pre, pp = params.preprocess, params.pats
+    h, w = shape
+
+    # 1. blur, Otsu, near field, noise counters
+    blurred = preprocess.blur(image, pre.blur_sigma_px, pre.exact_cv2_blur)
+    lap("blur")
+    otsu_thr, otsu_mask = preprocess.otsu(blurred)
+    foreground = otsu_mask & ~geo.near_field
+    fg_counts = state.fg_counts + foreground
+    lap("otsu")
+
+    # 2-4. hold, occlusion masking of the update, PaTS, protection cap, bands
+    held = pats.hold_mask(state.prev_red, foreground, pp.hold_fraction)
+    score_fg = foreground
+    if params.occlusion.enabled and params.occlusion.mask_scores and state.prev_boxes:
+        occ = occlusion.boxes_mask(state.prev_boxes, shape)
+        own = occlusion.boxes_mask([c.box_px for c in state.prev_red], shape)
+        if occ is not None:
+            if own is not None:
+                occ &= ~own
+            score_fg = foreground & ~occ
+    scores = pats.update_scores(state.scores, score_fg, held, pp.score_max)
+    radius = pp.protect_radius_m if protect_radius_m is None else float(protect_radius_m)
+    if protected_xy is not None:
+        prot = pats.protection_mask(shape, geo.col_x, geo.row_y, protected_xy, radius)
+        pats.apply_cap(scores, prot, pp.protect_cap)
+    red_mask, blue_mask = pats.bands(scores, pp.red_min, pp.blue_min)
+    lap("pats")
+
+    # 5. red clusters and occlusion boxes
+    origin = (sensor.fov_x[0], sensor.fov_y[0])
+    rp = params.red
+    red_res = dbscan_mask(red_mask, rp.eps_m, rp.min_samples, sensor.pixel_size, origin, rp.algorithm)
+    red_all = clusters_from_dbscan(red_res, "red", sensor)
+    red_clusters, removed = extent_filter(red_all, rp.min_extent_m, "red_extent")
+    lap("red_dbscan")
+    red_boxes = [c.box_px for c in red_clusters]
+    occ_boxes: list[PixelBox] = []
+    if params.occlusion.enabled:
+        occ_boxes = occlusion.occlusion_boxes(
+            red_boxes, w, h, params.occlusion.area_factor, params.occlusion.straddle
+        )
+    box_mask = occlusion.boxes_mask(red_boxes + occ_boxes, shape)
+    lap("occlusion")
+
+    # 6. candidates
+    cand_mask = boundary.candidate_mask(
+        blue_mask, red_mask, params.boundary.rim_px, box_mask, geo.exclusion
+    )
+    lap("boundary")
+    bp = params.blue
+    blue_res = dbscan_mask(cand_mask, bp.eps_m, bp.min_samples, sensor.pixel_size, origin, bp.algorithm)
+    candidates = clusters_from_dbscan(blue_res, "blue", sensor)
+    lap("blue_dbscan")
+
+    # 7. extent, consolidation, warm-up
+    ok_pos = []
+    for i, cl in enumerate(candidates):
+        if cl.extent_m >= bp.min_extent_m - 1e-9:
+            ok_pos.append(i)
+        else:
+            removed.append(
+                Removal(cl, "blue_extent", f"extent {cl.extent_m:.3f} m < {bp.min_extent_m:g} m")
+            )
+    kept_local, cons_removed = consolidate(
+        [candidates[i] for i in ok_pos], params.consolidate.radius_m, ok_pos
+    )
+    removed.extend(cons_removed)
+    warming = state.frame_count < pp.warmup_frames
+    detections: list[Detection] = []
+    for j in kept_local:
+        i = ok_pos[j]
+        cl = candidates[i]
+        if warming:
+            removed.append(
+                Removal(cl, "warmup", f"warm-up frame {state.frame_count + 1} of {pp.warmup_frames}")
+            )
+            continue
+        detections.append(
+            Detection(
+                x=cl.x,
+                y=cl.y,
+                n_points=cl.n_points,
+                extent_m=cl.extent_m,
+                box_m=cl.box_m,
+                band="blue",
+                cluster_index=i,
+            )
+        )
+    lap("consolidate")
+
+    new_state = DetectState(
+        scores=scores,
+        prev_red=tuple(red_clusters),
+        prev_boxes=tuple(occ_boxes),
+        frame_count=state.frame_count + 1,
+        fg_counts=fg_counts,
+        geometry=geo,
+    )
+    result = DetectionResult(
+        frame_index=frame.index,
+        t=frame.t,
+        blurred=blurred,
+        otsu_threshold=otsu_thr,
+        otsu_mask=otsu_mask,
+        foreground=foreground,
+        scores=scores,
+        red_mask=red_mask,
+        blue_mask=blue_mask,
+        candidate_mask=cand_mask,
+        red_clusters=tuple(red_clusters),
+        occlusion_boxes=tuple(occ_boxes),
+        candidates=tuple(candidates),
+        removed=tuple(removed),
+        detections=tuple(detections),
+        warming_up=warming,
+        timings_ms=timings,
+    )
+    return new_state, result
+
+
+class Detector:
+    """Stateful wrapper over `detect_step`: ``detector.step(frame, protected_xy) -> result``."""
+
+    def __init__(self, sensor: SensorConfig, params: DetectParams | None = None) -> None:
+        self.sensor = sensor
+        self.params = params if params is not None else DetectParams()
+        self.state = init_detect_state(sensor, self.params)
+
+    def step(
+        self,
+        frame: Frame,
+        protected_xy: NDArray[np.float64] | None = None,
+        protect_radius_m: float | None = None,
+    ) -> DetectionResult:
+        """Process one frame and keep the new state."""
+        self.state, result = detect_step(
+            self.state, frame, self.params, self.sensor, protected_xy, protect_radius_m
+        )
+        return result
+
+    def noise_map(self) -> NDArray[np.float64]:
+        """Per-pixel foreground share so far, float (H, W)."""
+        return noise_map(self.state)
+
+    def reset(self) -> None:
+        """Start again from a fresh state (scores, clusters and noise map cleared)."""
+        self.state = init_detect_state(self.sensor, self.params)
