@@ -14,16 +14,34 @@ import numpy as np
 from app import results as R
 from pipeline.config import SensorConfig
 
+GT_COLUMNS = ("frame", "t", "id", "x", "y", "vx", "vy", "visible")
+
 
 def tracking_metrics(
     gt_rows: Sequence[Mapping[str, Any]],
     frames: Sequence[Mapping[str, Any]],
     sensor: SensorConfig,
+    radius_m: float = 0.5,
 ) -> dict[str, Any]:
-    """MOT metrics of a run's confirmed tracks against the session's visible ground truth."""
-    from pipeline.metrics import tracking  # noqa: F401 - ImportError until it lands
+    """CLEAR MOT / identity / HOTA scores (`pipeline.metrics.tracking.evaluate`) of a run's
+    confirmed track rows against the session's ground truth (invisible rows are don't-care)."""
+    import pandas as pd
 
-    raise ImportError("pipeline.metrics.tracking adapter not wired yet")
+    from pipeline.metrics.tracking import evaluate
+
+    rows = [
+        {"frame": fr["index"], "t": tr["t"], "id": tr["id"], "x": tr["x"], "y": tr["y"]}
+        for fr in frames
+        for tr in fr["tracks"]
+        if tr["status"] == "confirmed"
+    ]
+    tracks = pd.DataFrame(rows, columns=["frame", "t", "id", "x", "y"])
+    gt = pd.DataFrame([dict(r) for r in gt_rows], columns=list(GT_COLUMNS))
+    if frames:
+        done = {int(fr["index"]) for fr in frames}
+        gt = gt[gt["frame"].isin(done)]
+    scores = evaluate(tracks, gt, radius=radius_m).as_dict()
+    return {k: (float(v) if isinstance(v, float) else v) for k, v in scores.items()}
 
 
 def baseline_errors(

@@ -44,7 +44,7 @@ class Settings(BaseSettings):
 
     workers: int = Field(default=2, ge=1, le=64, description="background job threads (one run each)")
     cache_bytes: int = Field(
-        768 * 1024 * 1024, ge=0, description="decoded-frame cache budget (LRU over sessions)"
+        default=768 * 1024 * 1024, ge=0, description="decoded-frame cache budget (LRU over sessions)"
     )
 
     # Limits (issue 8 builds on these; each violation answers a 4xx naming the limit).

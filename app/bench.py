@@ -1,0 +1,195 @@
+"""``python -m app bench``: the two app figures of issue 6.
+
+1. Re-run: a session of ``--frames`` frames re-run with new params through the services (job
+   pool, frames from the in-memory cache, results stored in SQLite): wall time from
+   ``create_run`` to ``done``. Also the first run after the cache was dropped (disk + decode).
+2. Streaming latency: frames streamed over a real websocket to a uvicorn server on loopback at
+   ``--rate`` Hz; latency = client send -> the ``processed`` message with the results back at the
+   client (so it includes the durable store, processing, the DB write and both socket hops).
+   The server-side figure (frame arrival -> result published) is reported too.
+
+Frames: ``--session PATH`` (a session folder or zip), else ``sample_sessions/lab`` when present,
+else synthetic frames (moving blobs over speckle, seeded).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from app.services import Services, UploadFile
+from app.settings import Settings, default_samples_dir
+from pipeline.config import Params, SensorConfig
+from pipeline.frames import encode_png, open_session
+
+
+def synthetic_frames(n: int, sensor: SensorConfig, seed: int) -> list[bytes]:
+    """``n`` PNG frames: speckle + a static wall + two walkers crossing (deterministic)."""
+    rng = np.random.default_rng(seed)
+    h, w = sensor.height, sensor.width
+    out = []
+    yy, xx = np.mgrid[0:h, 0:w]
+    for i in range(n):
+        img = (rng.random((h, w)) < 0.01) * rng.integers(40, 160, (h, w))
+        img[300:310, 100:500] = 200
+        for k, (r0, c0, vc) in enumerate(((120, 60, 4), (220, 540, -3))):
+            c = (c0 + vc * i) % w
+            blob = (yy - (r0 + 10 * k)) ** 2 / 400 + (xx - c) ** 2 / 900 < 1
+            img[blob] = 230
+        out.append(encode_png(img.astype(np.uint8)))
+    return out
+
+
+def _frames(args: argparse.Namespace, sensor: SensorConfig) -> tuple[list[UploadFile], str, SensorConfig]:
+    path = Path(args.session) if args.session else default_samples_dir() / "lab"
+    if path.exists():
+        src = open_session(path)
+        names = getattr(src, "names", None)
+        folder = getattr(src, "folder", None)
+        if names is not None and folder is not None:
+            files = [UploadFile(n, (Path(folder) / n).read_bytes()) for n in names[: args.frames]]
+            return files, str(path), src.sensor
+    data = synthetic_frames(args.frames, sensor, args.seed)
+    return [UploadFile(f"{i:05d}.png", d) for i, d in enumerate(data)], "synthetic", sensor
+
+
+def _pct(v: Sequence[float]) -> dict[str, float]:
+    a = np.asarray(v, dtype=np.float64)
+    if a.size == 0:
+        return {}
+    return {
+        "p50": float(np.percentile(a, 50)), "p95": float(np.percentile(a, 95)),
+        "p99": float(np.percentile(a, 99)), "max": float(a.max()), "n": float(a.size),
+    }
+
+
+def bench_rerun(svc: Services, sid: int) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    svc.cache.drop(sid)
+    t0 = time.perf_counter()
+    r = svc.wait_run(svc.create_run(sid, name="cold").id, timeout=600)
+    out["cold_run_s"] = time.perf_counter() - t0
+    out["cold_load_s"] = r.timings.get("load_s")
+    p = Params.model_validate({"detect": {"pats": {"red_min": 6}}})
+    times = []
+    for _ in range(2):
+        t0 = time.perf_counter()
+        r = svc.wait_run(svc.create_run(sid, params=p, name="rerun").id, timeout=600)
+        times.append(time.perf_counter() - t0)
+        if r.status != "done":
+            raise RuntimeError(f"bench run failed: {r.error}")
+    out["rerun_s"] = min(times)
+    out["rerun_fps"] = r.total / min(times)
+    out["rerun_pipeline_ms_per_frame"] = r.timings.get("mean_ms_total")
+    out["rerun_frames"] = r.total
+    return out
+
+
+def bench_stream(svc_settings: Settings, files: list[UploadFile], sensor: SensorConfig, rate_hz: float, n: int) -> dict[str, Any]:
+    import uvicorn
+    from websockets.sync.client import connect
+
+    from app.main import create_app
+
+    app = create_app(svc_settings)
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=0, log_level="warning"))
+    th = threading.Thread(target=server.run, daemon=True)
+    th.start()
+    while not server.started:
+        time.sleep(0.02)
+    port = server.servers[0].sockets[0].getsockname()[1]
+    svc: Services = app.state.services
+    sid = svc.create_session("bench-stream", sensor).id
+    sent: dict[int, float] = {}
+    latencies: list[float] = []
+    try:
+        with connect(f"ws://127.0.0.1:{port}/api/sessions/{sid}/stream", max_size=None) as ws:
+            done = threading.Event()
+
+            def reader() -> None:
+                while len(latencies) < n:
+                    msg = json.loads(ws.recv())
+                    if msg["type"] == "processed":
+                        latencies.append((time.perf_counter() - sent[msg["index"]]) * 1e3)
+                    elif msg["type"] == "error":
+                        raise RuntimeError(msg["detail"])
+                done.set()
+
+            rt = threading.Thread(target=reader, daemon=True)
+            rt.start()
+            period = 1.0 / rate_hz
+            start = time.perf_counter()
+            for i in range(n):
+                target = start + i * period
+                while time.perf_counter() < target:
+                    time.sleep(min(0.002, max(0.0, target - time.perf_counter())))
+                ws.send(json.dumps({"t": i * sensor.frame_interval}))
+                sent[i] = time.perf_counter()
+                ws.send(files[i % len(files)].data)
+            done.wait(timeout=60)
+        server_side = svc.live_latencies_ms(sid)
+    finally:
+        server.should_exit = True
+        th.join(timeout=30)
+    return {
+        "stream_rate_hz": rate_hz,
+        "stream_latency_ms": _pct(latencies),
+        "stream_server_latency_ms": _pct(server_side),
+    }
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    sensor = SensorConfig.model_validate({})
+    files, source, sensor = _frames(args, sensor)
+    figures: dict[str, Any] = {"source": source, "frames": len(files)}
+    with tempfile.TemporaryDirectory(prefix="echotrack-bench-") as tmp:
+        settings = Settings(data_dir=Path(tmp) / "a", samples_dir=None, workers=1)
+        svc = Services.open(settings)
+        svc.start()
+        try:
+            t0 = time.perf_counter()
+            up = svc.import_upload("bench", files, sensor)
+            figures["upload_import_s"] = time.perf_counter() - t0
+            figures.update(bench_rerun(svc, up.session.id))
+        finally:
+            svc.close()
+        if args.stream_frames > 0:
+            s2 = Settings(data_dir=Path(tmp) / "b", samples_dir=None, workers=1)
+            figures.update(bench_stream(s2, files, sensor, args.rate, args.stream_frames))
+    return figures
+
+
+def bench(args: argparse.Namespace) -> dict[str, Any]:
+    """Entry point for a ``pipeline.bench`` SECTIONS row: figures under the "app" key."""
+    ns = argparse.Namespace(
+        frames=getattr(args, "frames", 480), seed=getattr(args, "seed", 7), session=None,
+        rate=10.0, stream_frames=120,
+    )
+    return {"app": run(ns)}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m app bench", description=__doc__.split("\n\n")[0])
+    p.add_argument("--frames", type=int, default=480, help="frames of the re-run session")
+    p.add_argument("--session", default=None, help="session folder or zip (default sample lab)")
+    p.add_argument("--seed", type=int, default=7)
+    p.add_argument("--rate", type=float, default=10.0, help="stream rate (Hz)")
+    p.add_argument("--stream-frames", type=int, default=120, help="frames to stream (0 = skip)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    args = p.parse_args(argv)
+    figures = run(args)
+    if args.json:
+        print(json.dumps(figures, sort_keys=True))
+    else:
+        for k, v in figures.items():
+            print(f"{k}: {v}", file=sys.stdout)
+    return 0

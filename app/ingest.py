@@ -1,0 +1,178 @@
+"""``python -m app ingest --watch DIR --session NAME [--server URL]``: follow the folder the
+sensor software writes into and stream each new, fully written PNG to a running server.
+
+A file is sent once its size has been stable for one poll interval and it ends with the PNG
+``IEND`` chunk. Frames go out in name order (sensor names sort by time) through
+``POST /api/sessions/{id}/frames?name=<file name>``, so sensor-style names give the times.
+Connection failures are retried (the frame is kept) until the server answers; a 4xx answer is
+reported and the file skipped. The session is created when it does not exist.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from threading import Event
+from typing import Any
+
+import httpx
+
+from pipeline.config import SensorConfig
+from pipeline.frames import frame_times
+
+log = logging.getLogger(__name__)
+
+PNG_END = b"IEND\xaeB`\x82"
+
+
+def is_complete_png(path: Path) -> bool:
+    """True when the file ends with the PNG IEND chunk (written completely)."""
+    try:
+        with open(path, "rb") as fh:
+            fh.seek(0, 2)
+            size = fh.tell()
+            if size < 20:
+                return False
+            fh.seek(size - 8)
+            return fh.read(8) == PNG_END
+    except OSError:
+        return False
+
+
+@dataclass
+class Ingester:
+    """Scans ``folder`` and posts new complete PNGs to session ``session`` on ``client``.
+
+    ``client`` is an ``httpx.Client`` whose base URL is the server (a FastAPI TestClient works).
+    """
+
+    folder: Path
+    session: str
+    client: httpx.Client
+    include_existing: bool = False
+    sensor: SensorConfig | None = None
+    sent: set[str] = field(default_factory=set)
+    failed: dict[str, str] = field(default_factory=dict)
+    session_id: int | None = None
+    _sizes: dict[str, int] = field(default_factory=dict)
+    _started: bool = False
+
+    def ensure_session(self) -> int:
+        r = self.client.get("/api/sessions")
+        r.raise_for_status()
+        for s in r.json():
+            if s["name"] == self.session:
+                self.session_id = int(s["id"])
+                return self.session_id
+        body: dict[str, Any] = {"name": self.session}
+        if self.sensor is not None:
+            body["sensor"] = self.sensor.model_dump(mode="json")
+        r = self.client.post("/api/sessions", json=body)
+        r.raise_for_status()
+        self.session_id = int(r.json()["id"])
+        return self.session_id
+
+    def _candidates(self) -> list[Path]:
+        try:
+            return [p for p in self.folder.iterdir() if p.is_file() and p.suffix.lower() == ".png"]
+        except OSError as exc:
+            log.warning("cannot list %s: %s", self.folder, exc)
+            return []
+
+    def scan_once(self) -> list[str]:
+        """One poll: send every file that became complete since the last poll; returns names."""
+        if self.session_id is None:
+            self.ensure_session()
+        paths = self._candidates()
+        if not self._started:
+            self._started = True
+            if not self.include_existing:
+                self.sent.update(p.name for p in paths)
+                return []
+        ready: list[Path] = []
+        for p in paths:
+            if p.name in self.sent or p.name in self.failed:
+                continue
+            try:
+                size = p.stat().st_size
+            except OSError:
+                continue
+            if self._sizes.get(p.name) == size and is_complete_png(p):
+                ready.append(p)
+            self._sizes[p.name] = size
+        if not ready:
+            return []
+        ordered, _, _ = frame_times([p.name for p in ready], self.sensor or SensorConfig.model_validate({}))
+        out = []
+        for name in ordered:
+            if self._send(self.folder / name):
+                out.append(name)
+        return out
+
+    def _send(self, path: Path) -> bool:
+        data = path.read_bytes()
+        while True:
+            try:
+                r = self.client.post(
+                    f"/api/sessions/{self.session_id}/frames",
+                    params={"name": path.name},
+                    content=data,
+                    headers={"content-type": "image/png"},
+                )
+            except httpx.TransportError as exc:
+                log.warning("server unreachable (%s); retrying %s", exc, path.name)
+                time.sleep(1.0)
+                continue
+            if r.status_code >= 500:
+                log.warning("server error %d on %s; retrying", r.status_code, path.name)
+                time.sleep(1.0)
+                continue
+            self._sizes.pop(path.name, None)
+            if r.status_code >= 400:
+                detail = r.json().get("detail", r.text) if r.headers.get("content-type", "").startswith("application/json") else r.text
+                self.failed[path.name] = f"{r.status_code}: {detail}"
+                log.error("%s rejected: %s", path.name, self.failed[path.name])
+                return False
+            self.sent.add(path.name)
+            return True
+
+    def run(self, stop: Event, poll_s: float = 0.1) -> None:
+        """Poll until ``stop`` is set."""
+        while not stop.is_set():
+            for name in self.scan_once():
+                print(f"sent {name}", flush=True)
+            stop.wait(poll_s)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m app ingest", description=__doc__.split("\n\n")[0])
+    p.add_argument("--watch", type=Path, required=True, help="folder the sensor writes PNGs into")
+    p.add_argument("--session", required=True, help="session name (created if missing)")
+    p.add_argument("--server", default="http://127.0.0.1:8000", help="server URL")
+    p.add_argument("--existing", action="store_true", help="also send the PNGs already there")
+    p.add_argument("--poll", type=float, default=0.1, help="poll interval (s)")
+    p.add_argument("--sensor", type=Path, default=None, help="sensor profile (JSON/YAML) for a new session")
+    args = p.parse_args(argv)
+    if not args.watch.is_dir():
+        print(f"error: {args.watch}: not a folder", file=sys.stderr)
+        return 2
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
+    sensor = SensorConfig.load(args.sensor) if args.sensor else None
+    with httpx.Client(base_url=args.server, timeout=30.0) as client:
+        ing = Ingester(args.watch, args.session, client, include_existing=args.existing, sensor=sensor)
+        try:
+            sid = ing.ensure_session()
+        except httpx.HTTPError as exc:
+            print(f"error: cannot reach {args.server}: {exc}", file=sys.stderr)
+            return 2
+        print(f"streaming new PNGs from {args.watch} to session {sid} at {args.server}", flush=True)
+        try:
+            ing.run(Event(), args.poll)
+        except KeyboardInterrupt:
+            pass
+    return 0
