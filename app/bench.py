@@ -33,19 +33,19 @@ from pipeline.frames import encode_png, open_session
 
 
 def synthetic_frames(n: int, sensor: SensorConfig, seed: int) -> list[bytes]:
-    """``n`` PNG frames: speckle + a static wall + two walkers crossing (deterministic)."""
+    """``n`` PNG frames (sensor size): sparse speckle, a static wall and two walkers crossing
+    at ~1 m/s in opposite directions (wrapping around); deterministic for a seed."""
     rng = np.random.default_rng(seed)
     h, w = sensor.height, sensor.width
-    out = []
     yy, xx = np.mgrid[0:h, 0:w]
+    out = []
     for i in range(n):
-        img = (rng.random((h, w)) < 0.01) * rng.integers(40, 160, (h, w))
-        img[300:310, 100:500] = 200
-        for k, (r0, c0, vc) in enumerate(((120, 60, 4), (220, 540, -3))):
-            c = (c0 + vc * i) % w
-            blob = (yy - (r0 + 10 * k)) ** 2 / 400 + (xx - c) ** 2 / 900 < 1
-            img[blob] = 230
-        out.append(encode_png(img.astype(np.uint8)))
+        img = ((rng.random((h, w)) < 0.01) * rng.integers(40, 160, (h, w))).astype(np.uint8)
+        img[int(h * 0.86) : int(h * 0.86) + 10, w // 6 : 5 * w // 6] = 200
+        for r0, c0, vc in ((0.43 * h, 40, 25), (0.66 * h, w - 40, -20)):
+            c = (c0 + vc * i) % (w + 200) - 100
+            img[(yy - r0) ** 2 / 150 + (xx - c) ** 2 / 300 < 1] = 230
+        out.append(encode_png(img))
     return out
 
 

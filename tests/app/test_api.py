@@ -1,0 +1,183 @@
+"""The REST API against a real SQLite file and the real pipeline."""
+
+from __future__ import annotations
+
+import csv
+import io
+
+from fastapi.testclient import TestClient
+
+from app.main import create_app
+from app.settings import Settings
+from tests.app.conftest import N_FRAMES, make_zip, run_and_wait, upload
+
+
+def test_health(client: TestClient) -> None:
+    r = client.get("/api/health")
+    assert r.status_code == 200
+    assert r.json()["status"] == "ok" and r.json()["version"]
+
+
+def test_upload_run_label_restart(settings: Settings, session_zip: bytes) -> None:
+    with TestClient(create_app(settings)) as c:
+        up = upload(c, session_zip, name="hall")
+        sid = up["session"]["id"]
+        assert up["session"]["frame_count"] == N_FRAMES
+        assert c.get(f"/api/sessions/{sid}/frames").json()["times"][:3] == [0.0, 0.25, 0.5]
+        png = c.get(f"/api/sessions/{sid}/frames/3")
+        assert png.status_code == 200 and png.headers["content-type"] == "image/png"
+        assert png.content[:8] == b"\x89PNG\r\n\x1a\n"
+
+        run = run_and_wait(c, sid)
+        assert run["done"] == run["total"] == N_FRAMES and run["progress"] == 1.0
+        assert run["timings"]["fps"] > 0
+        rid = run["id"]
+        res = c.get(f"/api/runs/{rid}/results", params={"start": 5, "stop": 8}).json()
+        assert [f["index"] for f in res["frames"]] == [5, 6, 7]
+        tracks = c.get(f"/api/runs/{rid}/tracks").json()["tracks"]
+        ids = [t["id"] for t in tracks]
+        assert ids == [1, 2]
+        assert c.put(f"/api/runs/{rid}/labels/1", json={"label": "noise"}).status_code == 200
+        r = c.put(f"/api/runs/{rid}/labels", json={"labels": {"1": "pedestrian", "2": "unsure"}})
+        assert r.status_code == 200
+        assert {lab["track_id"]: lab["label"] for lab in r.json()["labels"]} == {1: "pedestrian", 2: "unsure"}
+        # a second run with other params is kept next to the first
+        run2 = run_and_wait(c, sid, {"detect": {"pats": {"red_min": 6}}})
+        assert run2["params"]["detect"]["pats"]["red_min"] == 6
+        csv_before = c.get(f"/api/runs/{rid}/tracks.csv").text
+
+    # restart on the same data dir: everything is still there
+    with TestClient(create_app(settings)) as c:
+        sessions = c.get("/api/sessions").json()
+        assert [s["name"] for s in sessions] == ["hall"]
+        assert sessions[0]["frame_count"] == N_FRAMES and sessions[0]["run_count"] == 2
+        runs = c.get(f"/api/sessions/{sid}/runs").json()
+        assert [r["id"] for r in runs] == [rid, run2["id"]]
+        assert all(r["status"] == "done" for r in runs)
+        labels = c.get(f"/api/runs/{rid}/labels", params={"history": True}).json()
+        assert {lab["track_id"]: lab["label"] for lab in labels["labels"]} == {1: "pedestrian", 2: "unsure"}
+        assert [h["label"] for h in labels["history"]] == ["noise", "pedestrian", "unsure"]
+        assert c.get(f"/api/runs/{rid}/tracks.csv").text == csv_before
+        assert [t["label"] for t in c.get(f"/api/runs/{rid}/tracks").json()["tracks"]] == ["pedestrian", "unsure"]
+        assert c.get(f"/api/sessions/{sid}/frames/19").content[:4] == b"\x89PNG"
+
+
+def test_csv_export_matches_tracks(client: TestClient, session_zip: bytes) -> None:
+    sid = upload(client, session_zip)["session"]["id"]
+    rid = run_and_wait(client, sid)["id"]
+    tracks = client.get(f"/api/runs/{rid}/tracks").json()["tracks"]
+    rows = list(csv.DictReader(io.StringIO(client.get(f"/api/runs/{rid}/tracks.csv").text)))
+    assert list(rows[0]) == ["t", "frame", "id", "x", "y", "vx", "vy", "v", "status", "x_pred_1s", "y_pred_1s"]
+    points = {(t["id"], p["frame"]): p for t in tracks for p in t["points"]}
+    assert len(rows) == len(points) > 0
+    for r in rows:
+        p = points[(int(r["id"]), int(r["frame"]))]
+        assert float(r["x"]) == p["x"] and float(r["y"]) == p["y"] and float(r["t"]) == p["t"]
+        assert r["status"] == p["status"]
+        assert (r["x_pred_1s"] == "") == (p["x_pred_1s"] is None)
+
+    # labelled dataset: only pedestrian tracks; +1 s target = same track 4 frames later
+    client.put(f"/api/runs/{rid}/labels", json={"labels": {"1": "pedestrian", "2": "noise"}})
+    ds = list(csv.DictReader(io.StringIO(client.get(f"/api/runs/{rid}/export.csv").text)))
+    assert list(ds[0]) == ["t", "id", "x", "y", "vx", "vy", "x_025s", "y_025s", "x_1s", "y_1s"]
+    assert {r["id"] for r in ds} == {"1"}
+    conf = {p["frame"]: p for p in next(t for t in tracks if t["id"] == 1)["points"] if p["status"] == "confirmed"}
+    by_t = {float(r["t"]): r for r in ds}
+    first = min(conf)
+    row = by_t[conf[first]["t"]]
+    if all(first + k in conf for k in range(1, 5)):
+        assert float(row["x_1s"]) == conf[first + 4]["x"]
+        assert float(row["x_025s"]) == conf[first + 1]["x"]
+    assert len(ds) == len(conf)
+
+    m = client.get(f"/api/runs/{rid}/metrics").json()
+    assert m["counts"]["pedestrian"] == 1 and m["counts"]["noise"] == 1
+    assert m["counts"]["noise_id_share"] == 0.5
+    assert m["tracking"] is None and "ground truth" in m["tracking_note"]
+    assert set(m["prediction"]) >= {"online", "cv", "kalman"}
+    assert m["prediction"]["cv"]["n"] > 0
+
+
+def test_invalid_params_name_the_field(client: TestClient, session_zip: bytes) -> None:
+    r = client.post("/api/params/validate", json={"detect": {"pats": {"red_min": 0}}})
+    assert r.status_code == 422
+    assert r.json()["detail"][0]["field"] == "detect.pats.red_min"
+    r = client.post("/api/params/validate", json={"detect": {"pats": {"bogus": 1}}})
+    assert r.status_code == 422 and r.json()["detail"][0]["field"] == "detect.pats.bogus"
+    ok = client.post("/api/params/validate", json={"detect": {"pats": {"red_min": 6}}})
+    assert ok.status_code == 200 and ok.json()["params"]["detect"]["pats"]["red_min"] == 6
+    sid = upload(client, session_zip)["session"]["id"]
+    r = client.post(f"/api/sessions/{sid}/runs", json={"params": {"detect": {"pats": {"red_min": 999}}}})
+    assert r.status_code == 422 and r.json()["detail"][0]["field"] == "params.detect.pats.red_min"
+    r = client.post(
+        f"/api/sessions/{sid}/runs", json={"params": {"detect": {"exclusion": {"mask_path": "/etc/passwd"}}}}
+    )
+    assert r.status_code == 422 and r.json()["detail"][0]["field"] == "detect.exclusion.mask_path"
+    assert client.get(f"/api/sessions/{sid}/runs").json() == []
+    assert client.get("/api/params/defaults").json()["detect"]["pats"]["red_min"] == 5
+    assert "properties" in client.get("/api/params/schema").json()
+
+
+def test_unknown_ids_404(client: TestClient, session_zip: bytes) -> None:
+    for path in ("/api/sessions/77", "/api/sessions/77/frames", "/api/sessions/77/runs", "/api/runs/88",
+                 "/api/runs/88/results", "/api/runs/88/tracks", "/api/runs/88/tracks.csv",
+                 "/api/runs/88/labels", "/api/runs/88/metrics", "/api/runs/88/export.csv",
+                 "/api/presets/nope"):
+        r = client.get(path)
+        assert r.status_code == 404, path
+        assert ("77" in r.json()["detail"]) or ("88" in r.json()["detail"]) or ("nope" in r.json()["detail"])
+    assert client.delete("/api/sessions/77").status_code == 404
+    assert client.post("/api/sessions/77/runs", json={}).status_code == 404
+    sid = upload(client, session_zip)["session"]["id"]
+    rid = run_and_wait(client, sid)["id"]
+    r = client.put(f"/api/runs/{rid}/labels/999", json={"label": "noise"})
+    assert r.status_code == 404 and "track 999" in r.json()["detail"]
+    assert client.get(f"/api/sessions/{sid}/frames/{N_FRAMES}").status_code == 404
+    r = client.put(f"/api/runs/{rid}/labels/1", json={"label": "cat"})
+    assert r.status_code == 422
+
+
+def test_presets_and_sessions_crud(client: TestClient, png_frames: list[bytes]) -> None:
+    assert client.get("/api/presets").json() == []
+    r = client.put("/api/presets/strict red", json={"params": {"detect": {"pats": {"red_min": 7}}}})
+    assert r.status_code == 200 and r.json()["params"]["detect"]["pats"]["red_min"] == 7
+    assert [p["name"] for p in client.get("/api/presets").json()] == ["strict red"]
+    assert client.put("/api/presets/..%2Fx", json={"params": {}}).status_code in (404, 422)
+    # several PNG files (not a zip) and a run from the preset
+    files = [("files", (f"f{i}.png", d, "image/png")) for i, d in enumerate(png_frames[:8])]
+    r = client.post("/api/sessions/upload", files=files, data={"name": "pngs"})
+    assert r.status_code == 201 and r.json()["session"]["frame_count"] == 8
+    sid = r.json()["session"]["id"]
+    run = client.post(f"/api/sessions/{sid}/runs", json={"preset": "strict red"}).json()
+    assert run["params"]["detect"]["pats"]["red_min"] == 7
+    client.app.state.services.wait_run(run["id"])  # type: ignore[attr-defined]
+    assert client.post("/api/sessions", json={"name": "pngs"}).status_code == 409
+    assert client.delete("/api/presets/strict red").status_code == 204
+    assert client.get("/api/presets/strict red").status_code == 404
+    assert client.delete(f"/api/sessions/{sid}").status_code == 204
+    assert client.get(f"/api/sessions/{sid}").status_code == 404
+    assert client.get(f"/api/runs/{run['id']}").status_code == 404
+
+
+def test_bad_uploads_store_nothing(client: TestClient, png_frames: list[bytes]) -> None:
+    bad = make_zip(png_frames[:3], {"../evil.png": png_frames[0]}, folder="")
+    r = client.post("/api/sessions/upload", files=[("files", ("a.zip", bad, "application/zip"))], data={"name": "x"})
+    assert r.status_code == 422 and "../evil.png" in r.json()["detail"]
+    trunc = make_zip([*png_frames[:3], png_frames[3][:200]])
+    r = client.post("/api/sessions/upload", files=[("files", ("a.zip", trunc, "application/zip"))], data={"name": "x"})
+    assert r.status_code == 422 and "frame3.png" in r.json()["detail"]
+    r = client.post("/api/sessions/upload", files=[("files", ("a.txt", b"hello", "text/plain"))], data={"name": "x"})
+    assert r.status_code == 422 and "not a PNG" in r.json()["detail"]
+    assert client.get("/api/sessions").json() == []
+
+
+def test_cancel_run(client: TestClient, session_zip: bytes) -> None:
+    sid = upload(client, session_zip)["session"]["id"]
+    svc = client.app.state.services  # type: ignore[attr-defined]
+    # occupy the single worker so the next run is still queued when cancelled
+    first = svc.create_run(sid)
+    second = svc.create_run(sid)
+    r = client.post(f"/api/runs/{second.id}/cancel")
+    assert r.status_code == 200
+    assert svc.wait_run(second.id).status == "cancelled"
+    assert svc.wait_run(first.id).status == "done"
