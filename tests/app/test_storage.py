@@ -1,0 +1,157 @@
+"""Database migrations, the event bus, sample sessions and start-up recovery."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import sqlite3
+import threading
+from pathlib import Path
+
+import pytest
+from fastapi.testclient import TestClient
+
+from app.db import MIGRATIONS, Database
+from app.events import Event, EventBus
+from app.main import create_app
+from app.services import Services
+from app.settings import Settings
+from pipeline.config import SensorConfig
+from tests.app.conftest import N_FRAMES
+
+
+def one(db: Database, sql: str) -> object:
+    row = db.query_one(sql)
+    assert row is not None
+    return row[0]
+
+
+def test_migrations_from_empty_and_reopen(tmp_path: Path) -> None:
+    path = tmp_path / "x.db"
+    db = Database(path)
+    assert db.version == len(MIGRATIONS)
+    assert one(db, "PRAGMA journal_mode") == "wal"
+    assert one(db, "PRAGMA foreign_keys") == 1
+    tables = {r["name"] for r in db.query("SELECT name FROM sqlite_master WHERE type='table'")}
+    assert {"sessions", "frames", "runs", "run_frames", "labels", "presets", "ground_truth", "meta"} <= tables
+    db.execute("INSERT INTO meta(key, value) VALUES('k', 'v')")
+    db.close()
+    db = Database(path)  # re-open: nothing re-applied, data kept
+    assert db.version == len(MIGRATIONS)
+    assert one(db, "SELECT value FROM meta WHERE key='k'") == "v"
+    # a later migration is applied on open, atomically with its version bump
+    db.close()
+    db = Database(path, migrations=(*MIGRATIONS, "CREATE TABLE extra (a INTEGER);"))
+    assert db.version == len(MIGRATIONS) + 1
+    db.close()
+    with pytest.raises(RuntimeError, match="newer"):
+        Database(path)
+    # a failing migration leaves the version unchanged
+    path2 = tmp_path / "y.db"
+    Database(path2).close()
+    with pytest.raises(sqlite3.Error):
+        Database(path2, migrations=(*MIGRATIONS, "CREATE TABLE t (a); CREATE TABLE t (a);"))
+    assert Database(path2).version == len(MIGRATIONS)
+
+
+def test_foreign_keys_cascade(tmp_path: Path) -> None:
+    db = Database(tmp_path / "x.db")
+    db.execute("INSERT INTO sessions(name, sensor, source, created_at) VALUES('s', '{}', 'api', 0)")
+    db.execute("INSERT INTO runs(session_id, kind, params, status, created_at) VALUES(1, 'batch', '{}', 'done', 0)")
+    with pytest.raises(sqlite3.IntegrityError):
+        db.execute("INSERT INTO runs(session_id, kind, params, status, created_at) VALUES(9, 'batch', '{}', 'done', 0)")
+    db.execute("DELETE FROM sessions WHERE id = 1")
+    assert one(db, "SELECT COUNT(*) FROM runs") == 0
+
+
+def test_event_bus_filters_and_isolates_errors() -> None:
+    bus = EventBus()
+    got: list[Event] = []
+
+    def boom(_: Event) -> None:
+        raise RuntimeError("viewer bug")
+
+    bus.subscribe(boom)
+    sub = bus.subscribe(got.append, kinds={"run_done"}, session_id=2)
+    bus.emit("run_done", session_id=1)
+    bus.emit("run_progress", session_id=2)
+    ev = bus.emit("run_done", session_id=2, run_id=5, total=3)
+    assert got == [ev] and ev.payload == {"total": 3} and ev.to_json()["run_id"] == 5
+    sub.close()
+    bus.emit("run_done", session_id=2)
+    assert len(got) == 1
+    # concurrent publishers
+    n = []
+    lock = threading.Lock()
+
+    def count(_: Event) -> None:
+        with lock:
+            n.append(1)
+
+    bus.subscribe(count)
+    threads = [threading.Thread(target=lambda: [bus.emit("x") for _ in range(200)]) for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(n) == 800
+
+
+def _sample_dir(root: Path, frames: list[bytes]) -> Path:
+    folder = root / "corridor"
+    (folder / "frames").mkdir(parents=True)
+    for i, data in enumerate(frames):
+        (folder / "frames" / f"[2025-06-01 12-30-{5 + i // 4:02d}-{(i % 4) * 250:03d}].png").write_bytes(data)
+    (folder / "session.json").write_text(json.dumps({"sensor": SensorConfig.model_validate({}).model_dump(mode="json")}))
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(["frame", "t", "id", "x", "y", "vx", "vy", "visible"])
+    # walker 1 of the synthetic frames (app.bench.synthetic_frames), via pixel centres
+    s = SensorConfig.model_validate({})
+    for i in range(len(frames)):
+        col = (40 + 25 * i) % (s.width + 200) - 100
+        x = s.fov_x[0] + (col + 0.5) * s.pixel_size
+        y = s.fov_y[0] + (0.43 * s.height + 0.5) * s.pixel_size
+        w.writerow([i, 0.25 * i, 1, x, y, 1.0, 0.0, 1])
+    (folder / "ground_truth.csv").write_text(buf.getvalue())
+    return root
+
+
+def test_samples_registered_once_with_default_run(tmp_path: Path, png_frames: list[bytes]) -> None:
+    samples = _sample_dir(tmp_path / "samples", png_frames)
+    settings = Settings(data_dir=tmp_path / "data", samples_dir=samples, workers=1)
+    with TestClient(create_app(settings)) as c:
+        svc: Services = c.app.state.services  # type: ignore[attr-defined]
+        sessions = c.get("/api/sessions").json()
+        assert [(s["name"], s["source"], s["frame_count"]) for s in sessions] == [
+            ("corridor", "sample:corridor", N_FRAMES)
+        ]
+        sid = sessions[0]["id"]
+        assert sessions[0]["has_ground_truth"]
+        assert c.get(f"/api/sessions/{sid}/frames").json()["times"][:5] == [0.0, 0.25, 0.5, 0.75, 1.0]
+        runs = c.get(f"/api/sessions/{sid}/runs").json()
+        assert len(runs) == 1 and runs[0]["name"] == "default"
+        run = svc.wait_run(runs[0]["id"])
+        assert run.status == "done"
+        m = c.get(f"/api/runs/{run.id}/metrics").json()
+        assert m["tracking"] is not None, m["tracking_note"]
+        assert m["tracking"]["n_gt_ids"] == 1 and m["tracking"]["recall"] > 0.5
+        # the frames are in the data dir under numeric names
+        assert (settings.data_dir / "sessions" / str(sid) / "frames" / "0.png").is_file()
+    with TestClient(create_app(settings)) as c:
+        assert len(c.get("/api/sessions").json()) == 1  # not registered twice
+        assert len(c.get(f"/api/sessions/{sid}/runs").json()) == 1  # no second default run
+        assert c.delete(f"/api/sessions/{sid}").status_code == 204
+    with TestClient(create_app(settings)) as c:
+        assert c.get("/api/sessions").json() == []  # a deleted sample stays deleted
+
+
+def test_unfinished_runs_marked_failed_on_start(settings: Settings) -> None:
+    svc = Services.open(settings)
+    sid = svc.create_session("s").id
+    rid = svc.store.create_run(sid, "batch", "{}", 10, None, status="running")
+    svc.store.db.close()  # as if the process died: no clean shutdown
+    with TestClient(create_app(settings)) as c:
+        run = c.get(f"/api/runs/{rid}").json()
+        assert run["status"] == "failed" and "interrupted" in run["error"]

@@ -1,0 +1,135 @@
+"""Live frames: websocket stream, POST frames, events websocket, the folder watcher."""
+
+from __future__ import annotations
+
+import json
+import threading
+from pathlib import Path
+
+import pytest
+from fastapi.testclient import TestClient
+
+from app.events import Event
+from app.ingest import Ingester, is_complete_png
+
+
+def _session(client: TestClient, name: str = "live") -> int:
+    r = client.post("/api/sessions", json={"name": name})
+    assert r.status_code == 201, r.text
+    return int(r.json()["id"])
+
+
+def test_websocket_stream_stores_then_processes(client: TestClient, png_frames: list[bytes]) -> None:
+    sid = _session(client)
+    svc = client.app.state.services  # type: ignore[attr-defined]
+    seen: list[Event] = []
+    lock = threading.Lock()
+
+    def record(ev: Event) -> None:
+        with lock:
+            seen.append(ev)
+
+    svc.bus.subscribe(record, kinds={"frame_stored", "frame_processed"}, session_id=sid)
+    n = 10
+    with client.websocket_connect(f"/api/sessions/{sid}/events") as viewer:
+        hello = viewer.receive_json()
+        assert hello["kind"] == "hello" and hello["payload"]["session"]["id"] == sid
+        with client.websocket_connect(f"/api/sessions/{sid}/stream") as ws:
+            msgs: list[dict] = []
+            for i in range(n):
+                ws.send_text(json.dumps({"t": 0.25 * i}))
+                ws.send_bytes(png_frames[i])
+            while sum(m["type"] == "processed" for m in msgs) < n:
+                msgs.append(ws.receive_json())
+            stored = [m for m in msgs if m["type"] == "stored"]
+            processed = [m for m in msgs if m["type"] == "processed"]
+            assert [m["index"] for m in stored] == list(range(n))
+            assert [m["t"] for m in processed] == [0.25 * i for i in range(n)]
+            assert processed[-1]["result"]["tracks"], "walkers tracked by frame 9"
+            # a bad frame answers an error and keeps the socket open
+            ws.send_bytes(b"not a png")
+            err = ws.receive_json()
+            assert err["type"] == "error" and err["status"] == 422 and "not a PNG" in err["detail"]
+            ws.send_text(json.dumps({"t": 0.1}))
+            ws.send_bytes(png_frames[n])
+            err = ws.receive_json()
+            assert err["type"] == "error" and err["status"] == 409
+        kinds: list[str] = []
+        while len([k for k in kinds if k == "frame_processed"]) < n:
+            kinds.append(viewer.receive_json()["kind"])
+        assert "frame_stored" in kinds
+    # every frame was stored before it was processed
+    with lock:
+        order = [(e.kind, e.payload["index"]) for e in seen]
+    for i in range(n):
+        assert order.index(("frame_stored", i)) < order.index(("frame_processed", i))
+    info = client.get(f"/api/sessions/{sid}/frames").json()
+    assert info["count"] == n
+    live = client.get(f"/api/sessions/{sid}").json()["live_run_id"]
+    res = client.get(f"/api/runs/{live}/results").json()["frames"]
+    assert [f["index"] for f in res] == list(range(n))
+    assert client.get(f"/api/runs/{live}").json()["kind"] == "live"
+
+
+def test_post_frames(client: TestClient, png_frames: list[bytes]) -> None:
+    sid = _session(client)
+    r = client.post(f"/api/sessions/{sid}/frames", content=png_frames[0], params={"wait": True})
+    assert r.status_code == 201, r.text
+    assert r.json()["index"] == 0 and r.json()["t"] == 0.0 and r.json()["result"]["index"] == 0
+    r = client.post(f"/api/sessions/{sid}/frames", content=png_frames[1])
+    assert r.json()["t"] == 0.25  # previous t + 1 / frame rate
+    r = client.post(f"/api/sessions/{sid}/frames", content=png_frames[2], params={"t": 0.9})
+    assert r.json()["t"] == 0.9
+    r = client.post(f"/api/sessions/{sid}/frames", content=png_frames[3], params={"t": 0.9})
+    assert r.status_code == 409 and "0.9" in r.json()["detail"]
+    r = client.post(f"/api/sessions/{sid}/frames", content=png_frames[3][:100])
+    assert r.status_code == 422
+    assert client.post("/api/sessions/999/frames", content=png_frames[0]).status_code == 404
+    assert client.get(f"/api/sessions/{sid}/frames").json()["times"] == [0.0, 0.25, 0.9]
+    # sensor-style names give the time relative to the first named frame
+    sid2 = _session(client, "named")
+    for i, name in enumerate(["[2025-06-01 12-30-05-000].png", "[2025-06-01 12-30-05-250].png",
+                              "[2025-06-01 12-30-06-000].png"]):
+        r = client.post(f"/api/sessions/{sid2}/frames", content=png_frames[i], params={"name": name})
+        assert r.status_code == 201, r.text
+    assert client.get(f"/api/sessions/{sid2}/frames").json()["times"] == [0.0, 0.25, 1.0]
+
+
+def test_ingest_watches_a_folder(client: TestClient, png_frames: list[bytes], tmp_path: Path) -> None:
+    watch = tmp_path / "sensor"
+    watch.mkdir()
+    (watch / "old.png").write_bytes(png_frames[0])
+    ing = Ingester(watch, "robot", client)
+    assert ing.scan_once() == []  # files present at start are skipped
+    names = [f"[2025-06-01 12-30-05-{ms:03d}].png" for ms in (0, 250, 500)]
+    (watch / names[1]).write_bytes(png_frames[1])
+    (watch / names[0]).write_bytes(png_frames[0])
+    partial = watch / names[2]
+    partial.write_bytes(png_frames[2][: len(png_frames[2]) // 2])  # still being written
+    assert not is_complete_png(partial)
+    assert ing.scan_once() == []  # sizes seen once: not yet stable
+    assert ing.scan_once() == names[:2]
+    partial.write_bytes(png_frames[2])
+    ing.scan_once()
+    assert ing.scan_once() == names[2:]
+    sid = ing.session_id
+    assert client.get(f"/api/sessions/{sid}").json()["name"] == "robot"
+    assert client.get(f"/api/sessions/{sid}/frames").json()["times"] == [0.0, 0.25, 0.5]
+
+
+@pytest.mark.parametrize("kind", ["rgb", "16bit"])
+def test_converted_frames_warn(client: TestClient, png_frames: list[bytes], kind: str) -> None:
+    import cv2
+    import numpy as np
+
+    from pipeline.frames import decode_png
+
+    gray = decode_png(png_frames[0], "f")
+    img = cv2.cvtColor(gray, cv2.COLOR_GRAY2BGR) if kind == "rgb" else gray.astype(np.uint16) * 257
+    ok, buf = cv2.imencode(".png", img)
+    assert ok
+    sid = _session(client)
+    r = client.post(f"/api/sessions/{sid}/frames", content=buf.tobytes())
+    assert r.status_code == 201 and r.json()["warnings"]
+    stored = client.get(f"/api/sessions/{sid}/frames/0").content
+    assert (decode_png(stored, "s") == gray).all()
