@@ -1,0 +1,105 @@
+"""Summary statistics of frames used to calibrate the simulator against the real frames.
+
+All statistics work on 8-bit (H, W) frames in the sensor's Cartesian layout.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from pipeline.config import SensorConfig
+from pipeline.geometry import m_to_px
+
+HIST_QUANTILES: tuple[int, ...] = (10, 25, 50, 75, 90)
+
+
+def nonzero_share(img: NDArray[np.uint8]) -> float:
+    """Share of pixels with a value above 0 (0..1)."""
+    return float(np.count_nonzero(img)) / float(img.size)
+
+
+def nonzero_quantiles(img: NDArray[np.uint8]) -> dict[int, float]:
+    """Percentiles (``HIST_QUANTILES``) of the values of the non-zero pixels (0..255)."""
+    vals = img[img > 0].astype(np.float64)
+    if vals.size == 0:
+        return {q: 0.0 for q in HIST_QUANTILES}
+    return {q: float(np.percentile(vals, q)) for q in HIST_QUANTILES}
+
+
+def to_polar(
+    img: NDArray[np.uint8],
+    sensor: SensorConfig,
+    r_min: float = 1.0,
+    r_max: float = 4.5,
+    dr: float = 0.02,
+    dtheta_deg: float = 0.25,
+) -> tuple[NDArray[np.uint8], NDArray[np.float64], NDArray[np.float64]]:
+    """Resample a Cartesian frame onto a (range, azimuth) grid (nearest pixel; 0 outside).
+
+    Returns the polar image of shape (n_r, n_theta), the ranges (m) and azimuths (deg).
+    """
+    rs = np.arange(r_min, r_max + 1e-9, dr)
+    th = np.arange(-89.0, 89.0 + 1e-9, dtheta_deg)
+    tt = np.deg2rad(th)
+    x = rs[:, None] * np.sin(tt)[None, :]
+    y = rs[:, None] * np.cos(tt)[None, :]
+    rows, cols = m_to_px(x, y, sensor)
+    out = cv2.remap(
+        img,
+        cols.astype(np.float32),
+        rows.astype(np.float32),
+        interpolation=cv2.INTER_NEAREST,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=0,
+    )
+    return np.asarray(out, dtype=np.uint8), rs, th
+
+
+def arc_widths_deg(
+    img: NDArray[np.uint8],
+    sensor: SensorConfig,
+    gap_deg: float = 2.0,
+    min_width_deg: float = 1.0,
+) -> NDArray[np.float64]:
+    """Angular widths (deg) of runs of non-zero pixels along constant-range circles.
+
+    Each range circle (every 2 cm from 1.0 to 4.5 m) is scanned in azimuth; runs separated by
+    gaps of at most ``gap_deg`` (fringes) are joined; runs narrower than ``min_width_deg`` are
+    dropped. Returns the widths of all runs of all circles.
+    """
+    pol, _rs, th = to_polar(img, sensor)
+    step = float(th[1] - th[0])
+    on = (pol > 0).astype(np.uint8)
+    k = max(1, int(math.ceil(gap_deg / step)))
+    kernel = np.ones((1, k + 1), np.uint8)
+    closed = cv2.morphologyEx(on, cv2.MORPH_CLOSE, kernel)
+    # outside the imaged region the polar grid is 0 anyway (black)
+    widths: list[float] = []
+    for row in closed:
+        d = np.diff(np.concatenate(([0], row.astype(np.int8), [0])))
+        starts = np.flatnonzero(d == 1)
+        ends = np.flatnonzero(d == -1)
+        w = (ends - starts) * step
+        widths.extend(float(v) for v in w if v >= min_width_deg)
+    return np.asarray(widths, dtype=np.float64)
+
+
+def frame_stats(img: NDArray[np.uint8], sensor: SensorConfig) -> dict[str, float]:
+    """The calibration statistics of one frame (see docs/simulator.md)."""
+    q = nonzero_quantiles(img)
+    w = arc_widths_deg(img, sensor)
+    out: dict[str, float] = {"nonzero_share": nonzero_share(img)}
+    out.update({f"p{k}": v for k, v in q.items()})
+    out["arc_width_median_deg"] = float(np.median(w)) if w.size else 0.0
+    out["arc_width_p90_deg"] = float(np.percentile(w, 90)) if w.size else 0.0
+    return out
+
+
+def mean_stats(frames: list[NDArray[np.uint8]], sensor: SensorConfig) -> dict[str, float]:
+    """Mean of `frame_stats` over frames."""
+    all_stats = [frame_stats(f, sensor) for f in frames]
+    return {k: float(np.mean([s[k] for s in all_stats])) for k in all_stats[0]}

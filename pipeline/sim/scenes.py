@@ -1,0 +1,284 @@
+"""Scene descriptions (editable JSON in ``pipeline/sim/scenes/``) and walker paths.
+
+A scene is static structure (walls, boxes such as a car or a desk, point reflectors), walkers
+and optional physics overrides. Coordinates are metres in the sensor frame: the sensor at
+(0, 0), x to the right, y straight ahead (away from the sensor), heights above the floor.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from pipeline.sim.physics import PhysicsParams
+
+SCENES_DIR = Path(__file__).resolve().parent / "scenes"
+
+Point = tuple[float, float]
+
+
+class SceneError(ValueError):
+    """A scene could not be found or is invalid; the message names the file and field."""
+
+
+class Face(BaseModel):
+    """A flat vertical face (wall, panel) seen from above as the segment p0-p1."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    name: str = "wall"
+    p0: Point
+    p1: Point
+    height: tuple[float, float] = (0.0, 2.4)
+    specular: float = Field(default=1.0, ge=0.0, description="strength of the specular (image-source) echo")
+    diffuse: float = Field(default=0.15, ge=0.0, description="strength of rough facets along the face")
+    edge_glint: float = Field(default=0.3, ge=0.0, description="strength of the two end-point glints")
+    mirror: float = Field(default=0.0, ge=0.0, le=1.0, description="mirror coefficient for ghosts of walkers")
+
+
+class Box(BaseModel):
+    """A box-shaped object (car, desk, cabinet): four faces around a rotated rectangle."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    name: str = "box"
+    kind: Literal["car", "desk", "box"] = "box"
+    center: Point
+    size: tuple[float, float] = Field(description="length along the box's own x, width along its y (m)")
+    yaw_deg: float = 0.0
+    height: tuple[float, float] = (0.0, 0.75)
+    specular: float = Field(default=1.0, ge=0.0)
+    diffuse: float = Field(default=0.15, ge=0.0)
+    edge_glint: float = Field(default=0.4, ge=0.0)
+    mirror: float = Field(default=0.0, ge=0.0, le=1.0)
+    occludes: bool = True
+    glints: list[tuple[float, float, float]] = Field(
+        default_factory=list, description="extra point reflectors (x, y, strength) in scene coordinates"
+    )
+
+    def corners(self) -> NDArray[np.float64]:
+        """The four corners, shape (4, 2), counter-clockwise."""
+        L, W = self.size
+        c, s = math.cos(math.radians(self.yaw_deg)), math.sin(math.radians(self.yaw_deg))
+        loc = np.array([[-L / 2, -W / 2], [L / 2, -W / 2], [L / 2, W / 2], [-L / 2, W / 2]])
+        rot = np.array([[c, -s], [s, c]])
+        return loc @ rot.T + np.asarray(self.center)
+
+    def faces(self) -> list[Face]:
+        """The box's faces as `Face` segments (all four; the renderer keeps the lit ones)."""
+        cs = self.corners()
+        out = []
+        for i in range(4):
+            p0, p1 = cs[i], cs[(i + 1) % 4]
+            out.append(
+                Face(
+                    name=f"{self.name}.face{i}",
+                    p0=(float(p0[0]), float(p0[1])),
+                    p1=(float(p1[0]), float(p1[1])),
+                    height=self.height,
+                    specular=self.specular,
+                    diffuse=self.diffuse,
+                    edge_glint=self.edge_glint,
+                    mirror=self.mirror,
+                )
+            )
+        return out
+
+
+class Reflector(BaseModel):
+    """A point-like static reflector (pole, corner, table leg)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    name: str = "point"
+    at: Point
+    strength: float = Field(default=0.5, ge=0.0)
+    shape: Literal["point", "cylinder"] = "cylinder"
+    height: float = 0.6
+
+
+class Pause(BaseModel):
+    """Stand still for ``seconds`` on reaching waypoint ``at`` (index into the waypoints)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    at: int = Field(ge=0)
+    seconds: float = Field(gt=0.0)
+
+
+class Walker(BaseModel):
+    """One pedestrian: explicit waypoints, or random waypoints inside ``area``.
+
+    With ``random_duration_s`` > 0 the walker starts at ``waypoints[0]`` (the entry), then walks
+    to random points of ``area`` (with random pauses) for that long, then to ``waypoints[-1]``.
+    """
+
+    model_config = ConfigDict(extra="forbid")
+
+    name: str = ""
+    start_s: float = Field(default=0.0, ge=0.0)
+    waypoints: list[Point] = Field(min_length=1)
+    speed: float = Field(default=1.2, gt=0.0, le=3.0)
+    speed_jitter: float = Field(default=0.1, ge=0.0, le=0.5, description="relative, drawn per leg")
+    pauses: list[Pause] = Field(default_factory=list)
+    repeat: bool = Field(default=False, description="walk the waypoints back and forth until the end")
+    random_duration_s: float = Field(default=0.0, ge=0.0)
+    area: tuple[float, float, float, float] = Field(default=(-1.5, 1.5, 1.2, 3.2), description="x0, x1, y0, y1")
+    random_pause_prob: float = Field(default=0.15, ge=0.0, le=1.0)
+    random_pause_s: tuple[float, float] = (1.0, 5.0)
+    min_leg_m: float = Field(default=1.0, ge=0.0)
+    torso_radius: float = Field(default=0.16, gt=0.05, le=0.4)
+    reflectivity: float = Field(default=1.0, ge=0.0)
+
+    @model_validator(mode="after")
+    def _check(self) -> Walker:
+        if self.random_duration_s == 0 and len(self.waypoints) < 2 and not self.pauses:
+            raise ValueError("waypoints: a walker needs 2+ waypoints, a pause, or random_duration_s")
+        for p in self.pauses:
+            if p.at >= len(self.waypoints):
+                raise ValueError(f"pauses: waypoint index {p.at} out of range ({len(self.waypoints)} waypoints)")
+        return self
+
+
+class Scene(BaseModel):
+    """A whole scene: static structure, walkers, physics overrides."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    name: str
+    description: str = ""
+    walls: list[Face] = Field(default_factory=list)
+    boxes: list[Box] = Field(default_factory=list)
+    reflectors: list[Reflector] = Field(default_factory=list)
+    walkers: list[Walker] = Field(default_factory=list)
+    physics: PhysicsParams = Field(default_factory=PhysicsParams)
+
+
+def scene_names() -> list[str]:
+    """Names of the bundled scenes."""
+    return sorted(p.stem for p in SCENES_DIR.glob("*.json"))
+
+
+def load_scene(name_or_path: str | Path) -> Scene:
+    """A bundled scene by name (``lab``, ``corridor``, ...) or a scene JSON file by path.
+
+    Raises `SceneError` naming the file and the offending field.
+    """
+    p = Path(name_or_path)
+    if not p.suffix and not p.exists():
+        p = SCENES_DIR / f"{name_or_path}.json"
+        if not p.is_file():
+            raise SceneError(f"unknown scene {name_or_path!r}; bundled scenes: {', '.join(scene_names())}")
+    try:
+        data: Any = json.loads(p.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise SceneError(f"{p}: cannot read ({exc.strerror})") from exc
+    except json.JSONDecodeError as exc:
+        raise SceneError(f"{p}: not valid JSON: {exc}") from exc
+    try:
+        return Scene.model_validate(data)
+    except ValidationError as exc:
+        parts = []
+        for err in exc.errors():
+            loc = ".".join(str(x) for x in err["loc"])
+            parts.append(f"{loc}: {err['msg']}")
+        raise SceneError(f"{p}: invalid scene: " + "; ".join(parts)) from exc
+
+
+@dataclass(frozen=True)
+class WalkerPath:
+    """A walker's piecewise-linear path.
+
+    Attributes:
+        id: pedestrian id (1-based, scene order).
+        t: keyframe times (s), shape (n,), increasing.
+        xy: keyframe positions (m), shape (n, 2).
+        spec: the walker's description.
+    """
+
+    id: int
+    t: NDArray[np.float64]
+    xy: NDArray[np.float64]
+    spec: Walker
+
+    def active(self, t: float) -> bool:
+        """Whether the walker exists at time t."""
+        return bool(self.t[0] <= t <= self.t[-1])
+
+    def state(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Position (2,) and velocity (2,) at time t (velocity of the current leg; 0 when standing)."""
+        x = float(np.interp(t, self.t, self.xy[:, 0]))
+        y = float(np.interp(t, self.t, self.xy[:, 1]))
+        k = int(np.searchsorted(self.t, t, side="right")) - 1
+        k = min(max(k, 0), len(self.t) - 2)
+        dt = self.t[k + 1] - self.t[k]
+        v = (self.xy[k + 1] - self.xy[k]) / dt if dt > 0 else np.zeros(2)
+        return np.array([x, y]), np.asarray(v, dtype=np.float64)
+
+
+def build_path(wid: int, spec: Walker, end_s: float, rng: np.random.Generator) -> WalkerPath:
+    """Keyframes of one walker up to ``end_s`` (random parts drawn from ``rng``)."""
+    pts: list[NDArray[np.float64]] = []
+    pause_after: list[float] = []
+    wps = [np.asarray(w, dtype=np.float64) for w in spec.waypoints]
+    explicit = {p.at: p.seconds for p in spec.pauses}
+    if spec.random_duration_s > 0:
+        x0, x1, y0, y1 = spec.area
+        pts.append(wps[0])
+        pause_after.append(explicit.get(0, 0.0))
+        t_est = 0.0
+        while t_est < spec.random_duration_s:
+            for _ in range(50):
+                cand = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)])
+                if np.hypot(*(cand - pts[-1])) >= spec.min_leg_m:
+                    break
+            t_est += float(np.hypot(*(cand - pts[-1]))) / spec.speed
+            pts.append(cand)
+            pz = rng.uniform(*spec.random_pause_s) if rng.random() < spec.random_pause_prob else 0.0
+            t_est += pz
+            pause_after.append(pz)
+        for i, w in enumerate(wps[1:], start=1):
+            pts.append(w)
+            pause_after.append(explicit.get(i, 0.0))
+    else:
+        for i, w in enumerate(wps):
+            pts.append(w)
+            pause_after.append(explicit.get(i, 0.0))
+    times = [spec.start_s]
+    xys = [pts[0]]
+    if pause_after[0] > 0:
+        times.append(times[-1] + pause_after[0])
+        xys.append(pts[0])
+    idx = list(range(1, len(pts)))
+    order = idx
+    while True:
+        for i in order:
+            leg = float(np.hypot(*(pts[i] - xys[-1])))
+            if leg > 1e-9:
+                sp = spec.speed * (1.0 + rng.uniform(-spec.speed_jitter, spec.speed_jitter))
+                times.append(times[-1] + leg / sp)
+                xys.append(pts[i])
+            if pause_after[i] > 0:
+                times.append(times[-1] + pause_after[i])
+                xys.append(pts[i])
+            if times[-1] > end_s:
+                break
+        if not spec.repeat or times[-1] > end_s or len(pts) < 2:
+            break
+        order = list(range(len(pts) - 2, -1, -1)) if order == idx else idx
+    if len(times) == 1:
+        times.append(end_s)
+        xys.append(pts[0])
+    return WalkerPath(wid, np.asarray(times), np.asarray(xys), spec)
+
+
+def build_paths(scene: Scene, end_s: float, rng: np.random.Generator) -> list[WalkerPath]:
+    """Paths of all walkers of the scene, ids 1.. in scene order."""
+    return [build_path(i + 1, w, end_s, rng) for i, w in enumerate(scene.walkers)]

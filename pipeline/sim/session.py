@@ -1,0 +1,570 @@
+"""Scene simulation: static echoes, walkers' bodies and ghosts, shadowing, per-frame rendering,
+and writing a session folder (frames/, ground_truth.csv, session.json, optional labels/).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import dataclass, field
+from datetime import datetime, timedelta
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pipeline.config import SensorConfig
+from pipeline.frames import encode_png, sensor_name
+from pipeline.sim.physics import PhysicsParams, absorption, spreading
+from pipeline.sim.render import (
+    LABEL_GHOST,
+    LABEL_NOISE,
+    LABEL_PEDESTRIAN_OFFSET,
+    LABEL_SPLASH,
+    LABEL_STATIC,
+    Echoes,
+    FixedEchoes,
+    Renderer,
+    field_from,
+    fix_echoes,
+)
+from pipeline.sim.scenes import Face, Scene, WalkerPath, build_paths
+
+SIMULATOR_VERSION = "1.0"
+GT_COLUMNS: tuple[str, ...] = ("frame", "t", "id", "x", "y", "vx", "vy", "visible")
+DEFAULT_START = datetime(2025, 6, 1, 12, 0, 0)
+
+Arr = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """One pedestrian in one frame: body centre (m), velocity (m/s), echo visible in the frame."""
+
+    frame: int
+    t: float
+    id: int
+    x: float
+    y: float
+    vx: float
+    vy: float
+    visible: bool
+
+
+@dataclass(frozen=True)
+class RenderedFrame:
+    """One simulated frame: image (H, W) uint8, label mask (H, W) uint8, ground truth rows."""
+
+    index: int
+    t: float
+    image: NDArray[np.uint8]
+    labels: NDArray[np.uint8]
+    truth: tuple[GroundTruth, ...]
+
+
+# ----------------------------------------------------------------------------- geometry helpers
+
+
+def _cross(ax: Arr, ay: Arr, bx: Arr, by: Arr) -> Arr:
+    return np.asarray(ax * by - ay * bx)
+
+
+def blocked_by_segments(px: Arr, py: Arr, owner: NDArray[np.int64], seg: Arr, seg_owner: NDArray[np.int64]) -> NDArray[np.bool_]:
+    """Whether the ray sensor -> point (K points) crosses any segment (E, 4: x0, y0, x1, y1) of another owner."""
+    if seg.shape[0] == 0 or px.size == 0:
+        return np.zeros(px.shape, bool)
+    dx, dy = px[:, None], py[:, None]
+    ax, ay = seg[None, :, 0], seg[None, :, 1]
+    ex, ey = seg[None, :, 2] - ax, seg[None, :, 3] - ay
+    den = _cross(dx, dy, ex, ey)
+    ok = np.abs(den) > 1e-12
+    den = np.where(ok, den, 1.0)
+    t = _cross(ax, ay, ex, ey) / den
+    u = _cross(ax, ay, dx, dy) / den
+    hit = ok & (t > 1e-6) & (t < 1.0 - 1e-3) & (u >= 0.0) & (u <= 1.0) & (owner[:, None] != seg_owner[None, :])
+    return np.asarray(hit.any(axis=1))
+
+
+def blocked_by_circles(px: Arr, py: Arr, owner: NDArray[np.int64], cx: Arr, cy: Arr, rad: Arr, c_owner: NDArray[np.int64]) -> NDArray[np.bool_]:
+    """Whether the ray sensor -> point passes through a circle (walker body) of another owner in front of it."""
+    if cx.size == 0 or px.size == 0:
+        return np.zeros(px.shape, bool)
+    pp = px[:, None] ** 2 + py[:, None] ** 2
+    t = (cx[None, :] * px[:, None] + cy[None, :] * py[:, None]) / np.maximum(pp, 1e-12)
+    ddx = cx[None, :] - t * px[:, None]
+    ddy = cy[None, :] - t * py[:, None]
+    dist = np.hypot(ddx, ddy)
+    plen = np.sqrt(pp)
+    front = (t > 0) & (t * plen < plen - rad[None, :] - 0.02)
+    hit = front & (dist < rad[None, :]) & (owner[:, None] != c_owner[None, :])
+    return np.asarray(hit.any(axis=1))
+
+
+def _slant(px: Arr, py: Arr, h: Arr | float, hs: float) -> Arr:
+    return np.asarray(np.sqrt(px**2 + py**2 + (np.asarray(h) - hs) ** 2))
+
+
+# ----------------------------------------------------------------------------- static scene
+
+
+@dataclass(frozen=True)
+class StaticScene:
+    """Static echoes of a scene (fixed for a session) and the occluding segments."""
+
+    x: Arr
+    y: Arr
+    owner: NDArray[np.int64]
+    fixed: FixedEchoes
+    ghosts: FixedEchoes  # floor-bounce copies of the static echoes (label ghost)
+    ghost_src: NDArray[np.int64]  # index of the static echo each ghost copies (for shadowing)
+    segments: Arr  # (E, 4) occluding box edges
+    segment_owner: NDArray[np.int64]
+    mirrors: tuple[Face, ...]
+
+
+def _face_echoes(face: Face, owner: int, centre: tuple[float, float] | None, prm: PhysicsParams, hs: float, rng: np.random.Generator) -> tuple[list[float], list[float], list[float], list[float], list[float]]:
+    """Echoes of one face: (x, y, height, strength, spreading exponent) lists; [] when back-facing."""
+    p0, p1 = np.asarray(face.p0, float), np.asarray(face.p1, float)
+    e = p1 - p0
+    length = float(np.hypot(*e))
+    xs: list[float] = []
+    ys: list[float] = []
+    hs_: list[float] = []
+    st: list[float] = []
+    ex: list[float] = []
+    if length < 1e-6:
+        return xs, ys, hs_, st, ex
+    e = e / length
+    n = np.array([-e[1], e[0]])
+    mid = 0.5 * (p0 + p1)
+    if centre is not None:
+        out = mid - np.asarray(centre)
+        if float(np.dot(n, out)) < 0:
+            n = -n
+        if float(np.dot(n, -mid)) <= 0:  # faces away from the sensor: not lit
+            return xs, ys, hs_, st, ex
+    elif float(np.dot(n, -mid)) < 0:
+        n = -n
+    h_face = hs if face.height[0] <= hs <= face.height[1] else float(np.clip(hs, *face.height))
+    h_scale = 1.0 if face.height[0] <= hs <= face.height[1] else 0.4
+    # specular image-source echo at the foot of the perpendicular
+    tfoot = float(np.dot(-p0, e))
+    if 0.0 <= tfoot <= length and face.specular > 0:
+        f = p0 + tfoot * e
+        xs.append(float(f[0]))
+        ys.append(float(f[1]))
+        hs_.append(h_face)
+        st.append(face.specular * h_scale * 0.5)
+        ex.append(1.0)
+    # rough facets (Lambert-like lobe around the normal)
+    if face.diffuse > 0:
+        nf = max(1, int(length / prm.facet_spacing_m))
+        ts = (np.arange(nf) + rng.uniform(0.2, 0.8, nf)) * (length / nf)
+        for tt in ts:
+            q = p0 + tt * e
+            d = -q / max(float(np.hypot(*q)), 1e-6)
+            c = max(0.0, float(np.dot(d, n)))
+            w = face.diffuse * (c**prm.facet_lobe_exponent) * math.sqrt(length / nf) * rng.uniform(0.5, 1.5)
+            if w > 1e-4:
+                xs.append(float(q[0]))
+                ys.append(float(q[1]))
+                hs_.append(h_face)
+                st.append(w)
+                ex.append(1.5)
+    for q in (p0, p1):
+        if face.edge_glint > 0:
+            xs.append(float(q[0]))
+            ys.append(float(q[1]))
+            hs_.append(h_face)
+            st.append(face.edge_glint * 0.5)  # each corner is shared by two faces
+            ex.append(2.0)
+    return xs, ys, hs_, st, ex
+
+
+def build_static(scene: Scene, sensor: SensorConfig, renderer: Renderer, rng: np.random.Generator) -> StaticScene:
+    """All static echoes of the scene with fixed random phases, shadowed by boxes, PSFs precomputed."""
+    prm = scene.physics
+    hs = sensor.sensor_height_m
+    X: list[float] = []
+    Y: list[float] = []
+    H: list[float] = []
+    S: list[float] = []
+    E: list[float] = []
+    OW: list[int] = []
+
+    def add(parts: tuple[list[float], list[float], list[float], list[float], list[float]], owner: int) -> None:
+        X.extend(parts[0])
+        Y.extend(parts[1])
+        H.extend(parts[2])
+        S.extend(parts[3])
+        E.extend(parts[4])
+        OW.extend([owner] * len(parts[0]))
+
+    mirrors: list[Face] = []
+    for wall in scene.walls:
+        add(_face_echoes(wall, -1, None, prm, hs, rng), -1)
+        if wall.mirror > 0:
+            mirrors.append(wall)
+    segs: list[list[float]] = []
+    seg_owner: list[int] = []
+    for bi, box in enumerate(scene.boxes):
+        for face in box.faces():
+            add(_face_echoes(face, bi, box.center, prm, hs, rng), bi)
+            if box.occludes:
+                segs.append([face.p0[0], face.p0[1], face.p1[0], face.p1[1]])
+                seg_owner.append(bi)
+            if face.mirror > 0:
+                mirrors.append(face)
+        for gx, gy, gs in box.glints:
+            add(([gx], [gy], [hs], [gs], [2.0]), bi)
+    for ref in scene.reflectors:
+        add(([ref.at[0]], [ref.at[1]], [ref.height], [ref.strength], [2.0 if ref.shape == "point" else 1.5]), -2)
+    x, y, h = np.asarray(X), np.asarray(Y), np.asarray(H)
+    owner = np.asarray(OW, dtype=np.int64)
+    seg = np.asarray(segs, dtype=np.float64).reshape(-1, 4)
+    sego = np.asarray(seg_owner, dtype=np.int64)
+    r = _slant(x, y, h, hs)
+    amp = np.asarray(S) * spreading(r, np.asarray(E)) * absorption(r, prm)
+    # only echoes in front of the sensor (y > 0) inside the polar grid
+    keep = (y > 0.0) & (r >= renderer.grid.r[0] - 0.2) & (r <= renderer.grid.r[-1])
+    amp = np.where(blocked_by_segments(x, y, owner, seg, sego), amp * prm.shadow_factor, amp)
+    theta = np.arctan2(x, y)
+    phase = rng.uniform(0.0, 2 * math.pi, x.size)
+    sel = np.flatnonzero(keep)
+    fixed = fix_echoes(r[sel], theta[sel], amp[sel], phase[sel], renderer.grid, prm)
+    # floor bounce: sensor -> floor -> object -> sensor (and back), slightly behind in range
+    rd, hh = r[sel], h[sel]
+    rb = np.sqrt(x[sel] ** 2 + y[sel] ** 2 + (hh + hs) ** 2)
+    rmix = 0.5 * (rd + rb)
+    fr = prm.floor_reflection
+    g_r = np.concatenate([rmix, rb])
+    g_amp = np.concatenate([amp[sel] * 1.4 * fr * (rd / rmix) ** 1.5, amp[sel] * fr * fr * (rd / rb) ** 1.5])
+    g_ph = rng.uniform(0.0, 2 * math.pi, g_r.size)
+    ghosts = fix_echoes(g_r, np.concatenate([theta[sel], theta[sel]]), g_amp, g_ph, renderer.grid, prm)
+    src = np.concatenate([np.arange(sel.size), np.arange(sel.size)]).astype(np.int64)
+    return StaticScene(x[sel], y[sel], owner[sel], fixed, ghosts, src, seg, sego, tuple(mirrors))
+
+
+# ----------------------------------------------------------------------------- walkers
+
+
+N_TORSO = 5
+N_LEG = 2  # points per leg
+N_PARTS = N_TORSO + 2 * N_LEG
+
+
+def body_points(c: Arr, v: Arr, t: float, radius: float, gait_phase0: float) -> tuple[Arr, Arr, Arr, Arr]:
+    """Scatterer points of a walker's body: x, y, height class (0 torso, 1 leg), weight; (N_PARTS,) each.
+
+    Torso: points on the near half of a vertical cylinder; legs: two thin cylinders swinging
+    along the heading with the gait (stride grows with speed; feet together when standing).
+    """
+    beta = math.atan2(-c[1], -c[0])  # direction from body to sensor
+    alpha = np.deg2rad(np.linspace(-60.0, 60.0, N_TORSO))
+    tx = c[0] + radius * np.cos(beta + alpha)
+    ty = c[1] + radius * np.sin(beta + alpha)
+    tw = np.cos(alpha)
+    speed = float(np.hypot(*v))
+    head = np.array([1.0, 0.0]) if speed < 1e-6 else v / speed
+    perp = np.array([-head[1], head[0]])
+    f_step = 0.9 * math.sqrt(max(speed, 0.3) / 1.3)  # gait cycles per second
+    amp = 0.32 * min(speed / 1.3, 1.3)
+    swing = amp * math.sin(2 * math.pi * f_step * t + gait_phase0)
+    lx: list[float] = []
+    ly: list[float] = []
+    for side in (-1.0, 1.0):
+        lc = c + head * (side * swing) + perp * (side * 0.09)
+        b2 = math.atan2(-lc[1], -lc[0])
+        for a in (-0.4, 0.4):
+            lx.append(lc[0] + 0.06 * math.cos(b2 + a))
+            ly.append(lc[1] + 0.06 * math.sin(b2 + a))
+    x = np.concatenate([tx, np.asarray(lx)])
+    y = np.concatenate([ty, np.asarray(ly)])
+    kind = np.concatenate([np.zeros(N_TORSO), np.ones(2 * N_LEG)])
+    w = np.concatenate([tw, np.full(2 * N_LEG, 0.8)])
+    return x, y, kind, w
+
+
+def mirror_point(px: float, py: float, face: Face) -> tuple[float, float] | None:
+    """Mirror image of a point in a face's plane, or None when the face does not reflect it to the sensor."""
+    p0, p1 = np.asarray(face.p0, float), np.asarray(face.p1, float)
+    e = p1 - p0
+    L = float(np.hypot(*e))
+    if L < 1e-6:
+        return None
+    e /= L
+    n = np.array([-e[1], e[0]])
+    p = np.array([px, py])
+    ds, dp = float(np.dot(-p0, n)), float(np.dot(p - p0, n))
+    if ds * dp <= 0:  # not on the sensor's side
+        return None
+    img = p - 2 * dp * n
+    # the ray sensor -> image must cross the face inside its extent
+    den = float(np.dot(img, n))
+    if abs(den) < 1e-9:
+        return None
+    s = float(np.dot(p0, n)) / den
+    q = s * img
+    u = float(np.dot(q - p0, e))
+    if not (0.0 <= s <= 1.0 and 0.0 <= u <= L):
+        return None
+    return float(img[0]), float(img[1])
+
+
+@dataclass
+class SimState:
+    """Mutable per-session state: phases of standing walkers' echoes."""
+
+    phases: dict[int, Arr] = field(default_factory=dict)
+
+
+class SceneSimulator:
+    """Renders a scene frame by frame (thin stateful wrapper; randomness from the rng given)."""
+
+    def __init__(self, scene: Scene, sensor: SensorConfig, seconds: float, rng: np.random.Generator, renderer: Renderer | None = None):
+        self.scene = scene
+        self.sensor = sensor
+        self.prm = scene.physics
+        self.rng = rng
+        self.renderer = renderer if renderer is not None else Renderer(sensor, scene.physics)
+        self.static = build_static(scene, sensor, self.renderer, rng)
+        self.paths: list[WalkerPath] = build_paths(scene, seconds + 1.0, rng)
+        self.gait0 = rng.uniform(0, 2 * math.pi, len(self.paths))
+        g = self.renderer.grid
+        self.splash_phase = np.exp(1j * np.cumsum(rng.normal(0, 0.3, g.theta.size)))
+        prof_r = np.exp(-np.clip(g.r - g.r[0], 0, None) / self.prm.splash_length_m)
+        prof_t = np.cos(g.theta) ** 6
+        self.splash_base = (self.prm.splash_level * prof_r[:, None] * prof_t[None, :]).astype(np.complex64) * self.splash_phase[None, :].astype(np.complex64)
+        self.state = SimState()
+        # static echoes share a phase jitter per cluster (object x 20 deg of azimuth): the
+        # cluster fields are precomputed once, a frame only mixes them
+        st = self.static
+        self.cl_s, self.f_s = self._clusters(st.fixed, st.owner)
+        self.cl_g, self.f_g = self._clusters(st.ghosts, st.owner[st.ghost_src])
+
+    @staticmethod
+    def _clusters(fx: FixedEchoes, owner: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.complex64]]:
+        az_bin = np.floor(np.rad2deg(fx.az) / 20.0).astype(np.int64)
+        key = (owner + 10) * 100 + az_bin + 50
+        uniq, cl = np.unique(key, return_inverse=True)
+        fields = np.zeros((uniq.size, fx.rpsf.shape[0], fx.apsf.shape[1]), np.complex64)
+        base = fx.amp * np.exp(1j * fx.phase)
+        for c in range(uniq.size):
+            sel = np.flatnonzero(cl == c)
+            fields[c] = field_from(fx.rpsf[:, sel], fx.apsf[sel], base[sel])
+        return cl.astype(np.int64), fields
+
+    def _static_field(self, fx: FixedEchoes, cl: NDArray[np.int64], fields: NDArray[np.complex64], shadowed: NDArray[np.bool_]) -> NDArray[np.complex64]:
+        prm = self.prm
+        w = np.exp(1j * self.rng.normal(0.0, prm.static_phase_jitter_rad, fields.shape[0])).astype(np.complex64)
+        out = np.tensordot(w, fields, axes=(0, 0)).astype(np.complex64)
+        idx = np.flatnonzero(shadowed)
+        if idx.size:
+            a = -(1.0 - prm.shadow_factor) * fx.amp[idx] * np.exp(1j * fx.phase[idx]) * w[cl[idx]]
+            out += field_from(fx.rpsf[:, idx], fx.apsf[idx], a)
+        return out
+
+    # -- per frame ---------------------------------------------------------------------------
+    def _walker_echoes(self, t: float) -> tuple[list[tuple[int, Echoes]], list[GroundTruth], Arr, Arr, Arr, NDArray[np.int64]]:
+        prm, hs, rng = self.prm, self.sensor.sensor_height_m, self.rng
+        active = [p for p in self.paths if p.active(t)]
+        states = [p.state(t) for p in active]
+        cx = np.asarray([s[0][0] for s in states])
+        cy = np.asarray([s[0][1] for s in states])
+        crad = np.asarray([p.spec.torso_radius + 0.04 for p in active])
+        cown = np.asarray([p.id for p in active], dtype=np.int64)
+        out: list[tuple[int, Echoes]] = []
+        truth: list[GroundTruth] = []
+        n_m = len(self.static.mirrors)
+        for path, (c, v) in zip(active, states, strict=True):
+            px, py, kind, w = body_points(c, v, t, path.spec.torso_radius, float(self.gait0[path.id - 1]))
+            h = np.where(kind == 0, prm.torso_height_m, prm.leg_height_m)
+            strength = np.where(kind == 0, prm.torso_strength, prm.leg_strength) * w * path.spec.reflectivity
+            fl = prm.amplitude_fluct_db / 8.686
+            strength = strength * np.exp(rng.normal(0.0, fl, strength.size))
+            rd = _slant(px, py, h, hs)
+            rb = np.sqrt(px**2 + py**2 + (h + hs) ** 2)
+            base = strength * spreading(rd, 1.5) * absorption(rd, prm)
+            own = np.full(px.size, path.id, dtype=np.int64)
+            shadow = blocked_by_circles(px, py, own, cx, cy, crad, cown) | blocked_by_segments(px, py, own + 1000, self.static.segments, self.static.segment_owner)
+            base = np.where(shadow, base * prm.shadow_factor, base)
+            theta = np.arctan2(px, py)
+            # echoes: direct, floor (mixed), floor (double), mirror ghosts per mirror face (3 paths)
+            n_ph = 3 * N_PARTS + 3 * n_m
+            speed = float(np.hypot(*v))
+            prev = self.state.phases.get(path.id)
+            if speed < 0.05 and prev is not None and prev.size == n_ph:
+                ph = prev + rng.normal(0.0, prm.standing_phase_jitter_rad, n_ph)
+            else:
+                ph = rng.uniform(0.0, 2 * math.pi, n_ph)
+            self.state.phases[path.id] = ph
+            fr = prm.floor_reflection
+            r_mix = 0.5 * (rd + rb)
+            direct = Echoes(rd, theta, base * np.exp(1j * ph[:N_PARTS]), np.full(N_PARTS, LABEL_PEDESTRIAN_OFFSET + path.id))
+            floor_e = Echoes(
+                np.concatenate([r_mix, rb]),
+                np.concatenate([theta, theta]),
+                np.concatenate([base * 1.4 * fr * (rd / r_mix) ** 1.5, base * fr * fr * (rd / rb) ** 1.5]) * np.exp(1j * ph[N_PARTS : 3 * N_PARTS]),
+                np.full(2 * N_PARTS, LABEL_GHOST),
+            )
+            out.append((LABEL_PEDESTRIAN_OFFSET + path.id, direct))
+            out.append((LABEL_GHOST, floor_e))
+            # mirror ghosts of the body (one aggregate echo at the torso's near surface)
+            a_t = float(np.sqrt(np.sum(base[:N_TORSO] ** 2)))
+            tx, ty = float(px[N_TORSO // 2]), float(py[N_TORSO // 2])
+            rt = float(rd[N_TORSO // 2])
+            gr: list[float] = []
+            gt_: list[float] = []
+            ga: list[complex] = []
+            for mi, face in enumerate(self.static.mirrors):
+                img = mirror_point(tx, ty, face)
+                if img is None:
+                    continue
+                ri = float(np.sqrt(img[0] ** 2 + img[1] ** 2 + (prm.torso_height_m - hs) ** 2))
+                th_i = math.atan2(img[0], img[1])
+                rmix = 0.5 * (rt + ri)
+                a_mix = a_t * face.mirror * (rt / rmix) ** 1.5 * float(absorption(np.asarray(rmix), prm) / absorption(np.asarray(rt), prm))
+                a_img = a_t * face.mirror**2 * (rt / ri) ** 1.5 * float(absorption(np.asarray(ri), prm) / absorption(np.asarray(rt), prm))
+                j = 3 * N_PARTS + 3 * mi
+                gr += [rmix, rmix, ri]
+                gt_ += [th_i, math.atan2(tx, ty), th_i]
+                ga += [a_mix * np.exp(1j * ph[j]), a_mix * np.exp(1j * ph[j + 1]), a_img * np.exp(1j * ph[j + 2])]
+            if gr:
+                out.append((LABEL_GHOST, Echoes(np.asarray(gr), np.asarray(gt_), np.asarray(ga, dtype=np.complex128), np.full(len(gr), LABEL_GHOST))))
+            truth.append(GroundTruth(0, t, path.id, float(c[0]), float(c[1]), float(v[0]), float(v[1]), False))
+        return out, truth, cx, cy, crad, cown
+
+    def render(self, index: int, t: float) -> RenderedFrame:
+        """Render the frame at time t (seconds from the session start)."""
+        prm, rng, ren = self.prm, self.rng, self.renderer
+        groups, truth, cx, cy, crad, cown = self._walker_echoes(t)
+        st = self.static
+        # static field: fixed phases with a little jitter, shadowed by walkers standing in front
+        sh = blocked_by_circles(st.x, st.y, np.full(st.x.size, -5, dtype=np.int64), cx, cy, crad, cown)
+        f_static = self._static_field(st.fixed, self.cl_s, self.f_s, sh)
+        f_sghost = self._static_field(st.ghosts, self.cl_g, self.f_g, sh[st.ghost_src])
+        fields: list[NDArray[np.complex64]] = [f_static, f_sghost]
+        labels: list[int] = [LABEL_STATIC, LABEL_GHOST]
+        # per-frame echoes grouped by label
+        ghost_parts = [e for lab, e in groups if lab == LABEL_GHOST]
+        ped_parts = [(lab, e) for lab, e in groups if lab != LABEL_GHOST]
+        for lab, e in ped_parts:
+            rp, ap = ren.dynamic_field(e)
+            fields.append(field_from(rp, ap, e.amp))
+            labels.append(lab)
+        if ghost_parts:
+            e = Echoes.concat(ghost_parts)
+            rp, ap = ren.dynamic_field(e)
+            fields.append(field_from(rp, ap, e.amp))
+            labels.append(LABEL_GHOST)
+        g = ren.grid
+        fl = math.exp(rng.normal(0.0, prm.splash_fluct_db / 8.686))
+        fields.append((self.splash_base * np.complex64(fl)).astype(np.complex64))
+        labels.append(LABEL_SPLASH)
+        nz = rng.standard_normal((2, g.r.size, g.theta.size), dtype=np.float32) * np.float32(prm.noise_level)
+        noise = np.empty((g.r.size, g.theta.size), np.complex64)
+        noise.real = nz[0]
+        noise.imag = nz[1]
+        fields.append(noise)
+        labels.append(LABEL_NOISE)
+        total = fields[0].copy()
+        best = fields[0].real ** 2 + fields[0].imag ** 2
+        best_lab = np.full(best.shape, labels[0], np.uint8)
+        for f, lab_code in zip(fields[1:], labels[1:], strict=True):
+            total += f
+            pw = f.real**2 + f.imag**2
+            m = pw > best
+            best = np.where(m, pw, best)
+            best_lab[m] = lab_code
+        img, lab_img, _disp = ren.display(total, best_lab)
+        counts = np.bincount(lab_img.ravel(), minlength=256)
+        rows = []
+        for gt in truth:
+            vis = bool(counts[LABEL_PEDESTRIAN_OFFSET + gt.id] >= prm.visible_min_pixels)
+            rows.append(GroundTruth(index, t, gt.id, gt.x, gt.y, gt.vx, gt.vy, vis))
+        return RenderedFrame(index, t, img, lab_img, tuple(rows))
+
+
+# ----------------------------------------------------------------------------- session files
+
+
+def frame_times(n: int, sensor: SensorConfig, jitter_ms: int, rng: np.random.Generator) -> list[timedelta]:
+    """Offsets of n frames from the start: nominal 1/rate steps plus integer-ms jitter (first frame 0)."""
+    step_ms = int(round(1000.0 / sensor.frame_rate_hz))
+    out = []
+    for i in range(n):
+        j = int(rng.integers(-jitter_ms, jitter_ms + 1)) if (jitter_ms > 0 and i > 0) else 0
+        out.append(timedelta(milliseconds=i * step_ms + j))
+    return out
+
+
+def simulate_session(
+    scene: Scene,
+    seconds: float,
+    seed: int,
+    out_dir: str | Path,
+    sensor: SensorConfig | None = None,
+    label_masks: bool = False,
+    start: datetime = DEFAULT_START,
+    jitter_ms: int = 2,
+) -> dict[str, Any]:
+    """Render a whole session into ``out_dir`` and return its session.json dict.
+
+    Writes ``frames/[YYYY-MM-DD HH-MM-SS-mmm].png``, ``ground_truth.csv``, ``session.json`` and,
+    with ``label_masks``, ``labels/<same name>.png`` (0 background, 1 noise, 2 static, 3 ghost,
+    4 near-field splash, 10 + id pedestrian).
+    """
+    cfg = sensor or SensorConfig.model_validate({})
+    rng = np.random.default_rng(seed)
+    n = int(round(seconds * cfg.frame_rate_hz))
+    offsets = frame_times(n, cfg, jitter_ms, rng)
+    sim = SceneSimulator(scene, cfg, seconds, rng)
+    out = Path(out_dir)
+    frames_dir = out / "frames"
+    frames_dir.mkdir(parents=True, exist_ok=True)
+    for old in frames_dir.glob("*.png"):
+        old.unlink()
+    labels_dir = out / "labels"
+    if label_masks:
+        labels_dir.mkdir(parents=True, exist_ok=True)
+        for old in labels_dir.glob("*.png"):
+            old.unlink()
+    gt_rows: list[GroundTruth] = []
+    visible = 0
+    for i, off in enumerate(offsets):
+        t = off.total_seconds()
+        fr = sim.render(i, t)
+        name = sensor_name(start + off)
+        (frames_dir / name).write_bytes(encode_png(fr.image))
+        if label_masks:
+            (labels_dir / name).write_bytes(encode_png(fr.labels))
+        gt_rows.extend(fr.truth)
+        visible += sum(1 for g in fr.truth if g.visible)
+    write_ground_truth(gt_rows, out / "ground_truth.csv")
+    meta: dict[str, Any] = {
+        "sensor": cfg.model_dump(mode="json"),
+        "scene": scene.model_dump(mode="json"),
+        "seed": seed,
+        "seconds": seconds,
+        "frames": n,
+        "start": start.isoformat(),
+        "jitter_ms": jitter_ms,
+        "simulator_version": SIMULATOR_VERSION,
+        "label_masks": label_masks,
+        "label_codes": {"background": 0, "noise": 1, "static": 2, "ghost": 3, "splash": 4, "pedestrian": "10 + id"},
+        "pedestrians": len({g.id for g in gt_rows}),
+        "visible_share": (visible / len(gt_rows)) if gt_rows else 0.0,
+    }
+    (out / "session.json").write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    return meta
+
+
+def write_ground_truth(rows: list[GroundTruth], path: Path) -> None:
+    """Write ``frame,t,id,x,y,vx,vy,visible`` rows (frame order, then id)."""
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        wr = csv.writer(fh)
+        wr.writerow(GT_COLUMNS)
+        for g in rows:
+            wr.writerow([g.frame, f"{g.t:.3f}", g.id, f"{g.x:.4f}", f"{g.y:.4f}", f"{g.vx:.4f}", f"{g.vy:.4f}", int(g.visible)])
