@@ -1,0 +1,129 @@
+"""``kalman``: a constant-velocity Kalman filter over the history, then extrapolation.
+
+Per axis the state is (position, velocity) with white-acceleration process noise
+Q = s_a^2 [[dt^4/4, dt^3/2], [dt^3/2, dt^2]] over the real time step dt, and a position
+measurement with noise s_z^2. Both axes share the same covariance (same noise, same times), so
+the filter is a handful of float operations per row. The filtered state at the last row equals
+the Rauch-Tung-Striebel smoothed state there, so extrapolating it is the smoother's forecast:
+x(t + h) = p + v h. The filter bridges time gaps with their real dt (no fake continuous
+samples are inserted) and restarts after a gap longer than ``reset_gap_s``.
+
+This is self-contained on purpose (the tracker's Kalman maths lives in ``pipeline.track`` and is
+owned there); the model is the same constant-velocity one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pipeline.predict.cache import StateCache, row_key
+from pipeline.predict.dataset import TrackTable, segment_starts
+from pipeline.predict.types import History
+
+# state: (px, vx, py, vy, P00, P01, P11, t)
+KState = tuple[float, float, float, float, float, float, float, float]
+
+
+def kf_init(t: float, x: float, y: float, meas_std: float, vel_std0: float) -> KState:
+    """Filter state after the first measurement: velocity 0 with std ``vel_std0``."""
+    return (x, 0.0, y, 0.0, meas_std**2, 0.0, vel_std0**2, t)
+
+
+def kf_step(
+    s: KState, t: float, x: float, y: float, accel_std: float, meas_std: float
+) -> KState:
+    """Predict to time t with the real dt, then update with the measurement (x, y)."""
+    px, vx, py, vy, p00, p01, p11, t0 = s
+    dt = t - t0
+    q = accel_std * accel_std
+    dt2 = dt * dt
+    px += vx * dt
+    py += vy * dt
+    p00 = p00 + 2.0 * dt * p01 + dt2 * p11 + q * dt2 * dt2 * 0.25
+    p01 = p01 + dt * p11 + q * dt2 * dt * 0.5
+    p11 = p11 + q * dt2
+    sinv = 1.0 / (p00 + meas_std * meas_std)
+    k0 = p00 * sinv
+    k1 = p01 * sinv
+    ex = x - px
+    ey = y - py
+    px += k0 * ex
+    vx += k1 * ex
+    py += k0 * ey
+    vy += k1 * ey
+    p11 = p11 - k1 * p01
+    p01 = (1.0 - k0) * p01
+    p00 = (1.0 - k0) * p00
+    return (px, vx, py, vy, p00, p01, p11, t)
+
+
+class KalmanPredictor:
+    """Constant-velocity Kalman filter forecast (see module docstring).
+
+    accel_std: white-acceleration std (m/s^2); meas_std: centroid noise std (m); vel_std0:
+    initial velocity std (m/s); reset_gap_s: restart the filter after a longer gap (s).
+    """
+
+    name = "kalman"
+
+    def __init__(
+        self,
+        horizon_s: float = 1.0,
+        accel_std: float = 1.0,
+        meas_std: float = 0.1,
+        reset_gap_s: float = 2.0,
+        vel_std0: float = 1.5,
+    ) -> None:
+        self.horizon_s = float(horizon_s)
+        self.accel_std = float(accel_std)
+        self.meas_std = float(meas_std)
+        self.reset_gap_s = float(reset_gap_s)
+        self.vel_std0 = float(vel_std0)
+        self._cache: StateCache[KState] = StateCache()
+
+    def _advance(self, s: KState | None, t: float, x: float, y: float) -> KState:
+        if s is None or t - s[7] > self.reset_gap_s or t <= s[7]:
+            return kf_init(t, x, y, self.meas_std, self.vel_std0)
+        return kf_step(s, t, x, y, self.accel_std, self.meas_std)
+
+    def predict(self, histories: Sequence[History]) -> NDArray[np.float64]:
+        """(N, 2) positions (m) at t_last + horizon; filter states are cached between calls."""
+        out = np.empty((len(histories), 2))
+        h = self.horizon_s
+        cache = self._cache
+        for i, hist in enumerate(histories):
+            n = hist.t.shape[0]
+            s: KState | None = None
+            start = 0
+            for back in range(n - 1, max(-1, n - 5), -1):
+                hit = cache.get(row_key(hist.t, hist.x, hist.y, back))
+                if hit is not None:
+                    s, start = hit, back + 1
+                    break
+            for j in range(start, n):
+                s = self._advance(s, float(hist.t[j]), float(hist.x[j]), float(hist.y[j]))
+            assert s is not None
+            cache.put(row_key(hist.t, hist.x, hist.y, n - 1), s)
+            out[i, 0] = s[0] + s[1] * h
+            out[i, 1] = s[2] + s[3] * h
+        cache.tick()
+        return out
+
+    def predict_table(self, table: TrackTable) -> NDArray[np.float64]:
+        """(N, 2) causal forecast for every row (filter run per id in time order)."""
+        n = len(table)
+        out = np.empty((n, 2))
+        new_id = segment_starts(table.code, table.t, np.inf)
+        h = self.horizon_s
+        s: KState | None = None
+        t, x, y = table.t.tolist(), table.x.tolist(), table.y.tolist()
+        for k in range(n):
+            if new_id[k]:
+                s = None
+            s = self._advance(s, t[k], x[k], y[k])
+            out[k, 0] = s[0] + s[1] * h
+            out[k, 1] = s[2] + s[3] * h
+        return out

@@ -1,0 +1,229 @@
+"""Training of the displacement LSTM (Table III recipe).
+
+Adam (lr 1e-3, weight decay 1e-5), gradient clipping at 1.0, ReduceLROnPlateau on the validation
+loss, early stopping with patience 5 (the best epoch's weights are kept), batch 32 whole
+sequences (grouped by length to limit padding; sequences longer than ``max_len`` are cut into
+chunks), masked MSE in normalised units: sum of dx^2 + dy^2 over labelled steps / their count.
+Seeded: the same data, seed and thread count give the same model.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from tqdm import tqdm
+
+from pipeline.predict.dataset import TrackSequence
+from pipeline.predict.lstm import (
+    Arch,
+    DisplacementLSTM,
+    Norm,
+    run_sequences,
+    sequence_to_features,
+    sequence_to_targets,
+)
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Training settings (Table III defaults; max epochs raised from 5, early stopping decides)."""
+
+    epochs: int = 30
+    batch_size: int = 32
+    lr: float = 1e-3
+    weight_decay: float = 1e-5
+    grad_clip: float = 1.0
+    patience: int = 5
+    lr_patience: int = 2
+    lr_factor: float = 0.5
+    max_len: int = 256
+    seed: int = 0
+    threads: int = 2
+    time_budget_s: float | None = None
+
+
+@dataclass
+class TrainResult:
+    """The best model and the per-epoch record."""
+
+    model: DisplacementLSTM
+    history: list[dict[str, float]] = field(default_factory=list)
+    best_epoch: int = 0
+    best_val_loss: float = float("inf")
+    train_time_s: float = 0.0
+    stop_reason: str = ""
+
+
+Chunk = tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_]]
+
+
+def _chunks(seqs: Sequence[TrackSequence], norm: Norm, max_len: int) -> list[Chunk]:
+    out: list[Chunk] = []
+    for s in seqs:
+        if not s.mask_1s.any():
+            continue
+        f = sequence_to_features(s, norm)
+        d, m = sequence_to_targets(s, norm)
+        for a in range(0, len(s), max_len):
+            if m[a : a + max_len].any():
+                out.append((f[a : a + max_len], d[a : a + max_len], m[a : a + max_len]))
+    return out
+
+
+def _batches(
+    chunks: Sequence[Chunk], batch_size: int, rng: np.random.Generator
+) -> list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]]:
+    lens = np.array([c[0].shape[0] for c in chunks], dtype=np.float64)
+    order = np.argsort(lens * rng.uniform(0.9, 1.1, size=lens.shape[0]), kind="stable")
+    groups = [order[a : a + batch_size] for a in range(0, order.shape[0], batch_size)]
+    perm = rng.permutation(len(groups))
+    out = []
+    for gi in perm:
+        g = groups[gi]
+        lmax = int(max(chunks[i][0].shape[0] for i in g))
+        nf = chunks[g[0]][0].shape[1]
+        xb = np.zeros((len(g), lmax, nf), np.float32)
+        yb = np.zeros((len(g), lmax, 2), np.float32)
+        mb = np.zeros((len(g), lmax), bool)
+        for j, i in enumerate(g):
+            f, d, m = chunks[i]
+            xb[j, : f.shape[0]] = f
+            yb[j, : f.shape[0]] = d
+            mb[j, : f.shape[0]] = m
+        out.append((torch.from_numpy(xb), torch.from_numpy(yb), torch.from_numpy(mb)))
+    return out
+
+
+def masked_mse(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Sum of dx^2 + dy^2 over masked steps / number of masked steps (normalised units)."""
+    se = ((pred - target) ** 2).sum(-1)
+    m = mask.to(se.dtype)
+    return (se * m).sum() / m.sum().clamp_min(1.0)
+
+
+def evaluate_loss(
+    model: DisplacementLSTM, seqs: Sequence[TrackSequence], norm: Norm
+) -> dict[str, float]:
+    """Masked MSE (normalised), RMSE (m) and hit rate (<= 0.30 m) of whole-sequence forecasts."""
+    feats = [sequence_to_features(s, norm) for s in seqs]
+    outs = run_sequences(model, feats)
+    se_all = []
+    for s, o in zip(seqs, outs, strict=True):
+        d, m = sequence_to_targets(s, norm)
+        se_all.append(((o - d) ** 2).sum(-1)[m])
+    se = np.concatenate(se_all) if se_all else np.zeros(0)
+    if se.shape[0] == 0:
+        return {"loss": float("nan"), "rmse_m": float("nan"), "hit_rate": float("nan"), "n": 0}
+    err_m = np.sqrt(se) * norm.disp_scale
+    return {
+        "loss": float(se.mean()),
+        "rmse_m": float(np.sqrt(np.mean(err_m**2))),
+        "hit_rate": float(np.mean(err_m <= 0.30)),
+        "n": int(se.shape[0]),
+    }
+
+
+def train_model(
+    train_seqs: Sequence[TrackSequence],
+    val_seqs: Sequence[TrackSequence],
+    cfg: TrainConfig | None = None,
+    *,
+    arch: Arch | None = None,
+    norm: Norm | None = None,
+    init: DisplacementLSTM | None = None,
+    progress: bool = True,
+    log: Callable[[str], Any] | None = None,
+) -> TrainResult:
+    """Train (or fine-tune ``init``) and return the best-validation-loss model.
+
+    train_seqs / val_seqs: labelled sequences (rows without a +1 s target carry no loss).
+    """
+    cfg = cfg or TrainConfig()
+    norm = norm or Norm()
+    arch = arch or Arch()
+    emit = log if log is not None else (lambda s: print(s, file=sys.stderr))
+    torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    model = DisplacementLSTM(init.arch if init is not None else arch)
+    if init is not None:
+        model.load_state_dict(init.state_dict())
+    chunks = _chunks(train_seqs, norm, cfg.max_len)
+    if not chunks:
+        raise ValueError("training data has no labelled rows (+1 s targets)")
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    sched = torch.optim.lr_scheduler.ReduceLROnPlateau(
+        opt, mode="min", factor=cfg.lr_factor, patience=cfg.lr_patience
+    )
+    res = TrainResult(model=model)
+    best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+    v0 = evaluate_loss(model, val_seqs, norm)
+    res.best_val_loss = v0["loss"]
+    emit(f"epoch 0: val loss {v0['loss']:.5f} rmse {v0['rmse_m']:.3f} m hit {v0['hit_rate']:.3f}")
+    bad = 0
+    t0 = time.perf_counter()
+    res.stop_reason = "max epochs"
+    for epoch in range(1, cfg.epochs + 1):
+        model.train()
+        batches = _batches(chunks, cfg.batch_size, rng)
+        tot = 0.0
+        cnt = 0.0
+        bar = tqdm(batches, desc=f"epoch {epoch}/{cfg.epochs}", disable=not progress, leave=False)
+        for xb, yb, mb in bar:
+            opt.zero_grad()
+            pred, _ = model(xb)
+            loss = masked_mse(pred, yb, mb)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+            opt.step()
+            k = float(mb.sum())
+            tot += float(loss.detach()) * k
+            cnt += k
+            bar.set_postfix(loss=f"{tot / max(cnt, 1.0):.5f}")
+        bar.close()
+        v = evaluate_loss(model, val_seqs, norm)
+        sched.step(v["loss"])
+        rec = {
+            "epoch": epoch,
+            "train_loss": tot / max(cnt, 1.0),
+            "val_loss": v["loss"],
+            "val_rmse_m": v["rmse_m"],
+            "val_hit_rate": v["hit_rate"],
+            "lr": float(opt.param_groups[0]["lr"]),
+            "elapsed_s": time.perf_counter() - t0,
+        }
+        res.history.append(rec)
+        improved = v["loss"] < res.best_val_loss
+        emit(
+            f"epoch {epoch}: train loss {rec['train_loss']:.5f}  val loss {v['loss']:.5f}  "
+            f"val rmse {v['rmse_m']:.3f} m  hit {v['hit_rate']:.3f}  lr {rec['lr']:.1e}  "
+            f"{rec['elapsed_s']:.0f} s{'  *' if improved else ''}"
+        )
+        if improved:
+            res.best_val_loss = v["loss"]
+            res.best_epoch = epoch
+            best_state = {k: t.detach().clone() for k, t in model.state_dict().items()}
+            bad = 0
+        else:
+            bad += 1
+            if bad >= cfg.patience:
+                res.stop_reason = f"early stopping (no improvement for {cfg.patience} epochs)"
+                break
+        if cfg.time_budget_s is not None and time.perf_counter() - t0 > cfg.time_budget_s:
+            res.stop_reason = f"time budget {cfg.time_budget_s:.0f} s"
+            break
+    res.train_time_s = time.perf_counter() - t0
+    model.load_state_dict(best_state)
+    model.eval()
+    return res
+
+
+def config_dict(cfg: TrainConfig) -> dict[str, Any]:
+    return asdict(cfg)
