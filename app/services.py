@@ -209,14 +209,30 @@ class Services:
         return cls(settings, Store(db, settings.data_dir), bus, pipeline_factory)
 
     def start(self) -> None:
-        failed = self.store.interrupt_unfinished_runs("interrupted: the server stopped during the run")
-        if failed:
-            log.warning("marked %d unfinished runs as failed: %s", len(failed), failed)
+        """Recover from the previous process, then register sample sessions.
+
+        Batch runs left queued/running (crash or shutdown) are queued again under the same id
+        when ``settings.resume_interrupted_runs`` (else marked failed); live runs left running
+        are marked failed ("interrupted"): their stored results up to the stop are kept.
+        """
+        for row in self.store.unfinished_runs():
+            rid, sid = int(row["id"]), int(row["session_id"])
+            if row["kind"] == "batch" and self.settings.resume_interrupted_runs:
+                self.store.reset_run(rid)
+                params = Params.model_validate_json(row["params"])
+                log.warning("resuming run %d interrupted by the last stop", rid)
+                self.jobs.submit(rid, lambda job, sid=sid, params=params: self._run_job(job, sid, params))
+            else:
+                self.store.update_run(
+                    rid, status="failed", error="interrupted: the server stopped during the run",
+                    finished_at=time.time(),
+                )
         if self.settings.register_samples and self.settings.samples_dir is not None:
             self.register_samples(self.settings.samples_dir, run=self.settings.sample_default_runs)
 
     def close(self) -> None:
-        """Stop live sessions and jobs (unfinished batch runs become 'cancelled'), close the DB."""
+        """Stop live sessions (their runs become 'done') and jobs (unfinished batch runs stay
+        'queued' and resume on the next start), close the database."""
         if self._closed:
             return
         self._closed = True
@@ -226,14 +242,7 @@ class Services:
         for live in lives:
             live.stop()
             self.store.update_run(live.run_id, status="done", finished_at=time.time())
-        active = self.jobs.active()
         self.jobs.shutdown()
-        for rid in active:
-            row = self.store.run_row(rid)
-            if row["status"] in ("queued", "running"):
-                self.store.update_run(
-                    rid, status="cancelled", error="server shut down", finished_at=time.time()
-                )
         self.store.db.close()
 
     # ---- helpers ----------------------------------------------------------------------------
@@ -522,7 +531,7 @@ class Services:
         new: list[int] = []
         for folder in sorted(p for p in root.iterdir() if (p / "frames").is_dir()):
             key = f"sample:{folder.name}"
-            if self.store.get_meta(key) is not None:
+            if self.store.get_meta(key) is not None or not self._sample_complete(folder):
                 continue
             try:
                 sid = self._register_sample(folder)
@@ -534,6 +543,23 @@ class Services:
             if run and self.store.frame_count(sid):
                 self.create_run(sid, name="default")
         return new
+
+    @staticmethod
+    def _sample_complete(folder: Path) -> bool:
+        """False while a sample is still being written (fewer PNGs than session.json "frames")."""
+        meta_file = folder / "session.json"
+        try:
+            meta = json.loads(meta_file.read_text(encoding="utf-8")) if meta_file.is_file() else {}
+        except (OSError, ValueError):
+            return False
+        want = meta.get("frames") if isinstance(meta, dict) else None
+        if not isinstance(want, int):
+            return True
+        have = sum(1 for p in (folder / "frames").iterdir() if p.suffix.lower() == ".png")
+        if have < want:
+            log.warning("sample %s has %d of %d frames; not registered yet", folder.name, have, want)
+            return False
+        return True
 
     def _register_sample(self, folder: Path) -> int:
         sensor = default_sensor()
@@ -800,7 +826,7 @@ class Services:
     def _run_job(self, job: Job, sid: int, params: Params) -> None:
         rid = job.run_id
         if job.cancelled:
-            self._finish_run(sid, rid, "cancelled", None, {})
+            self._stop_run(sid, rid, {})
             return
         started = time.time()
         self.store.update_run(rid, status="running", started_at=started)
@@ -821,7 +847,7 @@ class Services:
                 if job.cancelled:
                     if batch:
                         self.store.add_run_frames(rid, batch, done=done)
-                    self._finish_run(sid, rid, "cancelled", None, self._timing_summary(sums, done, t_wall, t_loaded))
+                    self._stop_run(sid, rid, self._timing_summary(sums, done, t_wall, t_loaded))
                     return
                 r = pipe.process(fr)
                 for k, v in r.timings_ms.items():
@@ -843,6 +869,12 @@ class Services:
         except Exception as exc:  # noqa: BLE001 - the run records why it failed
             log.exception("run %d failed", rid)
             self._finish_run(sid, rid, "failed", f"{type(exc).__name__}: {exc}", {})
+
+    def _stop_run(self, sid: int, rid: int, timings: Mapping[str, float]) -> None:
+        if self._closed:  # shutting down: leave it queued, it resumes on the next start
+            self.store.update_run(rid, status="queued", error="interrupted by shutdown; resumes on start")
+            return
+        self._finish_run(sid, rid, "cancelled", None, timings)
 
     @staticmethod
     def _timing_summary(sums: Mapping[str, float], done: int, t_wall: float, t_loaded: float) -> dict[str, float]:

@@ -42,6 +42,9 @@ class Settings(BaseSettings):
     register_samples: bool = Field(default=True, description="register sample sessions on first start")
     sample_default_runs: bool = Field(default=True, description="compute a default run per sample session")
 
+    resume_interrupted_runs: bool = Field(
+        default=True, description="re-queue batch runs a crash or shutdown interrupted"
+    )
     workers: int = Field(default=2, ge=1, le=64, description="background job threads (one run each)")
     cache_bytes: int = Field(
         default=768 * 1024 * 1024, ge=0, description="decoded-frame cache budget (LRU over sessions)"

@@ -330,18 +330,19 @@ class Store:
             )
         return [json.loads(r["result"]) for r in rows]
 
-    def interrupt_unfinished_runs(self, reason: str) -> list[int]:
-        """Mark queued/running runs as failed (called on start-up); returns their ids."""
+    def unfinished_runs(self) -> list[sqlite3.Row]:
+        """Runs left queued/running (by a crash or a shutdown), oldest first."""
+        return self.db.query("SELECT * FROM runs WHERE status IN ('queued', 'running') ORDER BY id")
+
+    def reset_run(self, rid: int) -> None:
+        """Forget a run's partial results and queue it again (same id, same params)."""
         with self.db.transaction() as c:
-            rows = c.execute(
-                "SELECT id FROM runs WHERE status IN ('queued', 'running')"
-            ).fetchall()
+            c.execute("DELETE FROM run_frames WHERE run_id = ?", (rid,))
             c.execute(
-                "UPDATE runs SET status = 'failed', error = ?, finished_at = ? "
-                "WHERE status IN ('queued', 'running')",
-                (reason, time.time()),
+                "UPDATE runs SET status = 'queued', done = 0, error = NULL, started_at = NULL, "
+                "finished_at = NULL, timings = '{}' WHERE id = ?",
+                (rid,),
             )
-        return [int(r["id"]) for r in rows]
 
     # ---- labels -----------------------------------------------------------------------------
     def set_labels(self, rid: int, sid: int, labels: Mapping[int, str]) -> float:

@@ -147,11 +147,27 @@ def test_samples_registered_once_with_default_run(tmp_path: Path, png_frames: li
         assert c.get("/api/sessions").json() == []  # a deleted sample stays deleted
 
 
-def test_unfinished_runs_marked_failed_on_start(settings: Settings) -> None:
+def test_interrupted_runs_resume_on_start(settings: Settings, png_frames: list[bytes]) -> None:
+    from app.services import UploadFile
+
     svc = Services.open(settings)
-    sid = svc.create_session("s").id
-    rid = svc.store.create_run(sid, "batch", "{}", 10, None, status="running")
+    sid = svc.import_upload("s", [UploadFile(f"{i}.png", d) for i, d in enumerate(png_frames)]).session.id
+    batch = svc.store.create_run(sid, "batch", '{"detect": {"pats": {"red_min": 6}}}', 10, None, status="running")
+    svc.store.add_run_frames(batch, [(0, 0.0, "{}")], done=1)  # partial results of the dead run
+    live = svc.store.create_run(sid, "live", "{}", 10, "live", status="running")
     svc.store.db.close()  # as if the process died: no clean shutdown
     with TestClient(create_app(settings)) as c:
-        run = c.get(f"/api/runs/{rid}").json()
-        assert run["status"] == "failed" and "interrupted" in run["error"]
+        s2: Services = c.app.state.services  # type: ignore[attr-defined]
+        run = s2.wait_run(batch)
+        assert run.status == "done" and run.done == N_FRAMES and run.params["detect"]["pats"]["red_min"] == 6
+        assert len(c.get(f"/api/runs/{batch}/results").json()["frames"]) == N_FRAMES
+        lr = c.get(f"/api/runs/{live}").json()
+        assert lr["status"] == "failed" and "interrupted" in lr["error"]
+
+
+def test_incomplete_sample_waits(tmp_path: Path, png_frames: list[bytes]) -> None:
+    samples = _sample_dir(tmp_path / "samples", png_frames)
+    (samples / "corridor" / "session.json").write_text(json.dumps({"frames": N_FRAMES + 5}))
+    settings = Settings(data_dir=tmp_path / "data", samples_dir=samples, workers=1)
+    with TestClient(create_app(settings)) as c:
+        assert c.get("/api/sessions").json() == []
