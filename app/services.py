@@ -8,6 +8,7 @@ message naming the problem), `ParamsInvalid` (422 with field paths). See docs/ap
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import json
 import logging
@@ -221,7 +222,7 @@ class Services:
                 self.store.reset_run(rid)
                 params = Params.model_validate_json(row["params"])
                 log.warning("resuming run %d interrupted by the last stop", rid)
-                self.jobs.submit(rid, lambda job, sid=sid, params=params: self._run_job(job, sid, params))
+                self.jobs.submit(rid, functools.partial(self._resume_job, sid=sid, params=params))
             else:
                 self.store.update_run(
                     rid, status="failed", error="interrupted: the server stopped during the run",
@@ -229,6 +230,9 @@ class Services:
                 )
         if self.settings.register_samples and self.settings.samples_dir is not None:
             self.register_samples(self.settings.samples_dir, run=self.settings.sample_default_runs)
+
+    def _resume_job(self, job: Job, sid: int, params: Params) -> None:
+        self._run_job(job, sid, params)
 
     def close(self) -> None:
         """Stop live sessions (their runs become 'done') and jobs (unfinished batch runs stay
