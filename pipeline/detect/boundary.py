@@ -31,31 +31,34 @@ def ellipse_half_widths(rim_px: int) -> tuple[int, ...]:
     return tuple(out)
 
 
-def _pack(mask: NDArray[np.bool_]) -> NDArray[np.uint64]:
+def _pack(mask: NDArray[np.bool_], spare_bits: int) -> NDArray[np.uint64]:
+    """Rows of a bool (H, W) mask as (H * nwords,) little-endian uint64 words (bit j of word k of
+    a row = column 64k + j), with at least ``spare_bits`` zero bits after column W - 1."""
     h, w = mask.shape
-    nwords = (w + 63) // 64
+    nwords = (w + spare_bits + 63) // 64
     packed = np.packbits(mask, axis=1, bitorder="little")
     buf = np.zeros((h, nwords * 8), dtype=np.uint8)
     buf[:, : packed.shape[1]] = packed
-    return buf.view("<u8")
+    return buf.view("<u8").ravel()
 
 
-def _unpack(words: NDArray[np.uint64], width: int) -> NDArray[np.bool_]:
-    bits = np.unpackbits(words.view(np.uint8), axis=1, count=width, bitorder="little")
+def _unpack(words: NDArray[np.uint64], h: int, width: int) -> NDArray[np.bool_]:
+    bits = np.unpackbits(words.view(np.uint8).reshape(h, -1), axis=1, count=width, bitorder="little")
     return bits.view(bool)
 
 
 def _shift_cols(words: NDArray[np.uint64], s: int) -> NDArray[np.uint64]:
-    """Move every set pixel s columns towards higher columns (s > 0) or lower (s < 0), 0 < |s| < 64."""
+    """Move set pixels s columns towards higher (s > 0) or lower (s < 0) columns, 0 < |s| < 64.
+
+    Works on the flat word array: bits crossing a row end land in (or come from) the zero spare
+    bits at the end of each row, which must number at least |s|."""
     out = np.empty_like(words)
     if s > 0:
-        a, b = np.uint64(s), np.uint64(64 - s)
-        np.left_shift(words, a, out=out)
-        out[:, 1:] |= words[:, :-1] >> b
+        np.left_shift(words, np.uint64(s), out=out)
+        out[1:] |= words[:-1] >> np.uint64(64 - s)
     else:
-        a, b = np.uint64(-s), np.uint64(64 + s)
-        np.right_shift(words, a, out=out)
-        out[:, :-1] |= words[:, 1:] << b
+        np.right_shift(words, np.uint64(-s), out=out)
+        out[:-1] |= words[1:] << np.uint64(64 + s)
     return out
 
 
@@ -64,33 +67,35 @@ def dilate_ellipse(mask: NDArray[np.bool_], rim_px: int) -> NDArray[np.bool_]:
     h, w = mask.shape
     if rim_px <= 0:
         return mask.copy()
-    if rim_px >= 64 or not mask.any():
-        if not mask.any():
-            return np.zeros_like(mask)
+    if not mask.any():
+        return np.zeros_like(mask)
+    if rim_px >= 64:
         size = 2 * rim_px + 1
         el = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
         return cv2.dilate(mask.view(np.uint8), el).view(bool)
     half = ellipse_half_widths(rim_px)
-    words = _pack(mask)
-    # keep only the rows that can matter
+    words = _pack(mask, rim_px)
+    nw = words.shape[0] // h
+    needed = set(half)
     runs: dict[int, NDArray[np.uint64]] = {0: words}
     cur = words
     for s in range(1, max(half) + 1):
-        cur = cur | _shift_cols(words, s) | _shift_cols(words, -s)
-        if s in half:
+        cur = cur | _shift_cols(words, s)
+        cur |= _shift_cols(words, -s)
+        if s in needed:
             runs[s] = cur
-    out = np.zeros_like(words)
+    out = runs[half[rim_px]].copy()  # dy = 0
     for i, hw in enumerate(half):
-        dy = i - rim_px  # element row offset; out[y] |= run[y - dy]
+        dy = i - rim_px  # element row offset: out[y] |= run[y - dy]
+        if dy == 0 or abs(dy) >= h:
+            continue
         src = runs[hw]
-        if dy >= 0:
-            if dy < h:
-                out[dy:] |= src[: h - dy]
-        elif -dy < h:
-            out[: h + dy] |= src[-dy:]
-    # clear the padding bits beyond the last column
-    res = _unpack(out, w)
-    return res
+        n = (h - abs(dy)) * nw
+        if dy > 0:
+            out[dy * nw :] |= src[:n]
+        else:
+            out[:n] |= src[-dy * nw :]
+    return _unpack(out, h, w)
 
 
 def candidate_mask(

@@ -19,7 +19,7 @@ from pipeline.frames import FrameError, decode_png, encode_png
 from pipeline.geometry import m_to_px
 
 
-def noise_share(counts: NDArray[np.uint32], n_frames: int) -> NDArray[np.float64]:
+def noise_share(counts: NDArray[np.integer], n_frames: int) -> NDArray[np.float64]:
     """Foreground share per pixel, float (H, W) in [0, 1] (zeros before the first frame)."""
     if n_frames <= 0:
         return np.zeros(counts.shape, dtype=np.float64)

@@ -60,19 +60,59 @@ def make_cluster(
 
 
 def clusters_from_dbscan(res: DbscanResult, band: Band, sensor: SensorConfig) -> list[Cluster]:
-    """One `Cluster` per DBSCAN label (core and border points; noise dropped), in label order."""
-    if res.n_clusters == 0:
+    """One `Cluster` per DBSCAN label (core and border points; noise dropped), in label order.
+
+    Centroids, oriented extents and boxes of all clusters are computed at once (segment
+    reductions over the points sorted by label); member pixels keep raster order.
+    """
+    nc = res.n_clusters
+    if nc == 0:
         return []
     keep = res.labels >= 0
     labels = res.labels[keep]
-    rows = res.rows[keep]
-    cols = res.cols[keep]
-    order = np.argsort(labels, kind="stable")
-    bounds = np.searchsorted(labels[order], np.arange(res.n_clusters + 1))
+    # stable sort by label keeps raster order inside each cluster (radix sort for int16 keys)
+    key = labels.astype(np.int16) if nc < 32767 else labels
+    order = np.argsort(key, kind="stable")
+    lab = labels[order]
+    rows = res.rows[keep][order]
+    cols = res.cols[keep][order]
+    bounds = np.searchsorted(lab, np.arange(nc + 1))
+    starts = bounds[:-1]
+    counts = np.diff(bounds).astype(np.float64)
+    px = sensor.pixel_size
+    x = sensor.fov_x[0] + (cols + 0.5) * px
+    y = sensor.fov_y[0] + (rows + 0.5) * px
+    mx = np.add.reduceat(x, starts) / counts
+    my = np.add.reduceat(y, starts) / counts
+    dx = x - mx[lab]
+    dy = y - my[lab]
+    sxx = np.add.reduceat(dx * dx, starts)
+    syy = np.add.reduceat(dy * dy, starts)
+    sxy = np.add.reduceat(dx * dy, starts)
+    theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+    proj = dx * np.cos(theta)[lab] + dy * np.sin(theta)[lab]
+    extent = np.maximum.reduceat(proj, starts) - np.minimum.reduceat(proj, starts)
+    extent[counts < 2] = 0.0
+    r0 = np.minimum.reduceat(rows, starts)
+    r1 = np.maximum.reduceat(rows, starts)
+    c0 = np.minimum.reduceat(cols, starts)
+    c1 = np.maximum.reduceat(cols, starts)
     out = []
-    for i in range(res.n_clusters):
-        sel = order[bounds[i] : bounds[i + 1]]
-        out.append(make_cluster(band, rows[sel], cols[sel], sensor))
+    for i in range(nc):
+        box = PixelBox(int(c0[i]), int(r0[i]), int(c1[i]), int(r1[i]))
+        sl = slice(int(bounds[i]), int(bounds[i + 1]))
+        out.append(
+            Cluster(
+                band=band,
+                rows=rows[sl],
+                cols=cols[sl],
+                x=float(mx[i]),
+                y=float(my[i]),
+                extent_m=float(extent[i]),
+                box_px=box,
+                box_m=pixel_box_m(box, sensor),
+            )
+        )
     return out
 
 

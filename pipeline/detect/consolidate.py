@@ -5,8 +5,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
 
 from pipeline.detect.types import Cluster, Removal
 
@@ -20,10 +18,21 @@ def consolidation_groups(clusters: Sequence[Cluster], radius_m: float) -> list[l
     xy = np.array([[c.x, c.y] for c in clusters], dtype=np.float64)
     d2 = ((xy[:, None, :] - xy[None, :, :]) ** 2).sum(axis=2)
     adj = d2 <= radius_m * radius_m * (1.0 + 1e-12)
-    _, lab = connected_components(csr_matrix(adj), directed=False)
+    parent = list(range(n))
+
+    def find(a: int) -> int:
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    for i, j in zip(*np.nonzero(np.triu(adj, k=1)), strict=True):
+        ri, rj = find(int(i)), find(int(j))
+        if ri != rj:
+            parent[max(ri, rj)] = min(ri, rj)
     groups: dict[int, list[int]] = {}
-    for i, g in enumerate(lab.tolist()):
-        groups.setdefault(g, []).append(i)
+    for i in range(n):
+        groups.setdefault(find(i), []).append(i)
     return sorted(groups.values(), key=lambda g: g[0])
 
 

@@ -5,8 +5,8 @@ points are neighbours when their distance is <= ``eps_m`` (a point is its own ne
 scikit-learn). Pixel offsets are integers, so the neighbourhood is the set of integer offsets
 (dy, dx) with ``dy**2 + dx**2 <= K`` where ``K = floor((eps_m / pixel_size)**2)`` computed with a
 relative tolerance of 1e-9, so that a distance exactly equal to eps counts as inside (sklearn's
-``<=``) even when floating-point rounding of eps / pixel_size would say otherwise (0.15 / 0.01
-is 14.999999999999998 in floating point).
+``<=``) even when floating-point rounding says otherwise (0.07 / 0.01 is
+7.000000000000001, and differences of metre coordinates carry rounding errors).
 
 Grid algorithm (`algorithm="grid"`):
 
@@ -112,38 +112,38 @@ class DbscanResult:
     n_clusters: int
 
 
-def _rect_sums(
-    integral: NDArray[np.int32],
-    y0: NDArray[np.int64],
-    y1: NDArray[np.int64],
-    x0: NDArray[np.int64],
-    x1: NDArray[np.int64],
-) -> NDArray[np.int64]:
-    """Sums over inclusive pixel rectangles (clipped to the image) from a (H+1, W+1) integral."""
-    h = integral.shape[0] - 1
-    w = integral.shape[1] - 1
-    a = np.clip(y0, 0, h)
-    b = np.clip(y1 + 1, 0, h)
-    c = np.clip(x0, 0, w)
-    d = np.clip(x1 + 1, 0, w)
-    flat = integral.ravel()
-    stride = w + 1
-    return (
-        flat[b * stride + d].astype(np.int64)
-        - flat[a * stride + d]
-        - flat[b * stride + c]
-        + flat[a * stride + c]
-    )
+class _PaddedIntegral:
+    """Integral image of a mask padded by ``pad`` zero pixels on every side, so that rectangle
+    sums around any pixel within ``pad`` need no clipping."""
+
+    def __init__(self, mask: NDArray[np.bool_], pad: int) -> None:
+        padded = cv2.copyMakeBorder(mask.view(np.uint8), pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=0)
+        self.flat = cv2.integral(padded, sdepth=cv2.CV_32S).ravel()
+        self.stride = mask.shape[1] + 2 * pad + 1
+        self.pad = pad
+
+    def base(self, ys: NDArray[np.int64], xs: NDArray[np.int64]) -> NDArray[np.int64]:
+        return (ys + self.pad) * self.stride + (xs + self.pad)
+
+    def rect(self, base: NDArray[np.int64], dy0: int, dy1: int, dx0: int, dx1: int) -> NDArray[np.int32]:
+        """Sums over rows y+dy0..y+dy1 and columns x+dx0..x+dx1 around each base point."""
+        s = self.stride
+        f = self.flat
+        top, bot = dy0 * s, (dy1 + 1) * s
+        left, right = dx0, dx1 + 1
+        return f[base + (bot + right)] - f[base + (top + right)] - f[base + (bot + left)] + f[base + (top + left)]
 
 
 def neighbour_counts(
-    integral: NDArray[np.int32], ys: NDArray[np.int64], xs: NDArray[np.int64], k: int
+    mask: NDArray[np.bool_], ys: NDArray[np.int64], xs: NDArray[np.int64], k: int
 ) -> NDArray[np.int64]:
-    """Exact number of mask pixels within the disc d2 <= k around each (ys, xs)."""
+    """Exact number of mask pixels within the disc d2 <= k around each pixel (ys, xs), (N,)."""
     disc = _disc(k)
+    integ = _PaddedIntegral(mask, disc.r)
+    base = integ.base(ys, xs)
     total = np.zeros(ys.shape[0], dtype=np.int64)
     for dy0, dy1, hw in disc.strips:
-        total += _rect_sums(integral, ys + dy0, ys + dy1, xs - hw, xs + hw)
+        total += integ.rect(base, dy0, dy1, -hw, hw)
     return total
 
 
@@ -154,20 +154,22 @@ def core_flags(
     n = ys.shape[0]
     if min_samples <= 1:
         return np.ones(n, dtype=bool)
-    integral = cv2.integral(mask.view(np.uint8), sdepth=cv2.CV_32S)
     disc = _disc(k)
-    a = disc.inner
-    lower = _rect_sums(integral, ys - a, ys + a, xs - a, xs + a)
-    core = lower >= min_samples
-    undecided = ~core
-    if disc.r > a and undecided.any():
-        idx = np.flatnonzero(undecided)
-        r = disc.r
-        upper = _rect_sums(integral, ys[idx] - r, ys[idx] + r, xs[idx] - r, xs[idx] + r)
-        idx = idx[upper >= min_samples]
+    r, a = disc.r, disc.inner
+    integ = _PaddedIntegral(mask, r)
+    base = integ.base(ys, xs)
+    core = integ.rect(base, -a, a, -a, a) >= min_samples
+    if r > a:
+        idx = np.flatnonzero(~core)
         if idx.size:
-            exact = neighbour_counts(integral, ys[idx], xs[idx], k)
-            core[idx] = exact >= min_samples
+            b = base[idx]
+            idx = idx[integ.rect(b, -r, r, -r, r) >= min_samples]
+            if idx.size:
+                b = base[idx]
+                total = np.zeros(idx.size, dtype=np.int64)
+                for dy0, dy1, hw in disc.strips:
+                    total += integ.rect(b, dy0, dy1, -hw, hw)
+                core[idx] = total >= min_samples
     return core
 
 
@@ -246,6 +248,37 @@ def _rim_flags(core_img: NDArray[np.uint8]) -> NDArray[np.bool_]:
     return (core_img > 0) & (eroded == 0)
 
 
+def block_factor(k: int) -> int:
+    """Largest block side f such that any two pixels of 8-adjacent f x f blocks are within
+    d2 <= k, i.e. 2 * (2f - 1)**2 <= k (1 when even 2 x 2 blocks are too large)."""
+    f = 1
+    while 2 * (2 * (f + 1) - 1) ** 2 <= k:
+        f += 1
+    return f
+
+
+def _block_fragments(
+    core_img: NDArray[np.uint8], cy: NDArray[np.int64], cx: NDArray[np.int64], f: int
+) -> tuple[int, NDArray[np.int64], NDArray[np.int64]]:
+    """Fragments of core pixels: 8-connected components of the f x f blocks holding a core pixel
+    (every two core pixels of one fragment are linked by a chain of steps <= eps). Returns the
+    number of fragments, each core pixel's fragment and the fragments' pixel boxes (x, y, w, h)."""
+    h, w = core_img.shape
+    hb, wb = -(-h // f), -(-w // f)
+    img = core_img
+    if hb * f != h or wb * f != w:
+        img = cv2.copyMakeBorder(core_img, 0, hb * f - h, 0, wb * f - w, cv2.BORDER_CONSTANT, value=0)
+    if f <= 15:
+        small = cv2.resize(img * np.uint8(255), (wb, hb), interpolation=cv2.INTER_AREA)
+        blocks = (small > 0).view(np.uint8)
+    else:
+        blocks = img.reshape(hb, f, wb, f).max(axis=(1, 3))
+    n, lab, stats, _ = cv2.connectedComponentsWithStatsWithAlgorithm(blocks, 8, cv2.CV_32S, cv2.CCL_GRANA)
+    frag = lab.ravel()[(cy // f) * wb + cx // f].astype(np.int64) - 1
+    boxes = stats[1:, :4].astype(np.int64) * f
+    return n - 1, frag, boxes
+
+
 def dbscan_grid(mask: NDArray[np.bool_], k: int, min_samples: int) -> DbscanResult:
     """Exact DBSCAN of the mask's True pixels with the integer neighbourhood d2 <= k.
 
@@ -255,14 +288,22 @@ def dbscan_grid(mask: NDArray[np.bool_], k: int, min_samples: int) -> DbscanResu
     k : int, largest squared pixel offset counted as a neighbour (see `eps_k`)
     min_samples : int, neighbours (the point itself included) that make a core point
     """
-    m = np.ascontiguousarray(mask, dtype=bool)
+    full = np.ascontiguousarray(mask, dtype=bool)
+    bx, by, bw, bh = cv2.boundingRect(full.view(np.uint8))
+    if bw == 0 or bh == 0:
+        empty = np.zeros(0, dtype=np.int32)
+        return DbscanResult(empty, empty, empty, np.zeros(0, dtype=bool), 0)
+    # work on the bounding rectangle of the mask (raster order is unchanged by cropping)
+    res = _dbscan_grid_dense(np.ascontiguousarray(full[by : by + bh, bx : bx + bw]), k, min_samples)
+    return DbscanResult(res.rows + by, res.cols + bx, res.labels, res.core, res.n_clusters)
+
+
+def _dbscan_grid_dense(m: NDArray[np.bool_], k: int, min_samples: int) -> DbscanResult:
     h, w = m.shape
     flat = np.flatnonzero(m)
     ys, xs = np.divmod(flat, w)
     n = ys.shape[0]
     labels = np.full(n, -1, dtype=np.int32)
-    if n == 0:
-        return DbscanResult(ys.astype(np.int32), xs.astype(np.int32), labels, np.zeros(0, bool), 0)
     core = core_flags(m, ys, xs, k, min_samples)
     core_idx = np.flatnonzero(core)
     if core_idx.size == 0:
@@ -272,7 +313,10 @@ def dbscan_grid(mask: NDArray[np.bool_], k: int, min_samples: int) -> DbscanResu
     core_img.ravel()[core_flat] = 1
     rim_img = _rim_flags(core_img)
     cy, cx = ys[core_idx], xs[core_idx]
-    if k >= 1:
+    f = block_factor(k)
+    if f >= 2:
+        n_frag, frag, boxes = _block_fragments(core_img, cy, cx, f)
+    elif k >= 1:
         n_frag, frag_img, stats, _ = cv2.connectedComponentsWithStatsWithAlgorithm(
             core_img, 8 if k >= 2 else 4, cv2.CV_32S, cv2.CCL_GRANA
         )

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -43,11 +44,10 @@ def update_scores(
     """New scores (a new uint8 array): min(max, s+1) on foreground, max(0, s-1) elsewhere
     except where ``held``."""
     fg = foreground.view(np.uint8)
-    up = np.minimum(scores, score_max - 1) + fg  # s+1 capped, on foreground
-    down = scores - (scores > 0).view(np.uint8)  # s-1 floored at 0
-    if held is not None:
-        down = np.where(held, scores, down)
-    return np.where(foreground, up, down).astype(np.uint8, copy=False)
+    dec = fg ^ np.uint8(1) if held is None else (~(foreground | held)).view(np.uint8)
+    up = cv2.add(scores, fg)
+    out = cv2.min(cv2.subtract(up, dec), score_max)
+    return np.asarray(out, dtype=np.uint8)
 
 
 def protection_mask(

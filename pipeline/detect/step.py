@@ -44,7 +44,8 @@ class DetectGeometry:
     """Per-sensor / per-params constants cached in the state.
 
     key: what they were computed from; near_field: bool (H, W); exclusion: bool (H, W) or None;
-    col_x: (W,) and row_y: (H,) pixel-centre coordinates in metres.
+    col_x: (W,) and row_y: (H,) pixel-centre coordinates in metres; keep_u8: uint8 (H, W),
+    1 outside the near field.
     """
 
     key: tuple[object, ...]
@@ -52,6 +53,7 @@ class DetectGeometry:
     exclusion: NDArray[np.bool_] | None = field(repr=False)
     col_x: NDArray[np.float64] = field(repr=False)
     row_y: NDArray[np.float64] = field(repr=False)
+    keep_u8: NDArray[np.uint8] = field(repr=False)
 
 
 @dataclass(frozen=True)
@@ -60,14 +62,14 @@ class DetectState:
 
     scores: uint8 (H, W) PaTS scores; prev_red: red clusters of the previous frame;
     prev_boxes: their occlusion boxes; frame_count: frames processed; fg_counts: uint32 (H, W)
-    frames in which each pixel was foreground; geometry: cached constants.
+    frames in which each pixel was foreground (int32); geometry: cached constants.
     """
 
     scores: NDArray[np.uint8] = field(repr=False)
     prev_red: tuple[Cluster, ...]
     prev_boxes: tuple[PixelBox, ...]
     frame_count: int
-    fg_counts: NDArray[np.uint32] = field(repr=False)
+    fg_counts: NDArray[np.int32] = field(repr=False)
     geometry: DetectGeometry = field(repr=False)
 
 
@@ -82,14 +84,16 @@ def make_geometry(sensor: SensorConfig, params: DetectParams) -> DetectGeometry:
     """Compute the cached per-sensor constants (near-field mask, exclusion mask, coordinates)."""
     pre = params.preprocess
     px = sensor.pixel_size
+    near = preprocess.near_field_mask(sensor, pre.near_field_m, pre.near_field_mode)
     return DetectGeometry(
         key=_geometry_key(sensor, params),
-        near_field=preprocess.near_field_mask(sensor, pre.near_field_m, pre.near_field_mode),
+        near_field=near,
         exclusion=calibration.exclusion_mask(
             params.exclusion.mask_path, params.exclusion.polygons_m, sensor
         ),
         col_x=sensor.fov_x[0] + (np.arange(sensor.width) + 0.5) * px,
         row_y=sensor.fov_y[0] + (np.arange(sensor.height) + 0.5) * px,
+        keep_u8=np.ascontiguousarray((~near).view(np.uint8)),
     )
 
 
@@ -101,7 +105,7 @@ def init_detect_state(sensor: SensorConfig, params: DetectParams) -> DetectState
         prev_red=(),
         prev_boxes=(),
         frame_count=0,
-        fg_counts=np.zeros(shape, dtype=np.uint32),
+        fg_counts=np.zeros(shape, dtype=np.int32),
         geometry=make_geometry(sensor, params),
     )
 
@@ -164,8 +168,8 @@ def detect_step(
     blurred = preprocess.blur(image, pre.blur_sigma_px, pre.exact_cv2_blur)
     lap("blur")
     otsu_thr, otsu_mask = preprocess.otsu(blurred)
-    foreground = otsu_mask & ~geo.near_field
-    fg_counts = state.fg_counts + foreground
+    foreground = np.bitwise_and(otsu_mask.view(np.uint8), geo.keep_u8).view(bool)
+    fg_counts = np.add(state.fg_counts, foreground.view(np.uint8), dtype=np.int32)
     lap("otsu")
 
     # 2-4. hold, occlusion masking of the update, PaTS, protection cap, bands
