@@ -89,7 +89,9 @@ def bench_rerun(svc: Services, sid: int) -> dict[str, Any]:
             raise RuntimeError(f"bench run failed: {r.error}")
     out["rerun_s"] = min(times)
     out["rerun_fps"] = r.total / min(times)
-    out["rerun_pipeline_ms_per_frame"] = r.timings.get("mean_ms_total")
+    pipe_ms = float(r.timings.get("mean_ms_total", 0.0))
+    out["rerun_pipeline_ms_per_frame"] = pipe_ms
+    out["rerun_app_overhead_ms_per_frame"] = min(times) * 1e3 / max(1, r.total) - pipe_ms
     out["rerun_frames"] = r.total
     return out
 

@@ -196,6 +196,9 @@ class Services:
         self._cursors: OrderedDict[int, _LayerCursor] = OrderedDict()
         self._cursors_lock = threading.Lock()
         self._closed = False
+        self._memo_lock = threading.Lock()
+        self._points_memo: OrderedDict[int, dict[int, list[dict[str, Any]]]] = OrderedDict()
+        self._tracking_memo: dict[int, dict[str, Any]] = {}
 
     @classmethod
     def open(
@@ -954,8 +957,7 @@ class Services:
         one frame each; going backwards replays from the run's first frame."""
         row = self.store.run_row(rid)
         sid = int(row["session_id"])
-        first = self.store.run_frames(rid, 0, None)[:1]
-        first_index = int(first[0]["index"]) if first else 0
+        first_index = self.store.first_result_index(rid) or 0
         frames = self.session_frames(sid)
         if not first_index <= index < len(frames):
             raise NotFound(f"frame {index} of run {rid} not found")
@@ -981,8 +983,25 @@ class Services:
             return cur.last
 
     # ---- tracks & exports -------------------------------------------------------------------
+    def _finished(self, rid: int) -> bool:
+        row = self.store.run_row(rid)
+        return str(row["status"]) in ("done", "failed", "cancelled")
+
     def _points(self, rid: int) -> dict[int, list[dict[str, Any]]]:
-        return R.track_points(self.store.run_frames(rid))
+        """Track rows of a run (cached once the run has finished: its results are final)."""
+        with self._memo_lock:
+            hit = self._points_memo.get(rid)
+            if hit is not None:
+                self._points_memo.move_to_end(rid)
+                return hit
+        finished = self._finished(rid)
+        pts = R.track_points(self.store.run_frames(rid))
+        if finished:
+            with self._memo_lock:
+                self._points_memo[rid] = pts
+                while len(self._points_memo) > 16:
+                    self._points_memo.popitem(last=False)
+        return pts
 
     def _labels_map(self, rid: int) -> dict[int, str]:
         return {int(r["track_id"]): str(r["label"]) for r in self.store.current_labels(rid)}
@@ -1079,10 +1098,20 @@ class Services:
             from app.metrics import tracking_metrics
         except ImportError as exc:  # pragma: no cover - depends on pipeline.metrics landing
             return None, f"tracking metrics unavailable: {exc}"
+        with self._memo_lock:
+            if rid in self._tracking_memo:
+                return self._tracking_memo[rid], None
+        finished = self._finished(rid)
         try:
-            return tracking_metrics([dict(r) for r in gt], self.store.run_frames(rid), sensor), None
+            scores = tracking_metrics([dict(r) for r in gt], self.store.run_frames(rid), sensor)
         except ImportError as exc:
             return None, f"tracking metrics unavailable: {exc}"
+        if finished:
+            with self._memo_lock:
+                self._tracking_memo[rid] = scores
+                if len(self._tracking_memo) > 64:
+                    self._tracking_memo.pop(next(iter(self._tracking_memo)))
+        return scores, None
 
     def _prediction_metrics(
         self,

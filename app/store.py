@@ -330,6 +330,10 @@ class Store:
             )
         return [json.loads(r["result"]) for r in rows]
 
+    def first_result_index(self, rid: int) -> int | None:
+        row = self.db.query_one("SELECT MIN(idx) AS i FROM run_frames WHERE run_id = ?", (rid,))
+        return None if row is None or row["i"] is None else int(row["i"])
+
     def unfinished_runs(self) -> list[sqlite3.Row]:
         """Runs left queued/running (by a crash or a shutdown), oldest first."""
         return self.db.query("SELECT * FROM runs WHERE status IN ('queued', 'running') ORDER BY id")
