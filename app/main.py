@@ -37,10 +37,14 @@ def create_app(
         app.state.services = services
         services.start()
         # viz: start hub here (uses app.state.services; stop it below)
+        from app.viz.hub import VizHub
+
+        app.state.viz = VizHub.from_services(services)
         try:
             yield
         finally:
             # viz: stop hub here
+            app.state.viz.close()
             services.close()
 
     app = FastAPI(
@@ -52,6 +56,9 @@ def create_app(
     install_error_handlers(app)
     app.include_router(api_router())
     # viz: include router here (viser page + websocket proxy, static files)
+    from app.viz.proxy import make_router as viz_router
+
+    app.include_router(viz_router())
 
     if not any(getattr(r, "path", None) == "/" for r in app.routes):
 

@@ -482,12 +482,40 @@ def noise_map(masks: Sequence[NDArray[np.bool_]] | NDArray[np.bool_]) -> NDArray
 
 
 def exclusion_mask(noise: NDArray[np.floating], threshold: float, dilate_px: int = 0) -> NDArray[np.bool_]:
-    """Pixels whose activity exceeds ``threshold`` (share of frames in [0, 1]), optionally dilated."""
-    mask = np.asarray(noise) > threshold
+    """Pixels whose activity is >= ``threshold`` (share of frames in [0, 1]), optionally dilated."""
+    mask = np.asarray(noise) >= threshold
     if dilate_px > 0 and mask.any():
         k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * dilate_px + 1, 2 * dilate_px + 1))
         mask = cv2.dilate(mask.astype(np.uint8), k).astype(bool)
     return mask
+
+
+def mask_polygons(
+    mask: NDArray[np.bool_], sensor: SensorConfig, max_polygons: int = 64, epsilon_px: float = 1.0, min_area_px: float = 4.0
+) -> list[list[tuple[float, float]]]:
+    """Outline a boolean (H, W) mask as polygons in metres (for ``ExclusionParams.polygons_m``).
+
+    The mask is grown by one pixel so that the outline (through boundary pixel centres) covers
+    the masked pixels; outlines are simplified by ``epsilon_px`` (Douglas-Peucker) and the
+    ``max_polygons`` largest (area >= ``min_area_px``) are kept. Holes are not represented.
+    """
+    m = np.asarray(mask, dtype=np.uint8)
+    if not m.any():
+        return []
+    grown = np.asarray(cv2.dilate(m, np.ones((3, 3), np.uint8)), np.uint8)
+    contours, _ = cv2.findContours(grown, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    contours = sorted(contours, key=cv2.contourArea, reverse=True)[:max_polygons]
+    out: list[list[tuple[float, float]]] = []
+    for c in contours:
+        if cv2.contourArea(c) < min_area_px:
+            continue
+        approx = cv2.approxPolyDP(c, epsilon_px, True).reshape(-1, 2)
+        if approx.shape[0] < 3:
+            continue
+        xs = sensor.fov_x[0] + (approx[:, 0] + 0.5) * sensor.pixel_size
+        ys = sensor.fov_y[0] + (approx[:, 1] + 0.5) * sensor.pixel_size
+        out.append([(round(float(x), 4), round(float(y), 4)) for x, y in zip(xs, ys, strict=True)])
+    return out
 
 
 def heatmap(values: NDArray[np.floating], vmax: float | None = None) -> NDArray[np.uint8]:
@@ -549,17 +577,17 @@ def _blend(out: NDArray[np.float32], mask: NDArray[np.bool_], color: RGB, alpha:
 
 
 def to_texture(rgb: NDArray[np.uint8], max_width: int | None = None) -> NDArray[np.uint8]:
-    """Sensor-orientation image -> texture for a scene plane whose top edge is the far edge.
+    """Sensor-orientation image -> texture for the scene's image plane.
 
-    viser draws image row 0 at the +y edge of the plane, so the rows are flipped (row 0 nearest
-    the sensor must land at the small-y edge). ``max_width`` downsamples (area) for streaming.
+    viser draws image row 0 at the small-y edge of the plane, which is where the sensor's row 0
+    (nearest) belongs, so no flip is needed (checked in a browser screenshot). ``max_width``
+    downsamples (area interpolation) for smaller replays.
     """
-    img = rgb[::-1]
-    if max_width is not None and img.shape[1] > max_width:
-        scale = max_width / img.shape[1]
-        small = cv2.resize(img, (max_width, max(1, round(img.shape[0] * scale))), interpolation=cv2.INTER_AREA)
+    if max_width is not None and rgb.shape[1] > max_width:
+        scale = max_width / rgb.shape[1]
+        small = cv2.resize(rgb, (max_width, max(1, round(rgb.shape[0] * scale))), interpolation=cv2.INTER_AREA)
         return np.ascontiguousarray(small, dtype=np.uint8)
-    return np.ascontiguousarray(img)
+    return np.ascontiguousarray(rgb)
 
 
 def image_placement(sensor: SensorConfig) -> tuple[float, float, tuple[float, float, float]]:

@@ -21,7 +21,7 @@ import viser
 import websockets
 import websockets.asyncio.client
 from fastapi import APIRouter, HTTPException, Request, WebSocket, WebSocketDisconnect
-from fastapi.responses import HTMLResponse, RedirectResponse, Response
+from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse, Response
 from starlette.concurrency import run_in_threadpool
 
 if TYPE_CHECKING:
@@ -30,6 +30,8 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 CLIENT_HTML = Path(viser.__file__).resolve().parent / "client" / "build" / "index.html"
+STATIC_DIR = Path(__file__).resolve().parents[2] / "static"
+STATIC_TYPES = {".html": "text/html", ".css": "text/css", ".js": "text/javascript", ".png": "image/png", ".svg": "image/svg+xml"}
 
 
 def client_html() -> str:
@@ -37,14 +39,33 @@ def client_html() -> str:
     return CLIENT_HTML.read_text(encoding="utf-8")
 
 
-def make_router(hub: VizHub) -> APIRouter:
-    """Routes for the dashboard viewer; ``hub`` owns the per-session viser servers."""
+def _hub(conn: Request | WebSocket) -> VizHub:
+    hub = getattr(conn.app.state, "viz", None)
+    if hub is None:
+        raise HTTPException(503, "the viewer is not running")
+    return hub  # type: ignore[no-any-return]
+
+
+def make_router() -> APIRouter:
+    """Routes for the landing page and the viewer; the hub is ``app.state.viz`` (lifespan)."""
     router = APIRouter(tags=["viewer"])
     page_cache: dict[str, str] = {}
 
+    @router.get("/", include_in_schema=False)
+    def landing() -> Response:
+        return FileResponse(STATIC_DIR / "index.html", media_type="text/html", headers={"Cache-Control": "no-cache"})
+
+    @router.get("/static/{name}", include_in_schema=False)
+    def static_file(name: str) -> Response:
+        path = STATIC_DIR / name
+        if "/" in name or "\\" in name or name.startswith(".") or path.suffix not in STATIC_TYPES or not path.is_file():
+            raise HTTPException(404, f"static file {name!r} not found")
+        return FileResponse(path, media_type=STATIC_TYPES[path.suffix], headers={"Cache-Control": "no-cache"})
+
     @router.get("/viser", include_in_schema=False)
     @router.get("/viser/", include_in_schema=False)
-    def viser_root(session: int | None = None) -> Response:
+    def viser_root(request: Request, session: int | None = None) -> Response:
+        hub = _hub(request)
         sid = session if session is not None else hub.default_session()
         if sid is None:
             return HTMLResponse("<p>No sessions yet: upload one on the <a href='/'>start page</a>.</p>")
@@ -55,7 +76,8 @@ def make_router(hub: VizHub) -> APIRouter:
         return RedirectResponse(f"/viser/s/{sid}/", status_code=307)
 
     @router.get("/viser/s/{sid}/", include_in_schema=False)
-    async def viser_session_page(sid: int) -> Response:
+    async def viser_session_page(request: Request, sid: int) -> Response:
+        hub = _hub(request)
         if not await run_in_threadpool(hub.session_exists, sid):
             raise HTTPException(404, f"session {sid} not found")
         await run_in_threadpool(hub.viewer, sid)
@@ -64,7 +86,8 @@ def make_router(hub: VizHub) -> APIRouter:
         return HTMLResponse(page_cache["page"], headers={"Cache-Control": "no-cache"})
 
     @router.get("/viser/s/{sid}/replay.html", summary="Standalone offline HTML replay of a session")
-    async def viser_replay(sid: int, request: Request, start: int = 0, stop: int | None = None, max_width: int = 300) -> Response:
+    async def viser_replay(request: Request, sid: int, start: int = 0, stop: int | None = None, max_width: int = 300) -> Response:
+        hub = _hub(request)
         if not await run_in_threadpool(hub.session_exists, sid):
             raise HTTPException(404, f"session {sid} not found")
         html = await run_in_threadpool(hub.replay_html, sid, start, stop, max_width)
@@ -73,8 +96,13 @@ def make_router(hub: VizHub) -> APIRouter:
             headers={"Content-Disposition": f'attachment; filename="echotrack-session-{sid}-replay.html"'},
         )
 
+    @router.websocket("/viser/s/{sid}")
     @router.websocket("/viser/s/{sid}/")
     async def viser_ws(websocket: WebSocket, sid: int) -> None:
+        hub = getattr(websocket.app.state, "viz", None)
+        if hub is None:
+            await websocket.close(code=1011)
+            return
         if not await run_in_threadpool(hub.session_exists, sid):
             await websocket.close(code=4404)
             return
@@ -126,7 +154,7 @@ def make_router(hub: VizHub) -> APIRouter:
             for t in tasks:
                 t.cancel()
             await upstream.close()
-            with contextlib.suppress(RuntimeError):
+            with contextlib.suppress(RuntimeError, WebSocketDisconnect):
                 await websocket.close()
 
     return router

@@ -8,6 +8,7 @@ the same scene.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from typing import Any
 
@@ -51,20 +52,41 @@ SEGMENT_THICKNESS = {
 }
 
 
-def set_top_down_camera(target: Any, sensor: SensorConfig, distance: float = 5.2) -> None:
+def set_top_down_camera(target: Any, sensor: SensorConfig, distance: float = 5.6, x_shift: float = 0.9) -> None:
     """Point a camera (``server.initial_camera`` or ``client.camera``) straight down at the map.
 
-    Scene up is +y (away from the sensor), so the map shows x to the right and y upwards.
+    Scene up is +y (away from the sensor), so the map shows x to the right and y upwards. The
+    view centre is shifted ``x_shift`` m to the right so the GUI panel does not hide the map.
     """
-    cx = (sensor.fov_x[0] + sensor.fov_x[1]) / 2
+    cx = (sensor.fov_x[0] + sensor.fov_x[1]) / 2 + x_shift
     cy = (0.0 + sensor.fov_y[1]) / 2
-    target.position = (cx, cy, distance)
+    target.position = (cx, cy, distance)  # position first: on a client camera it drags look_at
     target.look_at = (cx, cy, 0.0)
     if hasattr(target, "up"):
         target.up = (0.0, 1.0, 0.0)
     else:
         target.up_direction = (0.0, 1.0, 0.0)
     target.fov = 0.9
+
+
+def fit_camera(
+    width_px: int, height_px: int, sensor: SensorConfig, panel_px: int = 400, fov: float = 0.9
+) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """Camera (position, look_at) showing the whole map, axis labels included, in the part of
+    a ``width_px`` x ``height_px`` canvas left of the GUI panel (``panel_px`` wide).
+
+    ``fov`` is the vertical field of view (rad). The camera looks straight down (-z).
+    """
+    x0, x1 = sensor.fov_x[0] - 0.55, sensor.fov_x[1] + 0.25
+    y0, y1 = -0.4, sensor.fov_y[1] + 0.35
+    aspect = max(width_px, 1) / max(height_px, 1)
+    usable = max(0.35, (width_px - panel_px) / max(width_px, 1))
+    tan2 = 2.0 * math.tan(fov / 2.0)
+    d = max((x1 - x0) / (usable * tan2 * aspect), (y1 - y0) / tan2) * 1.04
+    visible_w = d * tan2 * aspect
+    cx = (x0 + x1) / 2 + (1.0 - usable) / 2 * visible_w
+    cy = (y0 + y1) / 2
+    return (cx, cy, d), (cx, cy, 0.0)
 
 
 class SceneLayers:

@@ -17,10 +17,8 @@ import logging
 import threading
 import time
 from collections import OrderedDict
-from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 import viser
 import viser.uplot
@@ -31,7 +29,7 @@ from app.viz import draw, params_ui, tables
 from app.viz.adapt import view_from_json
 from app.viz.backend import VizBackend
 from app.viz.layers import LayerCache
-from app.viz.scene import SceneLayers, set_top_down_camera
+from app.viz.scene import SceneLayers, fit_camera, set_top_down_camera
 from pipeline.config import SensorConfig
 from pipeline.frames import decode_png
 
@@ -39,6 +37,8 @@ log = logging.getLogger(__name__)
 
 SPEEDS = ("0.25x", "0.5x", "1x", "2x", "4x", "8x")
 NONE_OPT = "—"
+# Params naming server files are not accepted over the API (masks travel as polygons).
+SERVER_PATH_PARAMS = frozenset({"detect.exclusion.mask_path", "predictor.model_path"})
 
 
 class SessionViewer:
@@ -91,6 +91,13 @@ class SessionViewer:
         self.scene = SceneLayers(server, self.sensor)
         self._build_gui()
 
+        @server.on_client_connect
+        def _(client: viser.ClientHandle) -> None:
+            # The client applies the initial camera after connecting; fit afterwards.
+            t = threading.Timer(0.7, self.fit_client_camera, args=(client,))
+            t.daemon = True
+            t.start()
+
         @server.scene.on_click()
         def _(event: viser.SceneClickEvent) -> None:
             self._on_scene_click(event.ray_origin, event.ray_direction)
@@ -106,6 +113,18 @@ class SessionViewer:
             self.show_run(int(rid))
         else:
             self.request_render()
+
+    def fit_client_camera(self, client: viser.ClientHandle) -> None:
+        """Frame the whole map left of the GUI panel in this client's canvas."""
+        cam = client.camera
+        w, h = cam.image_width, cam.image_height
+        if w <= 0 or h <= 0:
+            return
+        pos, look = fit_camera(w, h, self.sensor, panel_px=410, fov=cam.fov)
+        with client.atomic():
+            cam.up_direction = (0.0, 1.0, 0.0)
+            cam.position = pos  # position first: it drags look_at along
+            cam.look_at = look
 
     # ------------------------------------------------------------------ data
     def _load_ground_truth(self) -> None:
@@ -471,6 +490,8 @@ class SessionViewer:
             for group, specs in params_ui.groups(params_ui.param_specs()).items():
                 with gui.add_folder(group, expand_by_default=group in ("detect.pats",)):
                     for spec in specs:
+                        if spec.key in SERVER_PATH_PARAMS:
+                            continue
                         self.gui_params[spec.key] = (spec, self._add_param_control(gui, spec))
             with gui.add_folder("Presets"):
                 self.gui_preset_name = gui.add_text("Preset name", initial_value="my-preset")
@@ -730,18 +751,25 @@ class SessionViewer:
             threading.Thread(target=self.show_run, args=(int(run["id"]),), daemon=True).start()
 
     def save_exclusion_mask(self) -> None:
+        """Derive the site mask from the noise map, save it (as polygons in metres, the form the
+        API accepts) with the session's params, and re-run with it."""
         noise = self.layer_cache.noise_map() if self.layer_cache is not None else None
         if noise is None:
             self.gui_mask_status.content = "No noise map yet (image layers still computing)."
             return
         mask = draw.exclusion_mask(noise, self.exclusion_threshold)
-        folder = Path(self.backend.mask_dir(self.sid))
-        folder.mkdir(parents=True, exist_ok=True)
-        path = folder / f"exclusion_{int(round(self.exclusion_threshold * 100)):03d}.png"
-        cv2.imwrite(str(path), mask.astype(np.uint8) * 255)
-        params = params_ui.set_path(self.params, ("detect", "exclusion", "mask_path"), str(path))
-        self.backend.set_session_params(self.sid, params)
-        self.gui_mask_status.content = f"Saved `{path.name}` ({int(mask.sum())} px) with the session's params."
+        polys = draw.mask_polygons(mask, self.sensor)
+        params = params_ui.set_path(self.params, ("detect", "exclusion", "polygons_m"), [[list(p) for p in poly] for poly in polys])
+        params = params_ui.set_path(params, ("detect", "exclusion", "mask_path"), None)
+        try:
+            self.backend.set_session_params(self.sid, params)
+        except (ValueError, LookupError) as exc:
+            self.gui_mask_status.content = f"**Could not save:** {exc}"
+            return
+        self.gui_mask_status.content = (
+            f"Saved {len(polys)} polygon(s) covering {int(mask.sum())} px (threshold "
+            f"{self.exclusion_threshold:.2f}) with the session's params; re-running."
+        )
         self.set_params(params, rerun=True)
 
     def _update_mask_status(self) -> None:

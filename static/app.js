@@ -1,0 +1,226 @@
+// EchoTrack landing page: sessions list, upload with progress, live stream replay, embedded viewer.
+// Plain JS, no external assets (works offline).
+"use strict";
+
+const $ = (sel) => document.querySelector(sel);
+const state = { sessions: [], selected: null, live: null, runStatus: {} };
+
+async function api(path, opts = {}) {
+  const res = await fetch(path, opts);
+  if (!res.ok) {
+    let msg = `${res.status} ${res.statusText}`;
+    try {
+      const body = await res.json();
+      msg = typeof body.detail === "string" ? body.detail : JSON.stringify(body.detail || body);
+    } catch (_) { /* not JSON */ }
+    throw new Error(msg);
+  }
+  const type = res.headers.get("content-type") || "";
+  return type.includes("json") ? res.json() : res;
+}
+
+function esc(s) {
+  return String(s).replace(/[&<>"']/g, (c) => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;", "'": "&#39;" }[c]));
+}
+
+async function refreshHealth() {
+  const el = $("#health");
+  try {
+    const h = await api("/api/health");
+    el.textContent = `server ${h.status} · v${h.version}`;
+    el.className = "pill ok";
+  } catch (e) {
+    el.textContent = "server unreachable";
+    el.className = "pill bad";
+  }
+}
+
+async function refreshSessions() {
+  let sessions;
+  try {
+    sessions = await api("/api/sessions");
+  } catch (e) {
+    return;
+  }
+  state.sessions = sessions;
+  await Promise.all(sessions.map(async (s) => {
+    const rid = s.live_run_id || s.latest_run_id;
+    if (rid == null) { state.runStatus[s.id] = null; return; }
+    const prev = state.runStatus[s.id];
+    if (prev && prev.id === rid && (prev.status === "done" || prev.status === "failed")) return;
+    try { state.runStatus[s.id] = await api(`/api/runs/${rid}`); } catch (_) { /* ignore */ }
+  }));
+  renderSessions();
+  renderLiveSources();
+  if (state.selected == null && sessions.length) {
+    const fromHash = parseInt((location.hash.match(/session=(\d+)/) || [])[1], 10);
+    const pick = sessions.find((s) => s.id === fromHash) || sessions[0];
+    selectSession(pick.id);
+  }
+}
+
+function renderSessions() {
+  const tbody = $("#sessions tbody");
+  if (!state.sessions.length) {
+    tbody.innerHTML = '<tr><td colspan="6">No sessions yet: upload one below.</td></tr>';
+    return;
+  }
+  tbody.innerHTML = state.sessions.map((s) => {
+    const run = state.runStatus[s.id];
+    let status = run ? `<span class="badge ${esc(run.status)}">${esc(run.kind === "live" ? "live" : run.status)}` +
+      (run.status === "running" && run.total ? ` ${Math.round(100 * run.done / run.total)}%` : "") + "</span>" : "—";
+    if (state.live && state.live.target === s.id) status = '<span class="badge live">streaming</span>';
+    return `<tr class="session${s.id === state.selected ? " selected" : ""}" data-id="${s.id}" title="${esc(s.source)}">` +
+      `<td>${esc(s.name)}</td><td class="num">${s.frame_count}</td><td>${s.has_ground_truth ? "yes" : ""}</td>` +
+      `<td class="num">${s.run_count}</td><td>${status}</td>` +
+      `<td><button class="small" data-del="${s.id}" title="Delete session">✕</button></td></tr>`;
+  }).join("");
+}
+
+function renderLiveSources() {
+  const sel = $("#live-source");
+  const cur = sel.value;
+  const opts = state.sessions.filter((s) => s.frame_count > 0 && s.source !== "stream");
+  sel.innerHTML = opts.map((s) => `<option value="${s.id}">${esc(s.name)} (${s.frame_count} frames)</option>`).join("");
+  if (cur && opts.some((s) => String(s.id) === cur)) sel.value = cur;
+}
+
+function selectSession(id) {
+  state.selected = id;
+  history.replaceState(null, "", `#session=${id}`);
+  const frame = $("#viewer");
+  const url = `/viser/s/${id}/`;
+  if (frame.getAttribute("src") !== url) frame.setAttribute("src", url);
+  frame.hidden = false;
+  $("#placeholder").hidden = true;
+  $("#open-viewer").href = url;
+  renderSessions();
+}
+
+$("#sessions").addEventListener("click", async (ev) => {
+  const del = ev.target.closest("[data-del]");
+  if (del) {
+    ev.stopPropagation();
+    const id = parseInt(del.dataset.del, 10);
+    const s = state.sessions.find((x) => x.id === id);
+    if (!confirm(`Delete session "${s ? s.name : id}" and all its runs and labels?`)) return;
+    try {
+      await api(`/api/sessions/${id}`, { method: "DELETE" });
+      if (state.selected === id) { state.selected = null; $("#viewer").hidden = true; $("#viewer").removeAttribute("src"); }
+      await refreshSessions();
+    } catch (e) { alert(`Delete failed: ${e.message}`); }
+    return;
+  }
+  const row = ev.target.closest("tr.session");
+  if (row) selectSession(parseInt(row.dataset.id, 10));
+});
+
+// ---- upload (XHR for upload progress)
+$("#upload-form").addEventListener("submit", (ev) => {
+  ev.preventDefault();
+  const files = $("#upload-files").files;
+  const name = $("#upload-name").value.trim();
+  const status = $("#upload-status");
+  const bar = $("#upload-progress");
+  if (!files.length || !name) return;
+  const form = new FormData();
+  form.append("name", name);
+  for (const f of files) form.append("files", f, f.name);
+  const xhr = new XMLHttpRequest();
+  xhr.open("POST", "/api/sessions/upload");
+  xhr.upload.onprogress = (e) => {
+    if (e.lengthComputable) {
+      bar.value = (100 * e.loaded) / e.total;
+      status.textContent = `Uploading ${(e.loaded / 1e6).toFixed(1)} / ${(e.total / 1e6).toFixed(1)} MB`;
+    }
+  };
+  xhr.upload.onload = () => { status.textContent = "Uploaded; the server is checking and storing the frames…"; };
+  xhr.onload = async () => {
+    status.classList.toggle("err", xhr.status >= 300);
+    if (xhr.status >= 200 && xhr.status < 300) {
+      const out = JSON.parse(xhr.responseText);
+      const warn = out.warnings && out.warnings.length ? `\n${out.warnings.length} warning(s): ${out.warnings.slice(0, 3).join("; ")}` : "";
+      status.textContent = `Session "${out.session.name}" created with ${out.session.frame_count} frames.${warn}`;
+      bar.value = 100;
+      await refreshSessions();
+      selectSession(out.session.id);
+    } else {
+      let msg = xhr.statusText;
+      try { const b = JSON.parse(xhr.responseText); msg = typeof b.detail === "string" ? b.detail : JSON.stringify(b.detail); } catch (_) { /* keep */ }
+      status.textContent = `Upload failed (${xhr.status}): ${msg}`;
+      bar.value = 0;
+    }
+  };
+  xhr.onerror = () => { status.classList.add("err"); status.textContent = "Upload failed: network error"; };
+  status.classList.remove("err");
+  bar.value = 0;
+  xhr.send(form);
+});
+
+// ---- live stream: replay a stored session's frames into a new session via POST frames
+async function startLive() {
+  const src = parseInt($("#live-source").value, 10);
+  const rate = Math.max(0.5, Math.min(20, parseFloat($("#live-rate").value) || 4));
+  const status = $("#live-status");
+  status.classList.remove("err");
+  const source = state.sessions.find((s) => s.id === src);
+  if (!source) return;
+  try {
+    const stamp = new Date().toISOString().replace(/[-:]/g, "").slice(0, 15);
+    const created = await api("/api/sessions", {
+      method: "POST", headers: { "Content-Type": "application/json" },
+      body: JSON.stringify({ name: `live-${source.name}-${stamp}`, sensor: source.sensor }),
+    });
+    state.live = { source: src, target: created.id, next: 0, total: source.frame_count, timer: null, busy: false, sent: 0 };
+    $("#live-start").disabled = true;
+    $("#live-stop").disabled = false;
+    await refreshSessions();
+    const tick = async () => {
+      const live = state.live;
+      if (!live || live.busy) return;
+      if (live.next >= live.total) { stopLive("stream finished"); return; }
+      live.busy = true;
+      try {
+        const i = live.next;
+        const png = await (await api(`/api/sessions/${live.source}/frames/${i}`)).blob();
+        await api(`/api/sessions/${live.target}/frames?t=${(i / rate).toFixed(3)}&name=${i}.png`, {
+          method: "POST", headers: { "Content-Type": "image/png" }, body: png,
+        });
+        live.next += 1;
+        live.sent += 1;
+        status.textContent = `Streaming to session ${live.target}: ${live.sent}/${live.total} frames`;
+        if (live.sent === 1) selectSession(live.target);
+      } catch (e) {
+        stopLive(`stream stopped: ${e.message}`, true);
+      } finally {
+        if (state.live) state.live.busy = false;
+      }
+    };
+    state.live.timer = setInterval(tick, 1000 / rate);
+    tick();
+  } catch (e) {
+    status.classList.add("err");
+    status.textContent = `Could not start: ${e.message}`;
+  }
+}
+
+function stopLive(msg = "stopped", isError = false) {
+  const live = state.live;
+  if (live && live.timer) clearInterval(live.timer);
+  state.live = null;
+  $("#live-start").disabled = false;
+  $("#live-stop").disabled = true;
+  const status = $("#live-status");
+  status.classList.toggle("err", isError);
+  status.textContent = live ? `Session ${live.target}: ${msg} after ${live.sent} frames.` : msg;
+  refreshSessions();
+}
+
+$("#live-start").addEventListener("click", startLive);
+$("#live-stop").addEventListener("click", () => stopLive());
+$("#toggle-side").addEventListener("click", () => $("#side").classList.toggle("hidden"));
+
+refreshHealth();
+refreshSessions();
+setInterval(refreshSessions, 3000);
+setInterval(refreshHealth, 15000);
