@@ -91,7 +91,7 @@ def _session(args: argparse.Namespace) -> tuple[str, list[Frame], SensorConfig]:
                 break
         if frames:
             return str(labs[0].relative_to(REPO)), frames, src.sensor
-    sensor = SensorConfig()
+    sensor = SensorConfig.model_validate({})
     return f"synthetic(seed={seed})", synthetic_session(n, sensor, np.random.default_rng(seed)), sensor
 
 

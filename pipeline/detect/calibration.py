@@ -16,7 +16,6 @@ from numpy.typing import NDArray
 
 from pipeline.config import SensorConfig
 from pipeline.frames import FrameError, decode_png, encode_png
-from pipeline.geometry import m_to_px
 
 
 def noise_share(counts: NDArray[np.integer], n_frames: int) -> NDArray[np.float64]:
@@ -44,21 +43,33 @@ def exclusion_from_noise_map(
 def polygons_mask(
     polygons_m: Sequence[Sequence[tuple[float, float]]], sensor: SensorConfig
 ) -> NDArray[np.bool_]:
-    """Rasterise polygons given in metres ((x, y) vertices) to bool (H, W) with cv2.fillPoly
-    (1/256-pixel vertex precision; pixels whose centres fall inside are set)."""
-    out = np.zeros((sensor.height, sensor.width), dtype=np.uint8)
-    shift = 8
-    polys = []
+    """Pixels whose centres lie inside any polygon ((x, y) vertices in metres; even-odd rule),
+    bool (H, W)."""
+    out = np.zeros((sensor.height, sensor.width), dtype=bool)
+    px = sensor.pixel_size
+    cx = sensor.fov_x[0] + (np.arange(sensor.width) + 0.5) * px
+    cy = sensor.fov_y[0] + (np.arange(sensor.height) + 0.5) * px
     for k, poly in enumerate(polygons_m):
         pts = np.asarray(poly, dtype=np.float64).reshape(-1, 2)
         if pts.shape[0] < 3:
             raise ValueError(f"exclusion.polygons_m[{k}]: a polygon needs at least 3 vertices")
-        rows, cols = m_to_px(pts[:, 0], pts[:, 1], sensor)
-        fixed = np.round(np.column_stack((cols, rows)) * (1 << shift)).astype(np.int32)
-        polys.append(fixed.reshape(-1, 1, 2))
-    if polys:
-        cv2.fillPoly(out, polys, 1, lineType=cv2.LINE_8, shift=shift)
-    return out.view(bool)
+        c_sel = (cx >= pts[:, 0].min()) & (cx <= pts[:, 0].max())
+        r_sel = (cy >= pts[:, 1].min()) & (cy <= pts[:, 1].max())
+        if not c_sel.any() or not r_sel.any():
+            continue
+        xs = cx[c_sel][None, :]
+        ys = cy[r_sel][:, None]
+        inside = np.zeros((ys.shape[0], xs.shape[1]), dtype=bool)
+        for (x0, y0), (x1, y1) in zip(pts, np.roll(pts, -1, axis=0), strict=True):
+            if y0 == y1:
+                continue
+            crosses = (y0 > ys) != (y1 > ys)
+            x_at = x0 + (ys - y0) * (x1 - x0) / (y1 - y0)
+            inside ^= crosses & (xs < x_at)
+        rows = np.flatnonzero(r_sel)
+        cols = np.flatnonzero(c_sel)
+        out[rows[0] : rows[-1] + 1, cols[0] : cols[-1] + 1] |= inside
+    return out
 
 
 def load_mask_png(path: str | Path, sensor: SensorConfig) -> NDArray[np.bool_]:

@@ -267,12 +267,12 @@ def _block_fragments(
     hb, wb = -(-h // f), -(-w // f)
     img = core_img
     if hb * f != h or wb * f != w:
-        img = cv2.copyMakeBorder(core_img, 0, hb * f - h, 0, wb * f - w, cv2.BORDER_CONSTANT, value=0)
+        img = np.asarray(cv2.copyMakeBorder(core_img, 0, hb * f - h, 0, wb * f - w, cv2.BORDER_CONSTANT, value=0), dtype=np.uint8)
     if f <= 15:
         small = cv2.resize(img * np.uint8(255), (wb, hb), interpolation=cv2.INTER_AREA)
         blocks = (small > 0).view(np.uint8)
     else:
-        blocks = img.reshape(hb, f, wb, f).max(axis=(1, 3))
+        blocks = np.asarray(img.reshape(hb, f, wb, f).max(axis=(1, 3)), dtype=np.uint8)
     n, lab, stats, _ = cv2.connectedComponentsWithStatsWithAlgorithm(blocks, 8, cv2.CV_32S, cv2.CCL_GRANA)
     frag = lab.ravel()[(cy // f) * wb + cx // f].astype(np.int64) - 1
     boxes = stats[1:, :4].astype(np.int64) * f

@@ -14,24 +14,36 @@ class _Stage(BaseModel):
 class PreprocessParams(_Stage):
     """Gaussian blur + Otsu binarisation and near-field suppression."""
 
-    blur_sigma_px: float = Field(7.0, ge=0.0, le=50.0, description="Gaussian sigma (pixels)")
-    near_field_m: float = Field(1.0, ge=0.0, le=10.0, description="range zeroed in the mask (m)")
+    blur_sigma_px: float = Field(
+        default=7.0, ge=0.0, le=50.0, description="Gaussian sigma (pixels)"
+    )
+    near_field_m: float = Field(
+        default=1.0, ge=0.0, le=10.0, description="range zeroed in the mask (m)"
+    )
     near_field_mode: Literal["radial", "rows"] = "radial"
     exact_cv2_blur: bool = Field(
-        False, description="use cv2.GaussianBlur instead of the equivalent separable filter"
+        default=False, description="use cv2.GaussianBlur instead of the equivalent separable filter"
     )
 
 
 class PatsParams(_Stage):
     """Per-pixel temporal scoring."""
 
-    score_max: int = Field(10, ge=1, le=255)
-    red_min: int = Field(5, ge=1, le=255, description="s >= red_min is the red (persistent) band")
-    blue_min: int = Field(1, ge=1, le=255, description="blue band is blue_min..red_min-1")
-    hold_fraction: float = Field(0.6, ge=0.0, le=1.0, description="cluster-aware hold share")
-    protect_radius_m: float = Field(0.5, ge=0.0, le=5.0, description="ID-protection radius (m)")
-    protect_cap: int = Field(4, ge=0, le=255, description="score cap inside protection discs")
-    warmup_frames: int = Field(4, ge=0, le=1000)
+    score_max: int = Field(default=10, ge=1, le=255)
+    red_min: int = Field(
+        default=5, ge=1, le=255, description="s >= red_min is the red (persistent) band"
+    )
+    blue_min: int = Field(default=1, ge=1, le=255, description="blue band is blue_min..red_min-1")
+    hold_fraction: float = Field(
+        default=0.6, ge=0.0, le=1.0, description="cluster-aware hold share"
+    )
+    protect_radius_m: float = Field(
+        default=0.5, ge=0.0, le=5.0, description="ID-protection radius (m)"
+    )
+    protect_cap: int = Field(
+        default=4, ge=0, le=255, description="score cap inside protection discs"
+    )
+    warmup_frames: int = Field(default=4, ge=0, le=1000)
 
     @model_validator(mode="after")
     def _bands(self) -> PatsParams:
@@ -45,9 +57,9 @@ class PatsParams(_Stage):
 class ClusterParams(_Stage):
     """DBSCAN in metres plus the oriented-extent test."""
 
-    eps_m: float = Field(0.15, gt=0.0, le=2.0)
-    min_samples: int = Field(15, ge=1, le=10000)
-    min_extent_m: float = Field(0.3, ge=0.0, le=10.0)
+    eps_m: float = Field(default=0.15, gt=0.0, le=2.0)
+    min_samples: int = Field(default=15, ge=1, le=10000)
+    min_extent_m: float = Field(default=0.3, ge=0.0, le=10.0)
     algorithm: Literal["grid", "sklearn"] = "grid"
 
 
@@ -55,25 +67,26 @@ class OcclusionParams(_Stage):
     """Proportional occlusion boxes behind red clusters."""
 
     enabled: bool = True
-    area_factor: float = Field(3.0, ge=1.0, le=100.0)
+    area_factor: float = Field(default=3.0, ge=1.0, le=100.0)
     mask_scores: bool = Field(
-        True, description="also mask the foreground inside boxes (minus red boxes) for scoring"
+        default=True,
+        description="also mask the foreground inside boxes (minus red boxes) for scoring",
     )
     straddle: Literal["centred", "bbox"] = Field(
-        "centred", description="horizontal growth of boxes straddling the midline"
+        default="centred", description="horizontal growth of boxes straddling the midline"
     )
 
 
 class BoundaryParams(_Stage):
     """Object boundary filter: a rim around red structure where blue pixels are dropped."""
 
-    rim_px: int = Field(20, ge=0, le=200)
+    rim_px: int = Field(default=20, ge=0, le=200)
 
 
 class ConsolidateParams(_Stage):
     """In-frame consolidation of candidates whose centroids lie within a radius."""
 
-    radius_m: float = Field(1.0, ge=0.0, le=10.0)
+    radius_m: float = Field(default=1.0, ge=0.0, le=10.0)
 
 
 class ExclusionParams(_Stage):

@@ -91,8 +91,8 @@ def make_geometry(sensor: SensorConfig, params: DetectParams) -> DetectGeometry:
         exclusion=calibration.exclusion_mask(
             params.exclusion.mask_path, params.exclusion.polygons_m, sensor
         ),
-        col_x=sensor.fov_x[0] + (np.arange(sensor.width) + 0.5) * px,
-        row_y=sensor.fov_y[0] + (np.arange(sensor.height) + 0.5) * px,
+        col_x=(sensor.fov_x[0] + (np.arange(sensor.width) + 0.5) * px).astype(np.float64),
+        row_y=(sensor.fov_y[0] + (np.arange(sensor.height) + 0.5) * px).astype(np.float64),
         keep_u8=np.ascontiguousarray((~near).view(np.uint8)),
     )
 
