@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, ValidatorFunctionWrapHandler, field_validator
 
 from pipeline.config import Params, SensorConfig
 
@@ -45,6 +45,14 @@ class SessionCreate(BaseModel):
 
     name: str = Field(min_length=1, max_length=200)
     sensor: SensorConfig = Field(default_factory=lambda: SensorConfig.model_validate({}))
+
+    @field_validator("sensor", mode="wrap")
+    @classmethod
+    def _finite_sensor(cls, v: Any, handler: ValidatorFunctionWrapHandler) -> SensorConfig:
+        try:
+            return handler(v)  # type: ignore[no-any-return]
+        except (ArithmeticError, OverflowError) as exc:
+            raise ValueError(f"sensor geometry out of range ({exc})") from exc
 
 
 class UploadOut(_Out):

@@ -24,7 +24,7 @@ import zipfile
 from collections import OrderedDict
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from datetime import datetime, timedelta
+from datetime import UTC, datetime, timedelta
 from pathlib import Path, PurePosixPath
 from typing import Any, BinaryIO
 
@@ -504,6 +504,8 @@ class Services:
             return None
         try:
             return SensorConfig.model_validate(s)
+        except ArithmeticError as exc:
+            raise BadInput(f"{label}: invalid sensor: geometry out of range ({exc})") from exc
         except ValidationError as exc:
             raise BadInput(f"{label}: invalid sensor: {exc.errors()[0].get('msg')}") from exc
 
@@ -671,6 +673,8 @@ class Services:
         if t is not None and not math.isfinite(t):
             raise BadInput("t: must be a finite number of seconds")
         ts = timestamp or (parse_sensor_timestamp(name) if name else None)
+        if ts is not None and ts.tzinfo is not None:  # compare as naive UTC
+            ts = ts.astimezone(UTC).replace(tzinfo=None)
         with self.store.frame_lock(sid):
             row = self.store.session_row(sid)
             last = self.store.last_frame(sid)

@@ -2,15 +2,21 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import FastAPI, Request, WebSocket
+from fastapi import FastAPI, Path, Request, WebSocket
 from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
 from app.live import LiveQueueFull
 from app.services import BadInput, Conflict, NotFound, ParamsInvalid, Services, TooLarge
+
+MAX_ID = 2**62
+SessionId = Annotated[int, Path(ge=0, le=MAX_ID, description="session id")]
+RunId = Annotated[int, Path(ge=0, le=MAX_ID, description="run id")]
+FrameIndex = Annotated[int, Path(ge=0, le=MAX_ID, description="frame index")]
+TrackId = Annotated[int, Path(ge=0, le=MAX_ID, description="track id")]
 
 ERRORS: dict[int | str, dict[str, Any]] = {
     404: {"description": "Unknown id (the message names it)"},

@@ -8,7 +8,7 @@ from fastapi import APIRouter, Body, Depends, Path, Response
 from pydantic import BaseModel, ConfigDict
 
 from app import app_version
-from app.api.deps import ERRORS, get_services
+from app.api.deps import ERRORS, SessionId, get_services
 from app.schemas import Health, ParamsValid, PresetOut, PresetPut
 from app.services import Services
 from pipeline.config import Params
@@ -69,7 +69,7 @@ def delete_preset(name: PresetName, svc: Svc) -> Response:
 
 
 @router.put("/sessions/{sid}/live", status_code=204, tags=["streams"], responses=ERRORS)
-def put_live_params(sid: int, body: LiveParamsPut, svc: Svc) -> Response:
+def put_live_params(sid: SessionId, body: LiveParamsPut, svc: Svc) -> Response:
     """Params of the session's live pipeline (the next streamed frame starts a new live run)."""
     svc.get_session(sid)
     svc.set_live_params(sid, body.params)

@@ -7,7 +7,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, Query
 from fastapi.responses import PlainTextResponse
 
-from app.api.deps import ERRORS, get_services
+from app.api.deps import ERRORS, MAX_ID, RunId, SessionId, TrackId, get_services
 from app.schemas import (
     LabelOut,
     LabelPut,
@@ -27,44 +27,44 @@ CSV: dict[int | str, dict[str, Any]] = {200: {"content": {"text/csv": {}}, "desc
 
 
 @router.post("/sessions/{sid}/runs", response_model=RunOut, status_code=202, responses=ERRORS)
-def create_run(sid: int, body: RunCreate, svc: Svc) -> RunOut:
+def create_run(sid: SessionId, body: RunCreate, svc: Svc) -> RunOut:
     """Queue a batch run (progress in GET /api/runs/{rid} and run_progress events)."""
     return svc.create_run(sid, body.params, body.preset, body.name)
 
 
 @router.get("/sessions/{sid}/runs", response_model=list[RunOut], responses=ERRORS)
-def list_runs(sid: int, svc: Svc) -> list[RunOut]:
+def list_runs(sid: SessionId, svc: Svc) -> list[RunOut]:
     return svc.list_runs(sid)
 
 
 @router.get("/runs/{rid}", response_model=RunOut, responses=ERRORS)
-def get_run(rid: int, svc: Svc) -> RunOut:
+def get_run(rid: RunId, svc: Svc) -> RunOut:
     return svc.get_run(rid)
 
 
 @router.post("/runs/{rid}/cancel", response_model=RunOut, responses=ERRORS)
-def cancel_run(rid: int, svc: Svc) -> RunOut:
+def cancel_run(rid: RunId, svc: Svc) -> RunOut:
     return svc.cancel_run(rid)
 
 
 @router.get("/runs/{rid}/results", response_model=ResultsOut, responses=ERRORS)
 def results(
-    rid: int,
+    rid: RunId,
     svc: Svc,
-    start: Annotated[int, Query(ge=0)] = 0,
-    stop: Annotated[int | None, Query(ge=0)] = None,
+    start: Annotated[int, Query(ge=0, le=MAX_ID)] = 0,
+    stop: Annotated[int | None, Query(ge=0, le=MAX_ID)] = None,
 ) -> ResultsOut:
     """Per-frame results of frames start <= index < stop (capped per request)."""
     return svc.results(rid, start, stop)
 
 
 @router.get("/runs/{rid}/tracks", response_model=TracksOut, responses=ERRORS)
-def tracks(rid: int, svc: Svc, points: bool = True) -> TracksOut:
+def tracks(rid: RunId, svc: Svc, points: bool = True) -> TracksOut:
     return svc.tracks(rid, points=points)
 
 
 @router.get("/runs/{rid}/tracks.csv", response_class=PlainTextResponse, responses={**ERRORS, **CSV})
-def tracks_csv(rid: int, svc: Svc) -> PlainTextResponse:
+def tracks_csv(rid: RunId, svc: Svc) -> PlainTextResponse:
     """t,frame,id,x,y,vx,vy,v,status,x_pred_1s,y_pred_1s (the shared pipeline-tracks format)."""
     return PlainTextResponse(
         svc.tracks_csv(rid), media_type="text/csv",
@@ -73,7 +73,7 @@ def tracks_csv(rid: int, svc: Svc) -> PlainTextResponse:
 
 
 @router.get("/runs/{rid}/export.csv", response_class=PlainTextResponse, responses={**ERRORS, **CSV})
-def export_csv(rid: int, svc: Svc) -> PlainTextResponse:
+def export_csv(rid: RunId, svc: Svc) -> PlainTextResponse:
     """Pedestrian-labelled tracks: t,id,x,y,vx,vy,x_025s,y_025s,x_1s,y_1s."""
     return PlainTextResponse(
         svc.export_csv(rid), media_type="text/csv",
@@ -82,20 +82,20 @@ def export_csv(rid: int, svc: Svc) -> PlainTextResponse:
 
 
 @router.get("/runs/{rid}/labels", response_model=LabelsOut, responses=ERRORS)
-def labels(rid: int, svc: Svc, history: bool = False) -> LabelsOut:
+def labels(rid: RunId, svc: Svc, history: bool = False) -> LabelsOut:
     return svc.labels(rid, history=history)
 
 
 @router.put("/runs/{rid}/labels/{track_id}", response_model=LabelOut, responses=ERRORS)
-def put_label(rid: int, track_id: int, body: LabelPut, svc: Svc) -> LabelOut:
+def put_label(rid: RunId, track_id: TrackId, body: LabelPut, svc: Svc) -> LabelOut:
     return svc.set_label(rid, track_id, body.label)
 
 
 @router.put("/runs/{rid}/labels", response_model=LabelsOut, responses=ERRORS)
-def put_labels(rid: int, body: LabelsPut, svc: Svc) -> LabelsOut:
+def put_labels(rid: RunId, body: LabelsPut, svc: Svc) -> LabelsOut:
     return svc.set_labels(rid, body.labels)
 
 
 @router.get("/runs/{rid}/metrics", response_model=MetricsOut, responses=ERRORS)
-def metrics(rid: int, svc: Svc) -> MetricsOut:
+def metrics(rid: RunId, svc: Svc) -> MetricsOut:
     return svc.metrics(rid)

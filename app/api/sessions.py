@@ -11,7 +11,7 @@ from fastapi.concurrency import run_in_threadpool
 from pydantic import ValidationError
 from starlette.datastructures import UploadFile as StarletteUpload
 
-from app.api.deps import ERRORS, get_services
+from app.api.deps import ERRORS, FrameIndex, SessionId, get_services
 from app.schemas import FramesInfo, FrameStored, SessionCreate, SessionOut, UploadOut
 from app.services import BadInput, Services, TooLarge, UploadFile
 from pipeline.config import SensorConfig
@@ -83,6 +83,8 @@ async def upload_session(request: Request, svc: Svc) -> UploadOut:
         if isinstance(raw_sensor, str) and raw_sensor.strip():
             try:
                 sensor = SensorConfig.model_validate_json(raw_sensor)
+            except ArithmeticError as exc:
+                raise BadInput(f"sensor: geometry out of range ({exc})") from exc
             except ValidationError as exc:
                 first = exc.errors()[0]
                 loc = ".".join(str(p) for p in first.get("loc", ()))
@@ -106,18 +108,18 @@ async def upload_session(request: Request, svc: Svc) -> UploadOut:
 
 
 @router.get("/sessions/{sid}", response_model=SessionOut, responses=ERRORS)
-def get_session(sid: int, svc: Svc) -> SessionOut:
+def get_session(sid: SessionId, svc: Svc) -> SessionOut:
     return svc.get_session(sid)
 
 
 @router.delete("/sessions/{sid}", status_code=204, responses=ERRORS)
-def delete_session(sid: int, svc: Svc) -> Response:
+def delete_session(sid: SessionId, svc: Svc) -> Response:
     svc.delete_session(sid)
     return Response(status_code=204)
 
 
 @router.get("/sessions/{sid}/frames", response_model=FramesInfo, responses=ERRORS)
-def frames_info(sid: int, svc: Svc) -> FramesInfo:
+def frames_info(sid: SessionId, svc: Svc) -> FramesInfo:
     return svc.frames_info(sid)
 
 
@@ -126,7 +128,7 @@ def frames_info(sid: int, svc: Svc) -> FramesInfo:
     response_class=Response,
     responses={**ERRORS, 200: {"content": {"image/png": {}}, "description": "the stored PNG"}},
 )
-def get_frame(sid: int, index: int, svc: Svc) -> Response:
+def get_frame(sid: SessionId, index: FrameIndex, svc: Svc) -> Response:
     return Response(content=svc.frame_png(sid, index), media_type="image/png")
 
 
@@ -140,7 +142,7 @@ def get_frame(sid: int, index: int, svc: Svc) -> Response:
     },
 )
 async def post_frame(
-    sid: int,
+    sid: SessionId,
     request: Request,
     svc: Svc,
     t: Annotated[float | None, Query(description="seconds since the session's first frame")] = None,
