@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from pydantic import Field
+from pydantic import Field, SecretStr
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -60,6 +60,22 @@ class Settings(BaseSettings):
     max_results_per_request: int = Field(default=2000, ge=1, description="frames per /results page")
     live_queue_frames: int = Field(default=10_000, ge=1, description="backlog of a live stream")
     event_queue: int = Field(default=1000, ge=1, description="events buffered per websocket viewer")
+    min_free_bytes: int = Field(
+        default=64 * 1024 * 1024, ge=0,
+        description="refuse writes (507) when the data dir's file system has less free space",
+    )
+
+    # Access (app/security.py, docs/reliability.md). A token is required to serve on any
+    # address other than loopback; when set, every request must carry it.
+    token: SecretStr | None = Field(default=None, description="access token (ECHOTRACK_TOKEN)")
+    token_file: Path | None = Field(default=None, description="file holding the access token")
+    allowed_hosts: list[str] = Field(
+        default_factory=list,
+        description="extra Host names accepted (besides loopback names) when bound to loopback",
+    )
+    cors_origins: list[str] = Field(
+        default_factory=list, description="origins allowed cross-origin requests (CORS off if empty)"
+    )
 
     def db_path(self) -> Path:
         return self.data_dir / "echotrack.db"
