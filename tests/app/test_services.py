@@ -1,0 +1,66 @@
+"""The services facade used in-process by the dashboard: progress events, pixel layers, cache."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from app.cache import FrameCache
+from app.events import Event
+from app.services import Services, UploadFile
+from app.settings import Settings
+from pipeline.frames import Frame
+from tests.app.conftest import N_FRAMES
+
+
+def test_upload_progress_and_layers(settings: Settings, png_frames: list[bytes]) -> None:
+    svc = Services.open(settings)
+    svc.start()
+    try:
+        events: list[Event] = []
+        svc.bus.subscribe(events.append, kinds={"upload_progress", "session_created", "run_progress", "run_done"})
+        up = svc.import_upload("s", [UploadFile(f"{i}.png", d) for i, d in enumerate(png_frames)], upload_id="u1")
+        prog = [e.payload for e in events if e.kind == "upload_progress"]
+        assert {p["upload_id"] for p in prog} == {"u1"}
+        assert prog[-1] == {"upload_id": "u1", "stage": "done", "done": N_FRAMES, "total": N_FRAMES}
+        assert [p["stage"] for p in prog if p["done"] == N_FRAMES] == ["validating", "storing", "done"]
+        sid = up.session.id
+        run = svc.wait_run(svc.create_run(sid).id)
+        done_ev = [e for e in events if e.kind == "run_done"]
+        assert done_ev and done_ev[-1].run_id == run.id and done_ev[-1].payload["run"]["status"] == "done"
+        assert [e for e in events if e.kind == "run_progress"][-1].payload == {"done": N_FRAMES, "total": N_FRAMES}
+        # pixel layers recomputed with the run's params agree with the stored vector results
+        for index in (7, 8, 3):  # forwards, then a jump back (replay)
+            layers = svc.frame_layers(run.id, index)
+            stored = svc.frame_result(run.id, index)
+            assert stored is not None and layers.index == index
+            assert [(t.id, t.x, t.y) for t in layers.tracks] == [(t.id, t.x, t.y) for t in stored.tracks]
+            assert layers.detection.scores.shape == (350, 600)
+        img = svc.frame_image(sid, 5)
+        assert img.dtype == np.uint8 and img.shape == (350, 600)
+    finally:
+        svc.close()
+
+
+def test_frame_cache_lru() -> None:
+    def frames(n: int) -> list[Frame]:
+        return [Frame(index=i, t=0.25 * i, image=np.zeros((10, 10), np.uint8)) for i in range(n)]
+
+    cache = FrameCache(max_bytes=250)
+    loads: list[int] = []
+
+    def loader(sid: int, n: int):  # type: ignore[no-untyped-def]
+        def load() -> list[Frame]:
+            loads.append(sid)
+            return frames(n)
+
+        return load
+
+    assert len(cache.get(1, loader(1, 1))) == 1
+    assert len(cache.get(2, loader(2, 1))) == 1
+    cache.get(1, loader(1, 1))  # hit, 1 becomes most recent
+    cache.get(3, loader(3, 1))  # 300 bytes > 250: evicts 2 (least recent)
+    assert loads == [1, 2, 3] and sorted(cache.cached_sessions()) == [1, 3]
+    cache.append(3, Frame(index=1, t=0.25, image=np.zeros((10, 10), np.uint8)))
+    assert len(cache.get(3, loader(3, 1))) == 2
+    cache.append(3, Frame(index=5, t=2.0, image=np.zeros((10, 10), np.uint8)))  # gap: dropped
+    assert 3 not in cache.cached_sessions()
