@@ -302,17 +302,25 @@ def trail_segments(
     labels: Mapping[int, str],
     seconds: float,
     z: float = Z_TRACKS,
+    max_gap_s: float = 0.6,
 ) -> Segments:
-    """Polyline segments of each history, fading from the track colour (now) to dark (oldest)."""
+    """Polyline segments of each history, fading from the track colour (now) to dark (oldest).
+
+    Consecutive points more than ``max_gap_s`` apart are not joined (a gap is never drawn as
+    motion).
+    """
     parts: list[Segments] = []
     for tid, h in histories.items():
         if h.shape[0] < 2:
             continue
         t_now = h[-1, 0]
+        keep = np.diff(h[:, 0]) <= max_gap_s
+        if not keep.any():
+            continue
         xy = h[:, 1:3]
-        seg = np.stack([xy[:-1], xy[1:]], axis=1)
+        seg = np.stack([xy[:-1], xy[1:]], axis=1)[keep]
         pts = np.concatenate([seg, np.full((seg.shape[0], 2, 1), z)], axis=2).astype(np.float32)
-        age = np.stack([t_now - h[:-1, 0], t_now - h[1:, 0]], axis=1)
+        age = np.stack([t_now - h[:-1, 0], t_now - h[1:, 0]], axis=1)[keep]
         w = np.clip(1.0 - age / max(seconds, 1e-6), 0.15, 1.0)[..., None]
         col = (np.asarray(track_color(tid, labels.get(tid)), np.float64) * w).astype(np.uint8)
         parts.append(Segments(pts, col))

@@ -207,10 +207,26 @@ def flatten_metrics(m: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return out
 
 
+def run_summary(frames: Sequence[Mapping[str, Any]]) -> dict[str, float]:
+    """Counts that compare two runs without labels: track IDs, mean detections / tracks per frame."""
+    ids = {int(tr["id"]) for f in frames for tr in f.get("tracks", ())}
+    n = max(1, len(frames))
+    return {
+        "track_ids": float(len(ids)),
+        "detections_per_frame": sum(len(f.get("detections", ())) for f in frames) / n,
+        "tracks_per_frame": sum(len(f.get("tracks", ())) for f in frames) / n,
+    }
+
+
+def _comparable(m: Mapping[str, Any] | None) -> dict[str, Any]:
+    flat = flatten_metrics(m or {})
+    return {k: v for k, v in flat.items() if k != "run_id" and not k.endswith("_note") and not isinstance(v, str)}
+
+
 def compare_md(a: Mapping[str, Any] | None, b: Mapping[str, Any] | None, title_a: str, title_b: str) -> str:
-    """Side-by-side markdown of two flattened metrics dicts (rows = keys of either)."""
-    fa = flatten_metrics(a or {})
-    fb = flatten_metrics(b or {})
+    """Side-by-side markdown of two runs' metrics (flattened; rows = keys of either)."""
+    fa = _comparable(a)
+    fb = _comparable(b)
     keys = [k for k in list(fa) + [k for k in fb if k not in fa]]
     if not keys:
         return "_No metrics yet._"
@@ -221,10 +237,40 @@ def compare_md(a: Mapping[str, Any] | None, b: Mapping[str, Any] | None, title_a
 
 
 def metrics_md(m: Mapping[str, Any] | None) -> str:
-    """Markdown table of one flattened metrics dict."""
-    fm = flatten_metrics(m or {})
-    if not fm:
+    """Markdown of one run's metrics (`app.schemas.MetricsOut` shape): label counts, prediction
+    RMSE / hit rate of the run's predictions next to the cv and kalman baselines, tracking metrics."""
+    if not m:
         return "_No metrics yet._"
-    lines = ["| metric | value |", "|:--|--:|"]
-    lines += [f"| {k} | {fmt(v)} |" for k, v in fm.items()]
-    return "\n".join(lines)
+    if "error" in m and len(m) == 1:
+        return f"_Metrics unavailable: {m['error']}_"
+    out: list[str] = []
+    c = m.get("counts") or {}
+    if c:
+        share = c.get("noise_id_share")
+        out.append(
+            f"**Labels:** {c.get('tracks', 0)} tracks · {c.get('pedestrian', 0)} pedestrian · "
+            f"{c.get('noise', 0)} noise · {c.get('unsure', 0)} unsure · {c.get('unlabelled', 0)} unlabelled · "
+            f"noise-ID share {fmt(share * 100 if isinstance(share, float) else None, 1)} %"
+        )
+    pred = m.get("prediction")
+    out.append("\n**Prediction (+1 s) on pedestrian-labelled tracks**")
+    if pred:
+        out.append("\n| predictor | RMSE (m) | hit rate (≤ 0.3 m) | n |\n|:--|--:|--:|--:|")
+        for name in ("online", "cv", "kalman"):
+            p = pred.get(name)
+            if p:
+                hr = p.get("hit_rate")
+                out.append(
+                    f"| {'this run' if name == 'online' else name} | {fmt(p.get('rmse_m'))} | "
+                    f"{fmt(hr * 100 if isinstance(hr, float) else None, 1)} % | {p.get('n', 0)} |"
+                )
+    if m.get("prediction_note"):
+        out.append(f"\n_{m['prediction_note']}_")
+    out.append("\n**Tracking vs ground truth**")
+    tr = m.get("tracking")
+    if tr:
+        out.append("\n| metric | value |\n|:--|--:|")
+        out += [f"| {k} | {fmt(v)} |" for k, v in tr.items()]
+    if m.get("tracking_note"):
+        out.append(f"\n_{m['tracking_note']}_")
+    return "\n".join(out)

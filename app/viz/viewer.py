@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import logging
+import queue
 import threading
 import time
 from collections import OrderedDict
@@ -82,6 +83,8 @@ class SessionViewer:
         self._gt_by_frame: dict[int, NDArray[np.float64]] = {}
         self._gt_tracks: dict[int, NDArray[np.float64]] = {}
         self._suppress = False
+        self._run_kinds: dict[int, str] = {}
+        self.run: dict[str, Any] = {}
         self._param_timer: threading.Timer | None = None
         self._load_ground_truth()
 
@@ -102,6 +105,9 @@ class SessionViewer:
         def _(event: viser.SceneClickEvent) -> None:
             self._on_scene_click(event.ray_origin, event.ray_direction)
 
+        self._events: queue.Queue[Event] = queue.Queue()
+        self._event_thread = threading.Thread(target=self._event_loop, name=f"viz-events-{sid}", daemon=True)
+        self._event_thread.start()
         self._sub: Subscription = backend.bus.subscribe(self._on_event, session_id=sid)
         self._render_thread = threading.Thread(target=self._render_loop, name=f"viz-render-{sid}", daemon=True)
         self._render_thread.start()
@@ -137,7 +143,7 @@ class SessionViewer:
         for r in rows:
             if int(r.get("visible", 1)):
                 by_frame.setdefault(int(r["frame"]), []).append([float(r["id"]), float(r["x"]), float(r["y"])])
-            by_id.setdefault(int(r["id"]), []).append([float(r["t"]), float(r["x"]), float(r["y"])])
+                by_id.setdefault(int(r["id"]), []).append([float(r["t"]), float(r["x"]), float(r["y"])])
         self._gt_by_frame = {k: np.asarray(v, np.float64) for k, v in by_frame.items()}
         self._gt_tracks = {k: np.asarray(v, np.float64) for k, v in by_id.items()}
 
@@ -191,12 +197,26 @@ class SessionViewer:
                 frame_time=lambda i: self.times[i],
                 on_progress=self._on_layer_progress,
             )
-        try:
-            self.metrics[rid] = self.backend.metrics(rid)
-        except (LookupError, ValueError) as exc:
-            self.metrics[rid] = {"error": str(exc)}
+        self._load_metrics(rid, results)
         self._refresh_panels()
         self.request_render()
+
+    def _load_metrics(self, rid: int, results: list[dict[str, Any]] | None = None) -> None:
+        try:
+            m = dict(self.backend.metrics(rid))
+        except (LookupError, ValueError) as exc:
+            m = {"error": str(exc)}
+        if results is None:
+            try:
+                results = self.backend.results(rid)
+            except (LookupError, ValueError):
+                results = []
+        m["summary"] = tables.run_summary(results)
+        try:
+            m["summary"]["fps"] = float(self.backend.run(rid).get("timings", {}).get("fps", float("nan")))
+        except (LookupError, ValueError):
+            pass
+        self.metrics[rid] = m
 
     def _view(self, result: dict[str, Any]) -> draw.FrameView:
         idx = int(result["index"])
@@ -204,6 +224,22 @@ class SessionViewer:
 
     # ------------------------------------------------------------------ events
     def _on_event(self, ev: Event) -> None:
+        """Bus callback (publisher's thread): queue the event for the viewer's event thread."""
+        if not self._closed:
+            self._events.put(ev)
+
+    def _event_loop(self) -> None:
+        while not self._closed:
+            try:
+                ev = self._events.get(timeout=1.0)
+            except queue.Empty:
+                continue
+            try:
+                self._handle_event(ev)
+            except Exception:  # noqa: BLE001 - one bad event must not stop the viewer
+                log.exception("viewer %s: handling %s failed", self.sid, ev.kind)
+
+    def _handle_event(self, ev: Event) -> None:
         if self._closed:
             return
         kind = ev.kind
@@ -220,10 +256,13 @@ class SessionViewer:
             res = ev.payload.get("result")
             if res is None:
                 return
-            with self._lock:
-                if self.run_id is None and ev.run_id is not None:
-                    threading.Thread(target=self.show_run, args=(int(ev.run_id),), daemon=True).start()
+            if ev.run_id is not None and ev.run_id != self.run_id and (self.follow_live or self.run_id is None):
+                if ev.run_id not in self._run_kinds:
+                    self._run_kinds[ev.run_id] = str(self.backend.run(ev.run_id).get("kind"))
+                if self._run_kinds[ev.run_id] == "live":
+                    self.show_run(ev.run_id)
                     return
+            with self._lock:
                 if ev.run_id != self.run_id:
                     return
                 idx = int(res["index"])
@@ -250,7 +289,7 @@ class SessionViewer:
                 self.pending_run_id = None
                 self.gui_progress.value = 100.0  # type: ignore[misc]
                 self.gui_run_status.content = f"Run {ev.run_id} done."
-                threading.Thread(target=self.show_run, args=(int(ev.run_id or 0),), daemon=True).start()
+                self.show_run(int(ev.run_id or 0))
             self._refresh_run_dropdown()
         elif kind in ("run_failed", "run_cancelled"):
             if ev.run_id == self.pending_run_id:
@@ -269,10 +308,9 @@ class SessionViewer:
                     self.labels[tid] = str(lab)
                 self.rows = tables.track_rows(self.results, self.labels)
             if self.run_id is not None:
-                try:
-                    self.metrics[self.run_id] = self.backend.metrics(self.run_id)
-                except (LookupError, ValueError):
-                    pass
+                with self._lock:
+                    results = list(self.results)
+                self._load_metrics(self.run_id, results)
             self._refresh_panels()
             self.request_render()
 
@@ -403,7 +441,7 @@ class SessionViewer:
         n = max(1, len(self.times))
         if self.gui_slider.max != n - 1:
             self.gui_slider.max = n - 1
-        if self.follow_live and self.info.get("source") == "stream":
+        if self.follow_live and self.run.get("kind") == "live":
             self._suppress_set(self.gui_slider, min(self.index, n - 1))
 
     # ------------------------------------------------------------------ GUI
@@ -601,6 +639,7 @@ class SessionViewer:
                     viser.uplot.Series(label="tracks", stroke="#ff9f1c", width=2),
                 ),
                 title="Per-frame counts",
+                scales={"x": {"time": False}},
                 aspect=2.0,
             )
             self.gui_err_plot = gui.add_uplot(
@@ -609,7 +648,8 @@ class SessionViewer:
                     viser.uplot.Series(label="t (s)"),
                     viser.uplot.Series(label="+1 s error (m)", stroke="#ff00ff", width=2, spanGaps=False),
                 ),
-                title="Prediction error over time",
+                title="Prediction error over time (+1 s, m)",
+                scales={"x": {"time": False}},
                 aspect=2.0,
             )
             self.gui_metrics = gui.add_markdown("")
@@ -827,13 +867,13 @@ class SessionViewer:
         rows = self.rows
         if self.gui_unlabelled.value:
             rows = [r for r in rows if r.label is None]
-        opts = tuple(str(r.id) for r in rows) or (NONE_OPT,)
+        opts = (NONE_OPT,) + tuple(str(r.id) for r in rows)
         if self.selected is not None and str(self.selected) not in opts:
-            opts = (str(self.selected),) + opts
+            opts = opts + (str(self.selected),)
         self._suppress = True
         try:
             self.gui_track.options = opts
-            self.gui_track.value = str(self.selected) if self.selected is not None else opts[0]  # type: ignore[misc]
+            self.gui_track.value = str(self.selected) if self.selected is not None else NONE_OPT  # type: ignore[misc]
         finally:
             self._suppress = False
 
@@ -884,7 +924,9 @@ class SessionViewer:
         t, d, k = tables.frame_series(res)
         self.gui_counts_plot.data = (t, d, k)
         te, err = tables.prediction_errors(res)
-        self.gui_err_plot.data = (te, err)
+        ok = ~np.isnan(err)
+        if ok.sum() >= 2:
+            self.gui_err_plot.data = (te[ok], err[ok])
 
     def _refresh_metrics(self) -> None:
         rid, prev = self.run_id, self.prev_run_id
@@ -900,10 +942,7 @@ class SessionViewer:
             if runs:
                 prev = int(runs[-1]["id"])
         if prev is not None and prev not in self.metrics:
-            try:
-                self.metrics[prev] = self.backend.metrics(prev)
-            except (LookupError, ValueError):
-                self.metrics[prev] = {}
+            self._load_metrics(prev)
         self.gui_compare.content = tables.compare_md(
             self.metrics.get(prev) if prev is not None else None, cur, f"run {prev}" if prev else "—", f"run {rid}"
         )
