@@ -80,18 +80,22 @@ def bench_rerun(svc: Services, sid: int) -> dict[str, Any]:
     out["cold_run_s"] = time.perf_counter() - t0
     out["cold_load_s"] = r.timings.get("load_s")
     p = Params.model_validate({"detect": {"pats": {"red_min": 6}}})
-    times = []
+    best: tuple[float, Any] | None = None
     for _ in range(2):
         t0 = time.perf_counter()
         r = svc.wait_run(svc.create_run(sid, params=p, name="rerun").id, timeout=600)
-        times.append(time.perf_counter() - t0)
+        dt = time.perf_counter() - t0
         if r.status != "done":
             raise RuntimeError(f"bench run failed: {r.error}")
-    out["rerun_s"] = min(times)
-    out["rerun_fps"] = r.total / min(times)
+        if best is None or dt < best[0]:
+            best = (dt, r)
+    assert best is not None
+    dt, r = best
+    out["rerun_s"] = dt
+    out["rerun_fps"] = r.total / dt
     pipe_ms = float(r.timings.get("mean_ms_total", 0.0))
     out["rerun_pipeline_ms_per_frame"] = pipe_ms
-    out["rerun_app_overhead_ms_per_frame"] = min(times) * 1e3 / max(1, r.total) - pipe_ms
+    out["rerun_app_overhead_ms_per_frame"] = dt * 1e3 / max(1, r.total) - pipe_ms
     out["rerun_frames"] = r.total
     return out
 
