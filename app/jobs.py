@@ -1,19 +1,26 @@
-"""Background jobs: a worker thread pool, one job per run, with progress and cancellation.
+"""Background jobs: worker threads, one job per run, with priorities, progress and cancellation.
 
 A job is a callable ``fn(job)`` run on a worker thread; it reports progress with
 ``job.progress(done, total)`` and polls ``job.cancelled`` between frames. `JobManager.cancel`
-only sets the flag: the job stops at its next check (or before it starts).
+only sets the flag: the job stops at its next check (or right when it starts). Jobs with a
+lower ``priority`` number start first (user runs 0, background sample runs 10), FIFO within a
+priority.
 """
 
 from __future__ import annotations
 
+import heapq
+import itertools
 import logging
 import threading
 from collections.abc import Callable
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 
 log = logging.getLogger(__name__)
+
+USER_PRIORITY = 0
+BACKGROUND_PRIORITY = 10
 
 
 @dataclass
@@ -21,10 +28,11 @@ class Job:
     """One background job (keyed by run id)."""
 
     run_id: int
+    priority: int = USER_PRIORITY
     cancel_event: threading.Event = field(default_factory=threading.Event)
     done: int = 0
     total: int = 0
-    future: Future[None] | None = None
+    future: Future[None] = field(default_factory=Future)
 
     @property
     def cancelled(self) -> bool:
@@ -38,32 +46,47 @@ class JobManager:
     """Runs jobs on ``workers`` threads; `shutdown` cancels what is left and waits."""
 
     def __init__(self, workers: int = 2):
-        self._pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="echotrack-job")
         self._jobs: dict[int, Job] = {}
-        self._lock = threading.Lock()
+        self._heap: list[tuple[int, int, Job, Callable[[Job], None]]] = []
+        self._seq = itertools.count()
+        self._cond = threading.Condition()
         self._closed = False
+        self._threads = [
+            threading.Thread(target=self._worker, name=f"echotrack-job-{i}", daemon=True)
+            for i in range(workers)
+        ]
+        for t in self._threads:
+            t.start()
 
-    def submit(self, run_id: int, fn: Callable[[Job], None]) -> Job:
-        job = Job(run_id=run_id)
-        with self._lock:
+    def submit(self, run_id: int, fn: Callable[[Job], None], priority: int = USER_PRIORITY) -> Job:
+        job = Job(run_id=run_id, priority=priority)
+        with self._cond:
             if self._closed:
                 raise RuntimeError("job manager is shut down")
             self._jobs[run_id] = job
-
-        def _run() -> None:
-            try:
-                fn(job)
-            except Exception:  # noqa: BLE001 - the job itself records failures; log leftovers
-                log.exception("job for run %d crashed", run_id)
-            finally:
-                with self._lock:
-                    self._jobs.pop(run_id, None)
-
-        job.future = self._pool.submit(_run)
+            heapq.heappush(self._heap, (priority, next(self._seq), job, fn))
+            self._cond.notify()
         return job
 
+    def _worker(self) -> None:
+        while True:
+            with self._cond:
+                while not self._heap and not self._closed:
+                    self._cond.wait()
+                if not self._heap:
+                    return
+                _, _, job, fn = heapq.heappop(self._heap)
+            try:
+                fn(job)
+            except Exception:  # noqa: BLE001 - the job records its own failure; log leftovers
+                log.exception("job for run %d crashed", job.run_id)
+            finally:
+                with self._cond:
+                    self._jobs.pop(job.run_id, None)
+                job.future.set_result(None)
+
     def get(self, run_id: int) -> Job | None:
-        with self._lock:
+        with self._cond:
             return self._jobs.get(run_id)
 
     def cancel(self, run_id: int) -> bool:
@@ -75,25 +98,22 @@ class JobManager:
         return True
 
     def active(self) -> list[int]:
-        with self._lock:
+        with self._cond:
             return sorted(self._jobs)
 
     def wait(self, run_id: int, timeout: float | None = None) -> None:
         """Block until the job for ``run_id`` has finished (no-op when none)."""
         job = self.get(run_id)
-        if job is not None and job.future is not None:
+        if job is not None:
             job.future.result(timeout=timeout)
 
-    def shutdown(self, timeout: float = 10.0) -> None:
-        with self._lock:
+    def shutdown(self, timeout: float = 30.0) -> None:
+        """Cancel every job; queued ones still run their (immediate) cancelled path."""
+        with self._cond:
             self._closed = True
             jobs = list(self._jobs.values())
+            self._cond.notify_all()
         for j in jobs:
             j.cancel_event.set()
-        for j in jobs:
-            if j.future is not None:
-                try:
-                    j.future.result(timeout=timeout)
-                except Exception:  # noqa: BLE001 - best effort on shutdown
-                    log.warning("job for run %d did not stop cleanly", j.run_id)
-        self._pool.shutdown(wait=True, cancel_futures=True)
+        for t in self._threads:
+            t.join(timeout=timeout)

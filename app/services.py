@@ -36,7 +36,7 @@ from app import results as R
 from app.cache import FrameCache
 from app.db import Database
 from app.events import EventBus
-from app.jobs import Job, JobManager
+from app.jobs import BACKGROUND_PRIORITY, USER_PRIORITY, Job, JobManager
 from app.live import LiveSession, Pending
 from app.schemas import (
     FrameResultOut,
@@ -225,7 +225,7 @@ class Services:
                 self.store.reset_run(rid)
                 params = Params.model_validate_json(row["params"])
                 log.warning("resuming run %d interrupted by the last stop", rid)
-                self.jobs.submit(rid, functools.partial(self._resume_job, sid=sid, params=params))
+                self.jobs.submit(rid, functools.partial(self._resume_job, sid=sid, params=params), BACKGROUND_PRIORITY)
             else:
                 self.store.update_run(
                     rid, status="failed", error="interrupted: the server stopped during the run",
@@ -550,7 +550,7 @@ class Services:
             self.store.set_meta(key, str(sid))
             new.append(sid)
             if run and self.store.frame_count(sid):
-                self.create_run(sid, name="default")
+                self.create_run(sid, name="default", priority=BACKGROUND_PRIORITY)
         return new
 
     @staticmethod
@@ -821,8 +821,10 @@ class Services:
         params: Params | None = None,
         preset: str | None = None,
         name: str | None = None,
+        priority: int = USER_PRIORITY,
     ) -> RunOut:
-        """Queue a batch run of the session's frames (params, else the preset's, else defaults)."""
+        """Queue a batch run of the session's frames (params, else the preset's, else defaults).
+        Lower ``priority`` numbers start first (sample default runs use BACKGROUND_PRIORITY)."""
         self.store.session_row(sid)
         if params is None and preset is not None:
             params = Params.model_validate_json(self.store.preset_row(preset)["params"])
@@ -831,7 +833,7 @@ class Services:
         rid = self.store.create_run(sid, "batch", params.model_dump_json(), total, name or preset)
         run = self.get_run(rid)
         self.bus.emit("run_created", session_id=sid, run_id=rid, run=run.model_dump(mode="json"))
-        self.jobs.submit(rid, lambda job: self._run_job(job, sid, params))
+        self.jobs.submit(rid, functools.partial(self._resume_job, sid=sid, params=params), priority)
         return run
 
     def _run_job(self, job: Job, sid: int, params: Params) -> None:

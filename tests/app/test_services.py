@@ -64,3 +64,20 @@ def test_frame_cache_lru() -> None:
     assert len(cache.get(3, loader(3, 1))) == 2
     cache.append(3, Frame(index=5, t=2.0, image=np.zeros((10, 10), np.uint8)))  # gap: dropped
     assert 3 not in cache.cached_sessions()
+
+
+def test_user_runs_start_before_background_runs(settings: Settings, png_frames: list[bytes]) -> None:
+    from app.jobs import BACKGROUND_PRIORITY
+
+    svc = Services.open(settings)  # one worker
+    try:
+        sid = svc.import_upload("s", [UploadFile(f"{i}.png", d) for i, d in enumerate(png_frames)]).session.id
+        first = svc.create_run(sid)  # occupies the worker
+        background = svc.create_run(sid, name="default", priority=BACKGROUND_PRIORITY)
+        user = svc.create_run(sid, name="slider")
+        b, u = svc.wait_run(background.id), svc.wait_run(user.id)
+        svc.wait_run(first.id)
+        assert b.status == u.status == "done"
+        assert u.started_at is not None and b.started_at is not None and u.started_at < b.started_at
+    finally:
+        svc.close()
