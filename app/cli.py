@@ -19,6 +19,11 @@ def _serve_parser() -> argparse.ArgumentParser:
     p.add_argument("--host", default=None, help="bind address (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=None, help="port (default 8000; 0 = any free)")
     p.add_argument("--data-dir", type=Path, default=None, help="data directory (default per user)")
+    p.add_argument(
+        "--token-file", type=Path, default=None,
+        help="file holding the access token (required to serve on a non-loopback --host; "
+        "or set ECHOTRACK_TOKEN)",
+    )
     p.add_argument("--log-level", default="warning")
     return p
 
@@ -27,11 +32,18 @@ def serve(argv: Sequence[str]) -> int:
     import uvicorn
 
     from app.main import create_app
+    from app.security import InsecureBind, TokenError
     from app.settings import load_settings
 
     args = _serve_parser().parse_args(argv)
-    settings = load_settings(host=args.host, port=args.port, data_dir=args.data_dir)
-    app = create_app(settings)
+    settings = load_settings(
+        host=args.host, port=args.port, data_dir=args.data_dir, token_file=args.token_file
+    )
+    try:
+        app = create_app(settings)
+    except (InsecureBind, TokenError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     config = uvicorn.Config(app, host=settings.host, port=settings.port, log_level=args.log_level)
     server = uvicorn.Server(config)
 
@@ -42,6 +54,8 @@ def serve(argv: Sequence[str]) -> int:
             host, port = server.servers[0].sockets[0].getsockname()[:2]
             shown = f"[{host}]" if ":" in str(host) else host
             print(f"EchoTrack: http://{shown}:{port}/", flush=True)
+            if getattr(app.state, "access_token_required", False):
+                print("access token required: open the page once with ?token=<token>", flush=True)
 
     threading.Thread(target=announce, daemon=True).start()
     server.run()

@@ -17,6 +17,7 @@ from app import app_version
 from app.api import api_router
 from app.api.deps import install_error_handlers
 from app.events import EventBus
+from app.security import install as install_security
 from app.services import PipelineFactory, Services
 from app.settings import Settings, load_settings
 
@@ -54,6 +55,9 @@ def create_app(
         lifespan=lifespan,
     )
     install_error_handlers(app)
+    # security: token / Host / Origin checks, security headers, storage errors (app/security.py);
+    # raises app.security.InsecureBind for a non-loopback host without an access token.
+    install_security(app, settings)
     app.include_router(api_router())
     # viz: include router here (viser page + websocket proxy, static files)
     from app.viz.proxy import make_router as viz_router
