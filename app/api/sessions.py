@@ -13,6 +13,7 @@ from starlette.datastructures import UploadFile as StarletteUpload
 
 from app.api.deps import ERRORS, FrameIndex, SessionId, get_services
 from app.schemas import FramesInfo, FrameStored, SessionCreate, SessionOut, UploadOut
+from app.security import require_free_space
 from app.services import BadInput, Services, TooLarge, UploadFile
 from pipeline.config import SensorConfig
 
@@ -68,6 +69,7 @@ async def upload_session(request: Request, svc: Svc) -> UploadOut:
     length = request.headers.get("content-length")
     if length is not None and length.isdigit() and int(length) > limit:
         raise TooLarge(f"upload of {length} bytes exceeds max_upload_bytes={limit}")
+    require_free_space(svc.settings, int(length) if length is not None and length.isdigit() else 0)
     ctype = request.headers.get("content-type", "")
     if not ctype.startswith("multipart/form-data"):
         raise BadInput("body: expected multipart/form-data with fields 'files' and 'name'")
@@ -154,6 +156,7 @@ async def post_frame(
     """Store one PNG frame (body) and process it live. Time: ?t=, else ?timestamp= / a
     sensor-style ?name= (or X-Frame-Name header), else previous t + 1/frame_rate."""
     limit = svc.settings.max_frame_bytes
+    require_free_space(svc.settings)
     body = bytearray()
     async for chunk in request.stream():
         body.extend(chunk)

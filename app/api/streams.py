@@ -22,6 +22,7 @@ from fastapi.concurrency import run_in_threadpool
 from app.api.deps import error_status, ws_services
 from app.api.sessions import parse_frame_meta
 from app.events import AsyncQueueSubscriber, Event
+from app.security import require_free_space, storage_error
 from app.services import BadInput, NotFound
 
 router = APIRouter(tags=["streams"])
@@ -80,14 +81,17 @@ async def stream(ws: WebSocket, sid: int) -> None:
             if data is None:
                 continue
             try:
+                require_free_space(svc.settings, len(data))
                 stored = await run_in_threadpool(
                     svc.add_frame, sid, data, meta.get("t"), meta.get("name"), meta.get("timestamp")
                 )
             except Exception as exc:  # noqa: BLE001 - report it to the client, keep the socket
-                status = error_status(exc)
+                storage = storage_error(exc, svc.settings.data_dir)  # disk full / read-only
+                status = storage.status if storage is not None else error_status(exc)
                 if status == 500:
                     raise
-                await out.put({"type": "error", "status": status, "detail": str(exc).strip("'\"")})
+                detail = str(storage if storage is not None else exc).strip("'\"")
+                await out.put({"type": "error", "status": status, "detail": detail})
             else:
                 await out.put(
                     {"type": "stored", "index": stored.index, "t": stored.t, "name": stored.name,
