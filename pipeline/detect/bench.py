@@ -2,14 +2,20 @@
 
 Runs `detect_step` over a 480-frame session: the first ``sample_sessions/lab*`` session when
 there is one, otherwise a synthetic session made here (seeded). Everything runs on one thread
-(`cv2.setNumThreads(1)`). The reference path is run on the first `REFERENCE_FRAMES` frames
-only (it is slow); on those frames the two paths must give identical red clusters (same pixels)
-and identical detections.
+(`cv2.setNumThreads(1)`). Frames are decoded before timing. ``fps`` and ``reference_fps`` are
+frames per second of this thread's CPU time (``time.thread_time``: what one core delivers, not
+inflated by other processes on a shared machine); ``wall_fps`` is the wall-clock figure and
+``stage_ms`` the per-stage median wall-clock ms. The reference path (scikit-learn DBSCAN) is
+run on the first `REFERENCE_FRAMES` frames only (it is slow); on those frames the two paths
+must give identical red clusters (same pixels) and identical detections (``identical``).
+``speedup`` and ``dense_speedup`` compare the same frames; dense frames hold >=
+`DENSE_RED_PIXELS` red pixels.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -81,7 +87,9 @@ def synthetic_session(n_frames: int, sensor: SensorConfig, rng: np.random.Genera
 def _session(args: argparse.Namespace) -> tuple[str, list[Frame], SensorConfig]:
     n = int(getattr(args, "frames", 480))
     seed = int(getattr(args, "seed", 7))
-    labs = sorted(p for p in (REPO / "sample_sessions").glob("lab*") if p.is_dir() or p.suffix == ".zip")
+    labs = sorted(
+        p for p in (REPO / "sample_sessions").glob("lab*") if p.is_dir() or p.suffix == ".zip"
+    )
     if labs:
         src = open_session(labs[0])
         frames = []
@@ -92,22 +100,29 @@ def _session(args: argparse.Namespace) -> tuple[str, list[Frame], SensorConfig]:
         if frames:
             return str(labs[0].relative_to(REPO)), frames, src.sensor
     sensor = SensorConfig.model_validate({})
-    return f"synthetic(seed={seed})", synthetic_session(n, sensor, np.random.default_rng(seed)), sensor
+    return (
+        f"synthetic(seed={seed})",
+        synthetic_session(n, sensor, np.random.default_rng(seed)),
+        sensor,
+    )
 
 
 def _run(
     frames: list[Frame], params: DetectParams, sensor: SensorConfig
-) -> tuple[list[DetectionResult], NDArray[np.float64]]:
+) -> tuple[list[DetectionResult], NDArray[np.float64], NDArray[np.float64]]:
+    """Results, per-frame CPU seconds of this thread, per-frame wall seconds."""
     state = init_detect_state(sensor, params)
     out = []
-    times = np.zeros(len(frames))
+    cpu = np.zeros(len(frames))
+    wall = np.zeros(len(frames))
     empty = np.zeros((0, 2))
     for i, f in enumerate(frames):
-        t0 = time.perf_counter()
+        c0, t0 = time.thread_time(), time.perf_counter()
         state, res = detect_step(state, f, params, sensor, empty, params.pats.protect_radius_m)
-        times[i] = time.perf_counter() - t0
+        cpu[i] = time.thread_time() - c0
+        wall[i] = time.perf_counter() - t0
         out.append(res)
-    return out, times
+    return out, cpu, wall
 
 
 def _same(a: DetectionResult, b: DetectionResult) -> bool:
@@ -130,38 +145,53 @@ def bench(args: argparse.Namespace) -> dict[str, Any]:
             "blue": fast.blue.model_copy(update={"algorithm": "sklearn"}),
         }
     )
+    load = os.getloadavg()[0]
     _run(frames[: min(8, len(frames))], fast, sensor)  # warm caches
-    fast_res, fast_t = _run(frames, fast, sensor)
+    fast_res, fast_t, fast_wall = _run(frames, fast, sensor)
     n_ref = min(REFERENCE_FRAMES, len(frames))
-    print(f"detect bench: {len(frames)} frames of {name}; reference path on the first {n_ref}", file=sys.stderr)
-    ref_res, ref_t = _run(frames[:n_ref], ref, sensor)
+    print(
+        f"detect bench: {len(frames)} frames of {name}; reference path on the first {n_ref}",
+        file=sys.stderr,
+    )
+    ref_res, ref_t, ref_wall = _run(frames[:n_ref], ref, sensor)
     identical = all(_same(a, b) for a, b in zip(fast_res[:n_ref], ref_res, strict=True))
     stages = list(fast_res[0].timings_ms) if fast_res else []
-    stage_ms = {s: round(float(np.mean([r.timings_ms[s] for r in fast_res])), 3) for s in stages}
+    stage_ms = {s: round(float(np.median([r.timings_ms[s] for r in fast_res])), 3) for s in stages}
     red_px = np.array([int(r.red_mask.sum()) for r in fast_res[:n_ref]])
     dense = red_px >= DENSE_RED_PIXELS
-    dbscan_fast = np.array([r.timings_ms["red_dbscan"] + r.timings_ms["blue_dbscan"] for r in fast_res[:n_ref]])
-    dbscan_ref = np.array([r.timings_ms["red_dbscan"] + r.timings_ms["blue_dbscan"] for r in ref_res])
+
+    def dbscan_ms(results: list[DetectionResult]) -> NDArray[np.float64]:
+        return np.array([r.timings_ms["red_dbscan"] + r.timings_ms["blue_dbscan"] for r in results])
+
     fps = len(frames) / float(fast_t.sum())
     ref_fps = n_ref / float(ref_t.sum())
+    head = fast_t[:n_ref]
     out: dict[str, Any] = {
         "fps": round(fps, 1),
         "reference_fps": round(ref_fps, 2),
-        "speedup": round(fps / ref_fps, 1),
+        "speedup": round(float(ref_t.mean() / head.mean()), 1),
+        "wall_fps": round(len(frames) / float(fast_wall.sum()), 1),
+        "reference_wall_fps": round(n_ref / float(ref_wall.sum()), 2),
         "stage_ms": stage_ms,
         "frontend_ms_per_frame": round(1e3 * float(fast_t.mean()), 3),
         "dense_frames": int(dense.sum()),
         "dense_speedup": (
-            round(float(ref_t[dense].mean() / fast_t[:n_ref][dense].mean()), 1) if dense.any() else None
+            round(float(ref_t[dense].mean() / head[dense].mean()), 1) if dense.any() else None
         ),
         "dense_dbscan_speedup": (
-            round(float(dbscan_ref[dense].mean() / dbscan_fast[dense].mean()), 1) if dense.any() else None
+            round(
+                float(dbscan_ms(ref_res)[dense].mean() / dbscan_ms(fast_res[:n_ref])[dense].mean()),
+                1,
+            )
+            if dense.any()
+            else None
         ),
         "dense_red_pixels_mean": int(red_px[dense].mean()) if dense.any() else 0,
         "identical": bool(identical),
         "frames": len(frames),
         "reference_frames": n_ref,
         "session": name,
-        "threads": "cv2.setNumThreads(1), one process",
+        "threads": "one thread (cv2.setNumThreads(1)); fps from thread CPU time",
+        "load_average": round(load, 2),
     }
     return out

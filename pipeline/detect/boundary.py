@@ -106,7 +106,18 @@ def candidate_mask(
     exclusion: NDArray[np.bool_] | None,
 ) -> NDArray[np.bool_]:
     """Blue pixels outside the red rim, outside red / occlusion ``boxes`` and the exclusion mask."""
-    keep = blue & ~dilate_ellipse(red, rim_px) if rim_px > 0 else blue & ~red
+    keep = blue.copy()
+    bx, by, bw, bh = cv2.boundingRect(blue.view(np.uint8))
+    if bw and bh:
+        # the rim only matters where there are blue pixels: dilate the red pixels that can
+        # reach the blue pixels' bounding rectangle, on that rectangle grown by the rim
+        h, w = blue.shape
+        r = max(rim_px, 0)
+        y0, y1 = max(by - r, 0), min(by + bh + r, h)
+        x0, x1 = max(bx - r, 0), min(bx + bw + r, w)
+        sub = np.ascontiguousarray(red[y0:y1, x0:x1])
+        rim = dilate_ellipse(sub, rim_px) if rim_px > 0 else sub
+        keep[y0:y1, x0:x1] &= ~rim
     if boxes is not None:
         keep &= ~boxes
     if exclusion is not None:

@@ -75,3 +75,15 @@ def test_detect_errors_exit_2(tmp_path: Path, sensor: SensorConfig, capsys) -> N
     params.write_text(json.dumps({"pats": {"warmup_frames": -3}}))
     assert main(["detect", str(sess), "--out", str(tmp_path / "o"), "--params", str(params)]) == 2
     assert "warmup_frames" in capsys.readouterr().err
+
+
+def test_bench_paths_agree_on_a_short_session() -> None:
+    import argparse
+
+    from pipeline.detect.bench import bench
+
+    out = bench(argparse.Namespace(frames=3, seed=3, json=True, only=None))
+    assert out["identical"] is True
+    assert out["frames"] == 3 and out["reference_frames"] == 3
+    assert {"fps", "reference_fps", "speedup", "stage_ms", "dense_speedup"} <= set(out)
+    assert set(out["stage_ms"]) >= {"blur", "red_dbscan", "blue_dbscan"}
