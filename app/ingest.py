@@ -162,6 +162,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {args.watch}: not a folder", file=sys.stderr)
         return 2
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
+    logging.getLogger("httpx").setLevel(logging.WARNING)
     sensor = SensorConfig.load(args.sensor) if args.sensor else None
     with httpx.Client(base_url=args.server, timeout=30.0) as client:
         ing = Ingester(args.watch, args.session, client, include_existing=args.existing, sensor=sensor)
