@@ -21,7 +21,7 @@ class PhysicsParams(BaseModel):
     frequency_hz: float = Field(default=40_000.0, gt=0.0)
     absorption_db_per_m: float = Field(default=1.3, ge=0.0, description="one way; applied over 2r")
     # azimuth point-spread: receive array factor of a small linear array
-    array_elements: int = Field(default=9, ge=1, le=64)
+    array_elements: int = Field(default=14, ge=1, le=64)
     array_pitch_wavelengths: float = Field(default=0.42, gt=0.0, le=2.0)
     psf_power: float = Field(default=2, gt=0.0, le=2.0, description="1 = one-way array factor, 2 = two-way")
     element_exponent: float = Field(default=0.5, ge=0.0, description="element directivity cos(theta)^q (two-way)")
@@ -32,18 +32,20 @@ class PhysicsParams(BaseModel):
     ringdown_period_m: float = Field(default=0.09, gt=0.0, description="beat period of the ring-down lobes")
     range_oversample: int = Field(default=5, ge=1, le=20, description="internal range samples per range bin")
     range_limit_m: float = Field(default=5.0, gt=1.0, description="internal polar grid reaches this range")
-    fringe_depth: float = Field(default=0.3, ge=0.0, le=1.0, description="residual-carrier fringe modulation")
+    fringe_depth: float = Field(default=0.45, ge=0.0, le=1.0, description="residual-carrier fringe modulation")
     # propagation and scattering
     floor_reflection: float = Field(default=0.35, ge=0.0, le=1.0)
     shadow_factor: float = Field(default=0.12, ge=0.0, le=1.0, description="amplitude left behind an occluder")
     noise_level: float = Field(default=0.0015, ge=0.0, description="receiver noise amplitude per cell")
     static_phase_jitter_rad: float = Field(default=0.12, ge=0.0)
     standing_phase_jitter_rad: float = Field(default=0.7, ge=0.0)
-    facet_spacing_m: float = Field(default=0.12, gt=0.01)
+    glint_points: int = Field(default=3, ge=1, le=10, description="sub-glints of a specular zone")
+    glint_spread_m: float = Field(default=0.12, ge=0.0, description="spread of the sub-glints along the face")
+    facet_spacing_m: float = Field(default=0.06, gt=0.01)
     facet_lobe_exponent: float = Field(default=4.0, ge=0.0, description="diffuse facets ~ cos(incidence)^n")
     # pedestrians
-    torso_strength: float = Field(default=0.55, ge=0.0)
-    leg_strength: float = Field(default=0.3, ge=0.0)
+    torso_strength: float = Field(default=0.35, ge=0.0)
+    leg_strength: float = Field(default=0.2, ge=0.0)
     torso_height_m: float = 0.9
     leg_height_m: float = 0.45
     amplitude_fluct_db: float = Field(default=2.5, ge=0.0, description="per-frame log-normal spread per part")

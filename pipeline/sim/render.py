@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from pipeline.config import SensorConfig
 from pipeline.geometry import range_azimuth_grid
-from pipeline.sim.physics import PhysicsParams, azimuth_psf, range_psf
+from pipeline.sim.physics import PhysicsParams, array_factor, azimuth_psf, range_psf
 
 LABEL_BACKGROUND = 0
 LABEL_NOISE = 1
@@ -180,15 +180,38 @@ class Renderer:
         self.maps = make_scan_maps(sensor, self.grid, prm)
         self.guard = int(round(prm.cfar_guard_m / self.grid.dr))
         self.train = max(1, int(round(prm.cfar_train_m / self.grid.dr)))
+        # lookup tables of the PSFs (exact functions in pipeline.sim.physics), sampled finely
+        self._r_lo, self._r_step = -0.4, 0.0005
+        d = np.asarray(self._r_lo + self._r_step * np.arange(int(1.6 / self._r_step) + 1), dtype=np.float64)
+        self._rlut = range_psf(d, np.zeros(1), prm)[:, 0].astype(np.float32)
+        self._rlut[-1] = 0.0
+        self._u_step = 0.0005
+        du = np.asarray(-2.5 + self._u_step * np.arange(int(5.0 / self._u_step) + 1), dtype=np.float64)
+        self._alut = array_factor(du, prm.array_elements, prm.array_pitch_wavelengths)
+        if prm.psf_power != 1.0:
+            self._alut = np.sign(self._alut) * np.abs(self._alut) ** prm.psf_power
+        self._alut = self._alut.astype(np.float32)
+        self._sin_grid = np.sin(self.grid.theta)
         turns = np.arange(256) * (2 * math.pi / 256.0)
-        self.fringe_lut = ((1.0 - prm.fringe_depth) + prm.fringe_depth * np.abs(np.cos(turns))).astype(np.float32)
+        fr = (1.0 - prm.fringe_depth) + prm.fringe_depth * np.abs(np.cos(turns))
+        self.fringe_lut8 = np.clip(np.rint(fr * 255.0), 0, 255).astype(np.uint8)
 
     def dynamic_field(self, echoes: Echoes) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-        """Range and azimuth PSFs of per-frame echoes: (Nr, K), (K, Na) float32."""
-        return (
-            range_psf(self.grid.r, echoes.r, self.prm).astype(np.float32),
-            azimuth_psf(self.grid.theta, echoes.theta, self.prm).astype(np.float32),
-        )
+        """Range and azimuth PSFs of per-frame echoes: (Nr, K), (K, Na) float32 (table look-ups)."""
+        return self.psfs(echoes.r, echoes.theta)
+
+    def psfs(self, r: NDArray[np.float64], theta: NDArray[np.float64]) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """Range PSF (Nr, K) and azimuth PSF incl. element factor (K, Na) of echoes at (r, theta)."""
+        n_r = self._rlut.size
+        ir = np.rint((self.grid.r[:, None] - r[None, :] - self._r_lo) / self._r_step).astype(np.int64)
+        np.clip(ir, 0, n_r - 1, out=ir)
+        rp = self._rlut[ir]
+        n_u = self._alut.size
+        iu = np.rint((self._sin_grid[None, :] - np.sin(theta)[:, None] + 2.5) / self._u_step).astype(np.int64)
+        np.clip(iu, 0, n_u - 1, out=iu)
+        elem = (np.cos(np.clip(theta, -1.5707, 1.5707)) ** self.prm.element_exponent).astype(np.float32)
+        ap = self._alut[iu] * elem[:, None]
+        return np.asarray(rp, np.float32), np.asarray(ap, np.float32)
 
     def display(
         self,
@@ -215,12 +238,11 @@ class Renderer:
         d_c = cv2.remap(disp, m.map1, m.map2, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
         # residual carrier: phase of the nearest polar cell plus the pixel's own 2kr (uint8 turns)
         q = np.rint(np.angle(field) * (128.0 / math.pi)).astype(np.int64).astype(np.uint8)
-        lab_polar = dominant.copy()
-        lab_polar[disp <= 0] = LABEL_BACKGROUND
-        lq = cv2.remap(cv2.merge([lab_polar, q]), m.map1, None, interpolation=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-        turns = lq[:, :, 1] + m.q2kr
-        val = d_c * self.fringe_lut[turns]
-        img = np.clip(np.rint(val * np.float32(255.0)), 0, 255).astype(np.uint8)
-        lab = np.ascontiguousarray(lq[:, :, 0])
-        lab[img == 0] = LABEL_BACKGROUND
+        # labels: the dominant group of the nearest polar cell, only where the frame is lit
+        lq = cv2.remap(cv2.merge([dominant, q]), m.map1, None, interpolation=cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        lab_c, q_c = cv2.split(lq)
+        turns = np.add(q_c, m.q2kr, dtype=np.uint8)  # wraps modulo 256 = one turn
+        fringe = cv2.LUT(turns, self.fringe_lut8)  # (1 - depth + depth |cos|) * 255
+        img = cv2.convertScaleAbs(cv2.multiply(d_c, fringe, dtype=cv2.CV_32F))
+        lab = cv2.bitwise_and(lab_c, lab_c, mask=img)
         return np.asarray(img, np.uint8), np.asarray(lab, np.uint8), np.asarray(disp, np.float32)

@@ -32,7 +32,7 @@ from pipeline.sim.render import (
 )
 from pipeline.sim.scenes import Face, Scene, WalkerPath, build_paths
 
-SIMULATOR_VERSION = "1.0"
+SIMULATOR_VERSION = "1.1"
 GT_COLUMNS: tuple[str, ...] = ("frame", "t", "id", "x", "y", "vx", "vy", "visible")
 DEFAULT_START = datetime(2025, 6, 1, 12, 0, 0)
 
@@ -152,12 +152,18 @@ def _face_echoes(face: Face, owner: int, centre: tuple[float, float] | None, prm
     # specular image-source echo at the foot of the perpendicular
     tfoot = float(np.dot(-p0, e))
     if 0.0 <= tfoot <= length and face.specular > 0:
-        f = p0 + tfoot * e
-        xs.append(float(f[0]))
-        ys.append(float(f[1]))
-        hs_.append(h_face)
-        st.append(face.specular * h_scale * 0.5)
-        ex.append(1.0)
+        # a real face is not flat to lambda/4: the specular zone breaks into a few glints
+        offs = rng.normal(0.0, prm.glint_spread_m, prm.glint_points)
+        offs[0] = 0.0
+        depth = rng.normal(0.0, 0.01, prm.glint_points)
+        wts = np.concatenate([[1.0], rng.uniform(0.4, 0.8, prm.glint_points - 1)])
+        for o, dz, wt in zip(offs, depth, wts, strict=True):
+            f = p0 + float(np.clip(tfoot + o, 0.0, length)) * e + dz * n
+            xs.append(float(f[0]))
+            ys.append(float(f[1]))
+            hs_.append(h_face)
+            st.append(face.specular * h_scale * 0.5 * float(wt) / math.sqrt(prm.glint_points))
+            ex.append(1.0)
     # rough facets (Lambert-like lobe around the normal)
     if face.diffuse > 0:
         nf = max(1, int(length / prm.facet_spacing_m))
@@ -450,15 +456,20 @@ class SceneSimulator:
         # per-frame echoes grouped by label
         ghost_parts = [e for lab, e in groups if lab == LABEL_GHOST]
         ped_parts = [(lab, e) for lab, e in groups if lab != LABEL_GHOST]
-        for lab, e in ped_parts:
-            rp, ap = ren.dynamic_field(e)
-            fields.append(field_from(rp, ap, e.amp))
-            labels.append(lab)
-        if ghost_parts:
-            e = Echoes.concat(ghost_parts)
-            rp, ap = ren.dynamic_field(e)
-            fields.append(field_from(rp, ap, e.amp))
-            labels.append(LABEL_GHOST)
+        order = [e for _, e in ped_parts] + ghost_parts
+        if order:
+            allx = Echoes.concat(order)
+            rp, ap = ren.dynamic_field(allx)
+            start = 0
+            for lab, e in ped_parts:
+                sl = slice(start, start + e.r.size)
+                fields.append(field_from(rp[:, sl], ap[sl], e.amp))
+                labels.append(lab)
+                start += e.r.size
+            if ghost_parts:
+                sl = slice(start, allx.r.size)
+                fields.append(field_from(rp[:, sl], ap[sl], allx.amp[sl]))
+                labels.append(LABEL_GHOST)
         g = ren.grid
         fl = math.exp(rng.normal(0.0, prm.splash_fluct_db / 8.686))
         fields.append((self.splash_base * np.complex64(fl)).astype(np.complex64))
@@ -509,12 +520,14 @@ def simulate_session(
     label_masks: bool = False,
     start: datetime = DEFAULT_START,
     jitter_ms: int = 2,
+    only_first: int | None = None,
 ) -> dict[str, Any]:
     """Render a whole session into ``out_dir`` and return its session.json dict.
 
     Writes ``frames/[YYYY-MM-DD HH-MM-SS-mmm].png``, ``ground_truth.csv``, ``session.json`` and,
     with ``label_masks``, ``labels/<same name>.png`` (0 background, 1 noise, 2 static, 3 ghost,
-    4 near-field splash, 10 + id pedestrian).
+    4 near-field splash, 10 + id pedestrian). ``only_first`` renders just the first frames of
+    the same session (to check a long session without rendering all of it).
     """
     cfg = sensor or SensorConfig.model_validate({})
     rng = np.random.default_rng(seed)
@@ -534,6 +547,8 @@ def simulate_session(
     gt_rows: list[GroundTruth] = []
     visible = 0
     for i, off in enumerate(offsets):
+        if only_first is not None and i >= only_first:
+            break
         t = off.total_seconds()
         fr = sim.render(i, t)
         name = sensor_name(start + off)

@@ -84,6 +84,7 @@ class _Walker:
     heading: float
     base_speed: float
     pause_left: int
+    resumed: bool
     xs: list[NDArray[np.float64]]
     vs: list[NDArray[np.float64]]
     ps: list[bool]
@@ -108,7 +109,7 @@ def _spawn(pid: int, step: int, prm: TrajectoryParams, rng: np.random.Generator)
     spread = math.radians(prm.entry_spread_deg)
     heading = normal + rng.uniform(-spread, spread)
     speed = rng.uniform(*prm.speed_range)
-    return _Walker(pid, step, pos.astype(np.float64), heading, speed, 0, [], [], [])
+    return _Walker(pid, step, pos.astype(np.float64), heading, speed, 0, False, [], [], [])
 
 
 def simulate(prm: TrajectoryParams, duration_s: float, rng: np.random.Generator) -> list[Trajectory]:
@@ -137,9 +138,10 @@ def simulate(prm: TrajectoryParams, duration_s: float, rng: np.random.Generator)
             if w.pause_left > 0:
                 v = np.zeros(2)
                 w.pause_left -= 1
+                w.resumed = w.pause_left == 0
                 paused = True
             else:
-                if rng.random() < prm.pause_prob:
+                if not w.resumed and rng.random() < prm.pause_prob:
                     n = int(round(rng.uniform(*prm.pause_s) * prm.rate_hz))
                     w.pause_left = max(1, n) - 1
                     v = np.zeros(2)
@@ -151,6 +153,7 @@ def simulate(prm: TrajectoryParams, duration_s: float, rng: np.random.Generator)
                     speed = float(np.clip(w.base_speed + rng.normal(0.0, prm.speed_noise_std), lo, hi))
                     v = speed * np.array([math.cos(w.heading), math.sin(w.heading)])
                     paused = False
+                    w.resumed = False
             w.xs.append(w.pos.copy())
             w.vs.append(v)
             w.ps.append(paused)

@@ -1,0 +1,1 @@
+"""Tests of the simulators (trajectories, frames, sessions, sample sessions)."""
