@@ -26,7 +26,7 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 from pathlib import Path, PurePosixPath
-from typing import Any, BinaryIO
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -131,31 +131,22 @@ def params_errors(exc: ValidationError, prefix: Sequence[str | int] = ()) -> lis
     return out
 
 
-def check_api_params(params: Params, prefix: str = "") -> Params:
-    """Reject params fields that name server files: requests never choose paths."""
+def check_api_params(params: Params) -> Params:
+    """Reject params fields that name server files: requests never choose paths (422)."""
     errs = []
-    if params.detect.exclusion.mask_path is not None:
-        errs.append(
-            {
-                "field": f"{prefix}detect.exclusion.mask_path",
-                "loc": [*prefix.strip(".").split(".")[:1], "detect", "exclusion", "mask_path"]
-                if prefix
-                else ["detect", "exclusion", "mask_path"],
-                "msg": "file paths are not accepted over the API; use detect.exclusion.polygons_m",
-                "type": "value_error",
-            }
-        )
-    if params.predictor.model_path is not None:
-        errs.append(
-            {
-                "field": f"{prefix}predictor.model_path",
-                "loc": [*prefix.strip(".").split(".")[:1], "predictor", "model_path"]
-                if prefix
-                else ["predictor", "model_path"],
-                "msg": "file paths are not accepted over the API; leave null for the shipped model",
-                "type": "value_error",
-            }
-        )
+    for value, loc, hint in (
+        (params.detect.exclusion.mask_path, ["detect", "exclusion", "mask_path"], "use detect.exclusion.polygons_m"),
+        (params.predictor.model_path, ["predictor", "model_path"], "leave null for the shipped model"),
+    ):
+        if value is not None:
+            errs.append(
+                {
+                    "field": ".".join(loc),
+                    "loc": loc,
+                    "msg": f"file paths are not accepted over the API; {hint}",
+                    "type": "value_error",
+                }
+            )
     if errs:
         raise ParamsInvalid(errs)
     return params
@@ -164,8 +155,9 @@ def check_api_params(params: Params, prefix: str = "") -> Params:
 class _LayerCursor:
     """A pipeline positioned after some frame of a run, to serve pixel layers in order."""
 
-    def __init__(self, pipeline: Any, first_index: int):
+    def __init__(self, pipeline: Any, first_index: int, session_id: int):
         self.pipeline = pipeline
+        self.session_id = session_id
         self.next_index = first_index
         self.last: Any = None
         self.lock = threading.Lock()
@@ -345,7 +337,7 @@ class Services:
                 except Exception:  # noqa: BLE001 - the job records its own failure
                     pass
         with self._cursors_lock:
-            for rid in [r for r, c in self._cursors.items() if getattr(c, "session_id", None) == sid]:
+            for rid in [r for r, c in self._cursors.items() if c.session_id == sid]:
                 self._cursors.pop(rid, None)
         self.cache.drop(sid)
         self.store.delete_session(sid)
@@ -971,8 +963,7 @@ class Services:
             cur = self._cursors.get(rid)
             if cur is None or cur.next_index > index + 1 or (cur.next_index == index + 1 and cur.last is None):
                 params = Params.model_validate_json(row["params"])
-                cur = _LayerCursor(self._pipeline_factory(self._sensor(sid), params), first_index)
-                cur.session_id = sid  # type: ignore[attr-defined]
+                cur = _LayerCursor(self._pipeline_factory(self._sensor(sid), params), first_index, sid)
                 self._cursors[rid] = cur
             self._cursors.move_to_end(rid)
             while len(self._cursors) > 4:
@@ -1160,11 +1151,3 @@ def _score(errors: Sequence[float]) -> PredictionScore:
     return PredictionScore(
         rmse_m=float(np.sqrt(np.mean(e**2))), hit_rate=float(np.mean(e <= HIT_RADIUS_M)), n=int(e.size)
     )
-
-
-def read_upload_stream(fh: BinaryIO, limit: int, label: str) -> bytes:
-    """Read an uploaded file up to ``limit`` bytes (`TooLarge` beyond it)."""
-    data = fh.read(limit + 1)
-    if len(data) > limit:
-        raise TooLarge(f"{label}: upload exceeds max_upload_bytes={limit}")
-    return bytes(data)

@@ -171,42 +171,20 @@ class Store:
         timestamp: str | None = None,
         index: int | None = None,
         fsync: bool = True,
-        link_from: Path | None = None,
     ) -> int:
-        """Write a frame file (durably) then its row; returns its index.
+        """Write a frame file durably, then its row; returns its index.
 
-        The caller holds `frame_lock(sid)` when it derived ``t`` from the last frame. ``index``
-        defaults to the next one. ``link_from`` hard-links (or copies) an existing file instead
-        of writing ``data`` (sample sessions).
+        The caller holds `frame_lock(sid)` when it derived ``t`` or ``index`` from the last
+        frame. ``index`` defaults to the next one.
         """
         if index is None:
             last = self.last_frame(sid)
             index = 0 if last is None else last.index + 1
-        path = self.frame_path(sid, index)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{index}.tmp")
-        if link_from is not None:
-            try:
-                if tmp.exists():
-                    tmp.unlink()
-                os.link(link_from, tmp)
-            except OSError:
-                shutil.copyfile(link_from, tmp)
-            nbytes = tmp.stat().st_size
-        else:
-            with open(tmp, "wb") as fh:
-                fh.write(data)
-                fh.flush()
-                if fsync:
-                    os.fsync(fh.fileno())
-            nbytes = len(data)
-        os.replace(tmp, path)
-        if fsync:
-            _fsync_dir(path.parent)
+        self.write_frame_file(sid, index, data, fsync=fsync)
         self.db.execute(
             "INSERT OR REPLACE INTO frames(session_id, idx, t, name, timestamp, nbytes, stored_at) "
             "VALUES(?, ?, ?, ?, ?, ?, ?)",
-            (sid, index, float(t), name, timestamp, nbytes, time.time()),
+            (sid, index, float(t), name, timestamp, len(data), time.time()),
         )
         return index
 
@@ -221,7 +199,7 @@ class Store:
             )
 
     def write_frame_file(self, sid: int, index: int, data: bytes, fsync: bool = True) -> None:
-        """Write one frame file durably (no row; see `add_frames_bulk`)."""
+        """Write one frame file: temp file, fsync, rename into place, fsync the folder."""
         path = self.frame_path(sid, index)
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{index}.tmp")
@@ -231,6 +209,8 @@ class Store:
             if fsync:
                 os.fsync(fh.fileno())
         os.replace(tmp, path)
+        if fsync:
+            _fsync_dir(path.parent)
 
     @staticmethod
     def _frame_row(row: sqlite3.Row) -> FrameRow:
