@@ -3,8 +3,9 @@
 Runs `detect_step` over a 480-frame session: the first ``sample_sessions/lab*`` session when
 there is one, otherwise a synthetic session made here (seeded). Everything runs on one thread
 (`cv2.setNumThreads(1)`). Frames are decoded before timing. ``fps`` and ``reference_fps`` are
-frames per second of this thread's CPU time (``time.thread_time``: what one core delivers, not
-inflated by other processes on a shared machine); ``wall_fps`` is the wall-clock figure and
+frames per second of this process's CPU time (``time.process_time``, with every thread pool
+limited to one thread: what one core delivers, not inflated by other processes on a shared
+machine); ``wall_fps`` is the wall-clock figure and
 ``stage_ms`` the per-stage median wall-clock ms. The reference path (scikit-learn DBSCAN) is
 run on the first `REFERENCE_FRAMES` frames only (it is slow); on those frames the two paths
 must give identical red clusters (same pixels) and identical detections (``identical``).
@@ -110,16 +111,16 @@ def _session(args: argparse.Namespace) -> tuple[str, list[Frame], SensorConfig]:
 def _run(
     frames: list[Frame], params: DetectParams, sensor: SensorConfig
 ) -> tuple[list[DetectionResult], NDArray[np.float64], NDArray[np.float64]]:
-    """Results, per-frame CPU seconds of this thread, per-frame wall seconds."""
+    """Results, per-frame CPU seconds of this process, per-frame wall seconds."""
     state = init_detect_state(sensor, params)
     out = []
     cpu = np.zeros(len(frames))
     wall = np.zeros(len(frames))
     empty = np.zeros((0, 2))
     for i, f in enumerate(frames):
-        c0, t0 = time.thread_time(), time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         state, res = detect_step(state, f, params, sensor, empty, params.pats.protect_radius_m)
-        cpu[i] = time.thread_time() - c0
+        cpu[i] = time.process_time() - c0
         wall[i] = time.perf_counter() - t0
         out.append(res)
     return out, cpu, wall
@@ -136,7 +137,14 @@ def _same(a: DetectionResult, b: DetectionResult) -> bool:
 
 def bench(args: argparse.Namespace) -> dict[str, Any]:
     """Figures of the detection front-end (see module docstring)."""
+    from threadpoolctl import threadpool_limits
+
     cv2.setNumThreads(1)
+    with threadpool_limits(limits=1):
+        return _bench(args)
+
+
+def _bench(args: argparse.Namespace) -> dict[str, Any]:
     name, frames, sensor = _session(args)
     fast = DetectParams()
     ref = fast.model_copy(
@@ -191,7 +199,7 @@ def bench(args: argparse.Namespace) -> dict[str, Any]:
         "frames": len(frames),
         "reference_frames": n_ref,
         "session": name,
-        "threads": "one thread (cv2.setNumThreads(1)); fps from thread CPU time",
+        "threads": "one thread (cv2.setNumThreads(1), threadpool_limits(1)); fps from process CPU time",
         "load_average": round(load, 2),
     }
     return out

@@ -126,7 +126,5 @@ def extent_filter(
         if cl.extent_m >= min_extent_m - 1e-9:
             kept.append(cl)
         else:
-            removed.append(
-                Removal(cl, stage, f"extent {cl.extent_m:.3f} m < {min_extent_m:g} m")
-            )
+            removed.append(Removal(cl, stage, f"extent<{min_extent_m:g}m"))
     return kept, removed

@@ -102,5 +102,6 @@ def bands(
 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
     """Red band (s >= red_min) and blue band (blue_min <= s < red_min), bool (H, W) each."""
     red = scores >= red_min
-    blue = (scores >= blue_min) & ~red
+    # blue_min <= s < red_min in one pass: s - blue_min wraps around below blue_min
+    blue = (scores - np.uint8(blue_min)) < np.uint8(red_min - blue_min)
     return red, blue

@@ -176,12 +176,13 @@ def detect_step(
     held = pats.hold_mask(state.prev_red, foreground, pp.hold_fraction)
     score_fg = foreground
     if params.occlusion.enabled and params.occlusion.mask_scores and state.prev_boxes:
-        occ = occlusion.boxes_mask(state.prev_boxes, shape)
-        own = occlusion.boxes_mask([c.box_px for c in state.prev_red], shape)
-        if occ is not None:
-            if own is not None:
-                occ &= ~own
-            score_fg = foreground & ~occ
+        occ = np.zeros(shape, dtype=bool)
+        for b in state.prev_boxes:
+            occ[b.row0 : b.row1 + 1, b.col0 : b.col1 + 1] = True
+        for c in state.prev_red:
+            b = c.box_px
+            occ[b.row0 : b.row1 + 1, b.col0 : b.col1 + 1] = False
+        score_fg = np.greater(foreground, occ)  # foreground and not occluded
     scores = pats.update_scores(state.scores, score_fg, held, pp.score_max)
     radius = pp.protect_radius_m if protect_radius_m is None else float(protect_radius_m)
     if protected_xy is not None:
@@ -222,9 +223,7 @@ def detect_step(
         if cl.extent_m >= bp.min_extent_m - 1e-9:
             ok_pos.append(i)
         else:
-            removed.append(
-                Removal(cl, "blue_extent", f"extent {cl.extent_m:.3f} m < {bp.min_extent_m:g} m")
-            )
+            removed.append(Removal(cl, "blue_extent", f"extent<{bp.min_extent_m:g}m"))
     kept_local, cons_removed = consolidate(
         [candidates[i] for i in ok_pos], params.consolidate.radius_m, ok_pos
     )
@@ -235,9 +234,7 @@ def detect_step(
         i = ok_pos[j]
         cl = candidates[i]
         if warming:
-            removed.append(
-                Removal(cl, "warmup", f"warm-up frame {state.frame_count + 1} of {pp.warmup_frames}")
-            )
+            removed.append(Removal(cl, "warmup", "warmup"))
             continue
         detections.append(
             Detection(

@@ -151,7 +151,7 @@ def test_extent_accepts_and_rejects(sensor: SensorConfig) -> None:
     kept, removed = extent_filter([line(31), line(30), line(21)], 0.3, "red_extent")
     assert [c.n_points for c in kept] == [31]
     assert [r.cluster.n_points for r in removed] == [30, 21]
-    assert all(r.stage == "red_extent" and "0.3" in r.reason for r in removed)
+    assert all(r.stage == "red_extent" and r.reason == "extent<0.3m" for r in removed)
     kept, removed = extent_filter([line(21), line(20)], 0.2, "blue_extent")
     assert [c.n_points for c in kept] == [21] and len(removed) == 1
     # a 40 x 3 bar is elongated along x: extent 0.39 m whatever its thickness

@@ -116,7 +116,7 @@ def test_warmup_emits_nothing_and_records_removals(sensor: SensorConfig) -> None
     results = [det.step(f) for f in _moving_blob_frames(sensor, 6)]
     for r in results[:4]:
         assert r.warming_up and not r.detections
-        assert [rm.stage for rm in r.removed] == ["warmup"]
+        assert [(rm.stage, rm.reason) for rm in r.removed] == [("warmup", "warmup")]
     for i, r in enumerate(results[4:], start=4):
         assert not r.warming_up and len(r.detections) == 1
         assert r.detections[0].x == pytest.approx(-2.0 + 0.5 * i, abs=0.01)
