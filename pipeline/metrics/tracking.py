@@ -8,7 +8,9 @@ distance <= radius; HOTA similarity is ``max(0, 1 - d / radius)``).
 Ground truth rows with ``visible == 0`` are don't-care regions: per frame, hypotheses are first
 matched (Hungarian, within the radius) against all ground truth; hypotheses matched to an
 invisible pedestrian, or unmatched but within the radius of one, are removed, and invisible
-pedestrians are removed too. So they are neither misses, false positives nor matches.
+pedestrians are removed too. So they are neither misses, false positives nor matches. With a
+``fov`` (the image area ``(x_min, x_max, y_min, y_max)`` in metres), ground truth outside it is
+don't-care as well: a pedestrian outside the image cannot be seen in it.
 
 Frames are matched by the ``frame`` column when both files have one, else each track row is
 mapped to the ground-truth frame with the nearest ``t`` (within half the median frame step).
@@ -228,7 +230,12 @@ def _hota(frames: list[tuple[int, _Frame]], radius: float) -> dict[str, float]:
     }
 
 
-def evaluate(tracks: pd.DataFrame, gt: pd.DataFrame, radius: float = 0.5) -> TrackingScores:
+Fov = tuple[float, float, float, float]
+
+
+def evaluate(
+    tracks: pd.DataFrame, gt: pd.DataFrame, radius: float = 0.5, fov: Fov | None = None
+) -> TrackingScores:
     """Score point tracks against ground truth; see the module docstring for the rules.
 
     Parameters
@@ -236,11 +243,17 @@ def evaluate(tracks: pd.DataFrame, gt: pd.DataFrame, radius: float = 0.5) -> Tra
     tracks : rows with t, id, x, y (m) and optionally frame (one row per track per frame).
     gt : rows with frame, t, id, x, y (m) and visible (0/1).
     radius : match distance (m); a hypothesis farther than this from a pedestrian cannot match.
+    fov : image area (x_min, x_max, y_min, y_max) in metres; ground truth outside it is
+        don't-care. None: no such clipping.
     """
     import motmetrics as mm
 
     if radius <= 0:
         raise ValueError(f"radius must be positive, got {radius}")
+    if fov is not None:
+        x0, x1, y0, y1 = fov
+        inside = gt["x"].between(x0, x1) & gt["y"].between(y0, y1)
+        gt = gt.assign(visible=np.where(inside, gt["visible"], 0))
     frames, removed = prepare_frames(tracks, gt, radius)
     acc = mm.MOTAccumulator(auto_id=False)
     life: dict[int, int] = {}
@@ -295,9 +308,23 @@ def evaluate(tracks: pd.DataFrame, gt: pd.DataFrame, radius: float = 0.5) -> Tra
     )
 
 
-def evaluate_files(tracks_csv: str | Path, gt_csv: str | Path, radius: float = 0.5) -> TrackingScores:
-    """`evaluate` on a tracks CSV and a ground-truth CSV."""
-    return evaluate(load_tracks(tracks_csv), load_ground_truth(gt_csv), radius)
+def session_fov(gt_csv: str | Path) -> Fov:
+    """Image area of the session a ground-truth file belongs to (its ``session.json`` sensor,
+    else the default sensor): (x_min, x_max, y_min, y_max) in metres."""
+    from pipeline.config import SensorConfig
+    from pipeline.frames import session_sensor
+
+    sensor = session_sensor(Path(gt_csv).parent) or SensorConfig()
+    return (sensor.fov_x[0], sensor.fov_x[1], sensor.fov_y[0], sensor.fov_y[1])
+
+
+def evaluate_files(
+    tracks_csv: str | Path, gt_csv: str | Path, radius: float = 0.5, clip_fov: bool = True
+) -> TrackingScores:
+    """`evaluate` on a tracks CSV and a ground-truth CSV (ground truth outside the session's
+    image area is don't-care unless ``clip_fov`` is False)."""
+    fov = session_fov(gt_csv) if clip_fov else None
+    return evaluate(load_tracks(tracks_csv), load_ground_truth(gt_csv), radius, fov)
 
 
 def format_scores(s: TrackingScores) -> str:
@@ -328,11 +355,16 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--gt", required=True, type=Path, help="ground_truth.csv of the session")
     p.add_argument("--radius", type=float, default=0.5, help="match distance in metres")
     p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument(
+        "--no-fov",
+        action="store_true",
+        help="score ground truth outside the image area too (default: don't-care)",
+    )
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
-    scores = evaluate_files(args.tracks, args.gt, args.radius)
+    scores = evaluate_files(args.tracks, args.gt, args.radius, clip_fov=not args.no_fov)
     if args.json:
         print(json.dumps(scores.as_dict(), sort_keys=True))
     else:

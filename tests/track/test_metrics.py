@@ -114,3 +114,12 @@ def test_cli_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert args.func(args) == 0
     s = json.loads(capsys.readouterr().out)
     assert s["num_misses"] == 4 and s["mota"] == pytest.approx(0.5)
+
+
+def test_ground_truth_outside_the_image_is_dont_care() -> None:
+    gt = gt_two()
+    gt.loc[gt["id"] == 2, "x"] = 3.4  # pedestrian 2 walks outside x <= 3.0
+    rows = hyp([(f, 7, 0.0, 1.0) for f in range(4)])
+    assert evaluate(rows, gt, 0.5).num_misses == 4
+    s = evaluate(rows, gt, 0.5, fov=(-3.0, 3.0, 0.1, 3.6))
+    assert (s.num_objects, s.num_misses, s.mota) == (4, 0, pytest.approx(1.0))

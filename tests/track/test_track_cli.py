@@ -1,0 +1,59 @@
+"""End to end: render a short session, run `track` on it, score it with `evaluate-tracking`."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from pipeline.cli import main
+from pipeline.sim.scenes import load_scene
+from pipeline.sim.session import simulate_session
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("corridor")
+    simulate_session(load_scene("corridor"), 4.0, 11, out)  # 16 frames
+    return out
+
+
+@pytest.mark.parametrize("kind", ["kalman", "nearest"])
+def test_track_cli_writes_csvs_and_summary(
+    session: Path, tmp_path: Path, kind: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    params = tmp_path / "p.json"
+    params.write_text(json.dumps({"tracker": {"kind": kind}, "predictor": {"kind": "cv"}}))
+    out = tmp_path / "out"
+    assert main(["track", str(session), "--out", str(out), "--params", str(params), "--no-progress"]) == 0
+
+    with (out / "detections.csv").open() as fh:
+        det = list(csv.DictReader(fh))
+    assert list(det[0]) == ["frame", "t", "band", "x", "y", "n_points", "extent_m", "x0", "y0", "x1", "y1"]
+    with (out / "tracks.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert rows, "no confirmed tracks on the corridor scene"
+    assert list(rows[0]) == [
+        "t", "frame", "id", "x", "y", "vx", "vy", "v", "status", "x_pred_1s", "y_pred_1s",
+    ]
+    assert {r["status"] for r in rows} <= {"confirmed", "coasting"}
+    ids = sorted({int(r["id"]) for r in rows})
+    assert ids == list(range(1, len(ids) + 1))
+    hit = [r for r in rows if r["status"] == "confirmed"]
+    assert hit and all(r["x_pred_1s"] != "" for r in hit)  # the cv predictor ran
+
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["params"]["tracker"]["kind"] == kind
+    assert summary["counts"]["frames"] == 16
+    assert summary["counts"]["detections"] == len(det)
+    assert summary["counts"]["track_rows"] == len(rows)
+    assert summary["timings"]["mean_ms_per_frame"]["track"] >= 0.0
+
+    capsys.readouterr()
+    gt = session / "ground_truth.csv"
+    assert main(["evaluate-tracking", "--tracks", str(out / "tracks.csv"), "--gt", str(gt), "--json"]) == 0
+    scores = json.loads(capsys.readouterr().out)
+    assert scores["num_frames"] == 16
+    assert -1.0 <= scores["mota"] <= 1.0 and 0.0 <= scores["idf1"] <= 1.0
