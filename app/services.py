@@ -390,6 +390,11 @@ class Services:
             raise BadInput(f"duplicate frame names: {', '.join(dupes[:5])}")
         cfg = sensor or zip_sensor or default_sensor()
         ordered, times, stamps = frame_times(names, cfg)
+        clash = next((i for i in range(1, len(times)) if times[i] <= times[i - 1]), None)
+        if clash is not None:  # issue 8: two frames at one time (names differing in case only)
+            ts_clash = stamps[clash]
+            when = ts_clash.isoformat() if ts_clash is not None else f"t={times[clash]} s"
+            raise BadInput(f"duplicate frame timestamp {when}: {ordered[clash - 1]} and {ordered[clash]}")
         by_name = dict(members)
         decoded: list[tuple[str, float, datetime | None, bytes, NDArray[np.uint8]]] = []
         notes: list[str] = []
@@ -612,6 +617,11 @@ class Services:
         rows = self.store.frame_rows(sid)
         return FramesInfo(session_id=sid, count=len(rows), times=[r.t for r in rows])
 
+    def ground_truth(self, sid: int) -> list[dict[str, Any]]:
+        """The session's ground-truth rows {frame, t, id, x, y, vx, vy, visible} ([] if none)."""
+        self.store.session_row(sid)
+        return [dict(r) for r in self.store.ground_truth(sid)]
+
     def frame_png(self, sid: int, index: int) -> bytes:
         """The stored PNG bytes of one frame."""
         self.store.session_row(sid)
@@ -738,6 +748,10 @@ class Services:
             self._live[sid] = live
         self.bus.emit("run_created", session_id=sid, run_id=rid, run=self.get_run(rid).model_dump(mode="json"))
         return live
+
+    def live_params(self, sid: int) -> Params:
+        """Params of the session's live pipeline (defaults until set)."""
+        return self._live_params(sid)
 
     def live_run_id(self, sid: int) -> int | None:
         """The run receiving this session's streamed results in this process, if any."""
