@@ -33,3 +33,8 @@ bench: $(STAMP)
 
 clean:
 	rm -rf $(VENV)
+
+# Regenerate the bundled sample sessions exactly (docs/simulator.md).
+.PHONY: samples
+samples: $(STAMP)
+	$(VPY) -m pipeline.sim.samples

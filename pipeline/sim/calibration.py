@@ -103,3 +103,35 @@ def mean_stats(frames: list[NDArray[np.uint8]], sensor: SensorConfig) -> dict[st
     """Mean of `frame_stats` over frames."""
     all_stats = [frame_stats(f, sensor) for f in frames]
     return {k: float(np.mean([s[k] for s in all_stats])) for k in all_stats[0]}
+
+
+def calibration_table(real_dir: str, frames: int = 24, step_s: float = 5.0, seed: int = 1) -> list[tuple[str, float, float]]:
+    """(statistic, real mean, rendered lab mean) rows; rendered as in tests/sim/test_calibration.py."""
+    from pathlib import Path
+
+    from pipeline.sim.scenes import load_scene
+    from pipeline.sim.session import SceneSimulator
+
+    sensor = SensorConfig.model_validate({})
+    real = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in sorted(Path(real_dir).glob("*.png"))]
+    sim = SceneSimulator(load_scene("lab"), sensor, frames * step_s, np.random.default_rng(seed))
+    rendered = [sim.render(i, step_s * i).image for i in range(frames)]
+    a, b = mean_stats([np.asarray(r, np.uint8) for r in real], sensor), mean_stats(rendered, sensor)
+    return [(k, a[k], b[k]) for k in a]
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m pipeline.sim.calibration", description="real vs rendered frame statistics")
+    ap.add_argument("--real", default="../shared/real_frames")
+    args = ap.parse_args(argv)
+    print("| statistic | real (mean of 3) | rendered lab (24 frames) |")
+    print("|---|---|---|")
+    for k, r, s in calibration_table(args.real):
+        print(f"| {k} | {r:.3f} | {s:.3f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
