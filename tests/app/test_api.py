@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import io
+from pathlib import Path
 
 from fastapi.testclient import TestClient
 
@@ -62,7 +63,7 @@ def test_upload_run_label_restart(settings: Settings, session_zip: bytes) -> Non
         assert c.get(f"/api/sessions/{sid}/frames/19").content[:4] == b"\x89PNG"
 
 
-def test_csv_export_matches_tracks(client: TestClient, session_zip: bytes) -> None:
+def test_csv_export_matches_tracks(client: TestClient, session_zip: bytes, tmp_path: Path) -> None:
     sid = upload(client, session_zip)["session"]["id"]
     rid = run_and_wait(client, sid)["id"]
     tracks = client.get(f"/api/runs/{rid}/tracks").json()["tracks"]
@@ -89,6 +90,16 @@ def test_csv_export_matches_tracks(client: TestClient, session_zip: bytes) -> No
         assert float(row["x_1s"]) == conf[first + 4]["x"]
         assert float(row["x_025s"]) == conf[first + 1]["x"]
     assert len(ds) == len(conf)
+
+    # both files load with the prediction package's reader (what `pipeline train` uses)
+    from pipeline.predict.dataset import read_tracks_csv
+
+    (tmp_path / "ds.csv").write_text(client.get(f"/api/runs/{rid}/export.csv").text)
+    (tmp_path / "tr.csv").write_text(client.get(f"/api/runs/{rid}/tracks.csv").text)
+    assert len(read_tracks_csv(tmp_path / "ds.csv")) == len(ds)
+    assert len(read_tracks_csv(tmp_path / "tr.csv", confirmed_only=True)) == sum(
+        r["status"] == "confirmed" for r in rows
+    )
 
     m = client.get(f"/api/runs/{rid}/metrics").json()
     assert m["counts"]["pedestrian"] == 1 and m["counts"]["noise"] == 1
