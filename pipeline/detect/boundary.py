@@ -76,14 +76,17 @@ def dilate_ellipse(mask: NDArray[np.bool_], rim_px: int) -> NDArray[np.bool_]:
     half = ellipse_half_widths(rim_px)
     words = _pack(mask, rim_px)
     nw = words.shape[0] // h
-    needed = set(half)
+    # horizontal run dilations D_t (offsets -t..t) for every half-width t the element needs,
+    # by D_{p+q} = D_p | shift(D_p, q) | shift(D_p, -q), valid for q <= 2p + 1
     runs: dict[int, NDArray[np.uint64]] = {0: words}
-    cur = words
-    for s in range(1, max(half) + 1):
-        cur = cur | _shift_cols(words, s)
-        cur |= _shift_cols(words, -s)
-        if s in needed:
-            runs[s] = cur
+    for t in sorted(set(half)):
+        while t not in runs:
+            p = max(runs)
+            nxt = t if t - p <= 2 * p + 1 else 3 * p + 1
+            base = runs[p]
+            run = base | _shift_cols(base, nxt - p)
+            run |= _shift_cols(base, p - nxt)
+            runs[nxt] = run
     out = runs[half[rim_px]].copy()  # dy = 0
     for i, hw in enumerate(half):
         dy = i - rim_px  # element row offset: out[y] |= run[y - dy]
