@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import zipfile
+import zlib
 from datetime import datetime
 from typing import Annotated, Any
 
@@ -102,9 +104,15 @@ async def upload_session(request: Request, svc: Svc) -> UploadOut:
             if total > limit:
                 raise TooLarge(f"upload exceeds max_upload_bytes={limit}")
             files.append(UploadFile(filename=item.filename or "unnamed", data=data))
-        return await run_in_threadpool(
-            svc.import_upload, name, files, sensor, upload_id if isinstance(upload_id, str) else None
-        )
+        try:
+            return await run_in_threadpool(
+                svc.import_upload, name, files, sensor, upload_id if isinstance(upload_id, str) else None
+            )
+        except (zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError) as exc:
+            # a member whose data is corrupt or larger than its header says (zip bomb) fails
+            # while it is read; nothing was stored yet
+            label = files[0].filename if files else "upload"
+            raise BadInput(f"{label}: corrupt or inconsistent zip ({exc})") from exc
     finally:
         await form.close()
 
