@@ -411,6 +411,8 @@ class Services:
         gt_rows = self._parse_ground_truth(gt_text) if gt_text is not None else []
 
         sid = self.store.create_session(name, cfg.model_dump_json(), "upload")
+        lock = self.store.frame_lock(sid)
+        lock.acquire()  # no streamed frame may take an index while the upload is stored
         try:
             rows = []
             frames = []
@@ -431,6 +433,8 @@ class Services:
         except BaseException:
             self.store.delete_session(sid)
             raise
+        finally:
+            lock.release()
         self.cache.put(sid, frames)
         out = self.get_session(sid)
         self.bus.emit("session_created", session_id=sid, session=out.model_dump(mode="json"))

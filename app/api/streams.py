@@ -119,8 +119,15 @@ async def _pump_events(ws: WebSocket, sub: AsyncQueueSubscriber, hello: dict[str
                 return
 
     async def push() -> None:
+        reported = 0
         while True:
             ev: Event = await sub.get()
+            if sub.dropped > reported:  # the viewer fell behind: say so, then carry on
+                await ws.send_json(
+                    {"kind": "lagged", "session_id": ev.session_id, "run_id": None,
+                     "payload": {"dropped": sub.dropped - reported}}
+                )
+                reported = sub.dropped
             await ws.send_json(ev.to_json())
 
     tasks = [asyncio.create_task(drain_client()), asyncio.create_task(push())]
