@@ -10,7 +10,8 @@ machine); ``wall_fps`` is the wall-clock figure and
 run on the first `REFERENCE_FRAMES` frames only (it is slow); on those frames the two paths
 must give identical red clusters (same pixels) and identical detections (``identical``).
 ``speedup`` and ``dense_speedup`` compare the same frames; dense frames hold >=
-`DENSE_RED_PIXELS` red pixels.
+`DENSE_RED_PIXELS` red pixels. ``best_of_5_fps``: on 24 evenly spaced frames the pure step is
+re-run 5 times from the same state and the least CPU time kept (see `_best_of`).
 """
 
 from __future__ import annotations
@@ -126,6 +127,28 @@ def _run(
     return out, cpu, wall
 
 
+def _best_of(
+    frames: list[Frame], params: DetectParams, sensor: SensorConfig, picks: int, repeats: int
+) -> float:
+    """Mean over ``picks`` evenly spaced frames of the least CPU time (ms) of ``repeats`` runs of
+    the pure step on that frame from the same state: a figure that other processes' load on a
+    shared machine can only inflate by preempting every repeat."""
+    chosen = set(np.linspace(0, len(frames) - 1, picks).round().astype(int).tolist())
+    state = init_detect_state(sensor, params)
+    empty = np.zeros((0, 2))
+    best = []
+    for i, f in enumerate(frames):
+        if i in chosen:
+            runs = []
+            for _ in range(repeats):
+                c0 = time.process_time()
+                detect_step(state, f, params, sensor, empty, params.pats.protect_radius_m)
+                runs.append(time.process_time() - c0)
+            best.append(min(runs))
+        state, _ = detect_step(state, f, params, sensor, empty, params.pats.protect_radius_m)
+    return 1e3 * float(np.mean(best))
+
+
 def _same(a: DetectionResult, b: DetectionResult) -> bool:
     if a.detections != b.detections or len(a.red_clusters) != len(b.red_clusters):
         return False
@@ -171,6 +194,7 @@ def _bench(args: argparse.Namespace) -> dict[str, Any]:
     def dbscan_ms(results: list[DetectionResult]) -> NDArray[np.float64]:
         return np.array([r.timings_ms["red_dbscan"] + r.timings_ms["blue_dbscan"] for r in results])
 
+    best_ms = _best_of(frames, fast, sensor, picks=min(24, len(frames)), repeats=5)
     fps = len(frames) / float(fast_t.sum())
     ref_fps = n_ref / float(ref_t.sum())
     head = fast_t[:n_ref]
@@ -182,6 +206,8 @@ def _bench(args: argparse.Namespace) -> dict[str, Any]:
         "reference_wall_fps": round(n_ref / float(ref_wall.sum()), 2),
         "stage_ms": stage_ms,
         "frontend_ms_per_frame": round(1e3 * float(fast_t.mean()), 3),
+        "best_of_5_ms_per_frame": round(best_ms, 3),
+        "best_of_5_fps": round(1e3 / best_ms, 1),
         "dense_frames": int(dense.sum()),
         "dense_speedup": (
             round(float(ref_t[dense].mean() / head[dense].mean()), 1) if dense.any() else None
