@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
+from starlette.websockets import WebSocketDisconnect
 
 from app.events import Event
 from app.ingest import Ingester, is_complete_png
@@ -133,3 +134,16 @@ def test_converted_frames_warn(client: TestClient, png_frames: list[bytes], kind
     assert r.status_code == 201 and r.json()["warnings"]
     stored = client.get(f"/api/sessions/{sid}/frames/0").content
     assert (decode_png(stored, "s") == gray).all()
+
+
+def test_global_events_socket(client: TestClient, png_frames: list[bytes]) -> None:
+    with client.websocket_connect("/api/events") as ws:
+        assert ws.receive_json()["kind"] == "hello"
+        sid = _session(client, "watched")
+        ev = ws.receive_json()
+        assert ev["kind"] == "session_created" and ev["session_id"] == sid
+        assert ev["payload"]["session"]["name"] == "watched"
+    with pytest.raises(WebSocketDisconnect) as info:  # unknown session: closed with 4404
+        with client.websocket_connect("/api/sessions/999/events") as ws:
+            ws.receive_json()
+    assert info.value.code == 4404
