@@ -21,6 +21,7 @@ import time
 import uuid
 import warnings
 import zipfile
+import zlib
 from collections import OrderedDict
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -485,8 +486,12 @@ class Services:
 
     def _read_member(self, zf: zipfile.ZipFile, info: zipfile.ZipInfo, budget: int, label: str) -> bytes:
         limit = min(budget, self.settings.max_frame_bytes * 4)
-        with zf.open(info) as fh:
-            data = fh.read(limit + 1)
+        try:
+            with zf.open(info) as fh:
+                data = fh.read(limit + 1)
+        except (zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError, RuntimeError) as exc:
+            # corrupt data, a size that lies, an unsupported method or an encrypted member
+            raise BadInput(f"{label}: member {info.filename!r} cannot be read ({exc})") from exc
         if len(data) > limit:
             raise TooLarge(
                 f"{label}: member {info.filename!r} decompresses beyond the limits "
