@@ -129,24 +129,32 @@ def _run(
 
 def _best_of(
     frames: list[Frame], params: DetectParams, sensor: SensorConfig, picks: int, repeats: int
-) -> float:
+) -> tuple[float, dict[str, float]]:
     """Mean over ``picks`` evenly spaced frames of the least CPU time (ms) of ``repeats`` runs of
     the pure step on that frame from the same state: a figure that other processes' load on a
-    shared machine can only inflate by preempting every repeat."""
+    shared machine can only inflate by preempting every repeat; also the mean of each stage's
+    least wall-clock ms."""
     chosen = set(np.linspace(0, len(frames) - 1, picks).round().astype(int).tolist())
     state = init_detect_state(sensor, params)
     empty = np.zeros((0, 2))
     best = []
+    stage_best: dict[str, list[float]] = {}
     for i, f in enumerate(frames):
         if i in chosen:
             runs = []
+            stages: dict[str, float] = {}
             for _ in range(repeats):
                 c0 = time.process_time()
-                detect_step(state, f, params, sensor, empty, params.pats.protect_radius_m)
+                _, res = detect_step(state, f, params, sensor, empty, params.pats.protect_radius_m)
                 runs.append(time.process_time() - c0)
+                for k, v in res.timings_ms.items():
+                    stages[k] = min(stages.get(k, np.inf), v)
             best.append(min(runs))
+            for k, v in stages.items():
+                stage_best.setdefault(k, []).append(v)
         state, _ = detect_step(state, f, params, sensor, empty, params.pats.protect_radius_m)
-    return 1e3 * float(np.mean(best))
+    per_stage = {k: round(float(np.mean(v)), 3) for k, v in stage_best.items()}
+    return 1e3 * float(np.mean(best)), per_stage
 
 
 def _same(a: DetectionResult, b: DetectionResult) -> bool:
@@ -194,7 +202,7 @@ def _bench(args: argparse.Namespace) -> dict[str, Any]:
     def dbscan_ms(results: list[DetectionResult]) -> NDArray[np.float64]:
         return np.array([r.timings_ms["red_dbscan"] + r.timings_ms["blue_dbscan"] for r in results])
 
-    best_ms = _best_of(frames, fast, sensor, picks=min(24, len(frames)), repeats=5)
+    best_ms, best_stage_ms = _best_of(frames, fast, sensor, picks=min(24, len(frames)), repeats=5)
     fps = len(frames) / float(fast_t.sum())
     ref_fps = n_ref / float(ref_t.sum())
     head = fast_t[:n_ref]
@@ -208,6 +216,7 @@ def _bench(args: argparse.Namespace) -> dict[str, Any]:
         "frontend_ms_per_frame": round(1e3 * float(fast_t.mean()), 3),
         "best_of_5_ms_per_frame": round(best_ms, 3),
         "best_of_5_fps": round(1e3 / best_ms, 1),
+        "best_of_5_stage_ms": best_stage_ms,
         "dense_frames": int(dense.sum()),
         "dense_speedup": (
             round(float(ref_t[dense].mean() / head[dense].mean()), 1) if dense.any() else None
