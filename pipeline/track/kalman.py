@@ -143,6 +143,11 @@ def kalman_step(
         X[rows] = _clip_speed(Xu, p.max_speed)
         P[rows] = Pu
 
+    # 3b. coasting tracks slow down (pedestrians who vanish often stopped), if asked to
+    if p.coast_speed_halflife_s > 0.0 and state.t is not None and (~m).any():
+        X = X.copy()
+        X[~m, 2:] *= 0.5 ** ((t - state.t) / p.coast_speed_halflife_s)
+
     # 4. bookkeeping: confirmation, coasting, retirement
     streak = np.where(m, state.streak + 1, 0)
     hits = state.hits + m
@@ -160,6 +165,10 @@ def kalman_step(
     keep &= ~((ids == 0) & (age >= p.tentative_max_age))
 
     # 5. unmatched detections start tentative tracks
+    if p.birth_exclusion_m > 0.0 and free.any() and (ids > 0).any():
+        cx = X[ids > 0, :2]
+        dd = np.hypot(det_xy[:, None, 0] - cx[None, :, 0], det_xy[:, None, 1] - cx[None, :, 1])
+        free &= dd.min(axis=1) > p.birth_exclusion_m
     born = np.flatnonzero(free)
     nb = born.size
     b_ids = np.zeros(nb, dtype=np.int64)

@@ -76,9 +76,15 @@ class KalmanParams(_Kind):
     max_speed: float = Field(
         default=3.0, gt=0.0, le=20.0, description="filter speeds are clipped to this (m/s)"
     )
+    coast_speed_halflife_s: float = Field(
+        default=0.5,
+        ge=0.0,
+        le=60.0,
+        description="while coasting, the speed halves every this many seconds (0 = pure CV)",
+    )
     confirm_hits: int = Field(default=3, ge=1, le=100, description="consecutive hits to confirm")
     min_displacement_m: float = Field(
-        default=0.25,
+        default=0.5,
         ge=0.0,
         le=10.0,
         description="birth-to-now displacement before a tentative gets an ID",
@@ -97,6 +103,12 @@ class KalmanParams(_Kind):
         ge=0,
         le=100,
         description="consecutive misses a confirmed track coasts; the next retires",
+    )
+    birth_exclusion_m: float = Field(
+        default=0.0,
+        ge=0.0,
+        le=5.0,
+        description="no new track from a detection this close to a confirmed track (fragments); 0 = off",
     )
     protect_radius_m: float = Field(
         default=0.3, ge=0.0, le=5.0, description="PaTS protection disc (m)"

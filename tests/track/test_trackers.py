@@ -140,13 +140,17 @@ def test_kalman_velocity_uses_real_timestamps() -> None:
     times = np.cumsum(rng.uniform(0.15, 0.45, 40))  # irregular frame times
     times[20:23] += 0.0
     frames = [[(-2.0 + 0.8 * t, 1.0 + 0.4 * t)] if k not in (20, 21) else [] for k, t in enumerate(times)]
-    outs = run(frames, KALMAN, times.tolist())
+    pure_cv = TrackerParams(kind="kalman", kalman=KalmanParams(coast_speed_halflife_s=0.0))
+    outs = run(frames, pure_cv, times.tolist())
     tr = outs[-1].tracks[0]
     assert tr.vx == pytest.approx(0.8, abs=0.02)
     assert tr.vy == pytest.approx(0.4, abs=0.02)
     coast = outs[21].tracks[0]
     assert coast.status == "coasting"
     assert coast.x == pytest.approx(-2.0 + 0.8 * times[21], abs=0.02)  # predicted to real t
+    # With the default coasting slow-down the prediction stops short of the CV one.
+    slowed = run(frames, KALMAN, times.tolist())[21].tracks[0]
+    assert -2.0 + 0.8 * times[19] < slowed.x < coast.x - 0.02
 
 
 def test_nearest_gate_is_1_2_m_from_the_last_seen_centroid() -> None:
@@ -214,3 +218,12 @@ def test_metric_gate_kind_tracks_too() -> None:
     params = TrackerParams(kind="kalman", kalman=KalmanParams(gate="metric", gate_m=0.5))
     outs = run(crossing(), params)
     assert {tr.id for o in outs for tr in o.tracks} == {1, 2}
+
+
+def test_birth_exclusion_drops_fragments_next_to_a_confirmed_track() -> None:
+    path = walker(12)
+    frames = [[xy] for xy in path[:6]] + [[xy, (xy[0] + 0.4, xy[1] + 0.3)] for xy in path[6:]]
+    plain = run(frames, KALMAN)
+    assert max(tr.id for o in plain for tr in o.tracks) == 2  # the fragment became a track
+    excl = TrackerParams(kind="kalman", kalman=KalmanParams(birth_exclusion_m=0.6))
+    assert {tr.id for o in run(frames, excl) for tr in o.tracks} == {1}
