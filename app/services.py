@@ -38,7 +38,7 @@ from app.cache import FrameCache
 from app.db import Database
 from app.events import EventBus
 from app.jobs import BACKGROUND_PRIORITY, USER_PRIORITY, Job, JobManager
-from app.live import LiveSession, Pending
+from app.live import LiveQueueFull, LiveSession
 from app.schemas import (
     FrameResultOut,
     FramesInfo,
@@ -83,6 +83,10 @@ PipelineFactory = Callable[[SensorConfig, Params], Any]
 
 class BadInput(ValueError):
     """Input that cannot be used; the message names the file / field and the problem (422)."""
+
+
+class LiveUnavailable(RuntimeError):
+    """The live pipeline of a session could not be built (frames are still stored)."""
 
 
 class TooLarge(BadInput):
@@ -719,22 +723,23 @@ class Services:
             frame = Frame(index=index, t=t, image=img, name=fname, timestamp=ts)
             self.cache.append(sid, frame)
         self.bus.emit("frame_stored", session_id=sid, index=index, t=t, name=fname)
-        pending = self._live_session(sid, sensor).submit(frame, arrived)
         result = None
-        if wait:
-            result = self._wait_pending(pending, timeout)
+        try:
+            pending = self._live_session(sid, sensor).submit(frame, arrived)
+        except (LiveUnavailable, LiveQueueFull) as exc:  # stored; a batch run can process it later
+            notes.append(str(exc))
+        else:
+            if wait:
+                if not pending.done.wait(timeout):
+                    notes.append(f"frame {index}: not processed within {timeout:g} s (live backlog)")
+                elif pending.error is not None:
+                    notes.append(f"frame {index}: processing failed: {pending.error}")
+                else:
+                    result = pending.result
         return FrameStored(
             session_id=sid, index=index, t=t, name=fname, warnings=notes,
             result=FrameResultOut.model_validate(result) if result is not None else None,
         )
-
-    @staticmethod
-    def _wait_pending(pending: Pending, timeout: float) -> dict[str, Any] | None:
-        if not pending.done.wait(timeout):
-            return None
-        if pending.error is not None:
-            raise RuntimeError(f"frame {pending.frame.index}: processing failed: {pending.error}")
-        return pending.result
 
     # ---- live -------------------------------------------------------------------------------
     def _live_params(self, sid: int) -> Params:
@@ -747,12 +752,18 @@ class Services:
             if live is not None:
                 return live
             params = self._live_params(sid)
+            try:
+                pipe = self._pipeline_factory(sensor, params)
+            except Exception as exc:  # noqa: BLE001 - e.g. a predictor model that cannot load
+                log.exception("live pipeline of session %d cannot start", sid)
+                raise LiveUnavailable(
+                    f"live processing unavailable ({type(exc).__name__}: {exc}); the frame is stored"
+                ) from exc
             count = self.store.frame_count(sid)
             rid = self.store.create_run(
                 sid, "live", params.model_dump_json(), total=count, name="live", status="running"
             )
             self.store.update_run(rid, started_at=time.time())
-            pipe = self._pipeline_factory(sensor, params)
             live = LiveSession(sid, rid, pipe, self.store, self.bus, self.settings.live_queue_frames)
             self._live[sid] = live
         self.bus.emit("run_created", session_id=sid, run_id=rid, run=self.get_run(rid).model_dump(mode="json"))
