@@ -81,7 +81,7 @@ def score_session(session: Path, kind: str, params: Params | None = None) -> dic
     ``ground_truth.csv`` and score it; returns the figures of `SCORE_KEYS` plus fps."""
     import pandas as pd
 
-    from pipeline.metrics.tracking import evaluate, load_ground_truth
+    from pipeline.metrics.tracking import evaluate, load_ground_truth, session_fov
     from pipeline.runner import run_session
 
     p = (params or Params()).model_copy(deep=True)
@@ -91,7 +91,8 @@ def score_session(session: Path, kind: str, params: Params | None = None) -> dic
     tracks = pd.DataFrame(run.tracks, columns=["t", "frame", "id", "x", "y", "status"])
     for c in ("t", "x", "y"):
         tracks[c] = tracks[c].astype(float)
-    s = evaluate(tracks, load_ground_truth(session / "ground_truth.csv")).as_dict()
+    gt_csv = session / "ground_truth.csv"
+    s = evaluate(tracks, load_ground_truth(gt_csv), 0.5, session_fov(gt_csv)).as_dict()
     res = {k: (round(s[k], 4) if isinstance(s[k], float) else s[k]) for k in SCORE_KEYS}
     res["fps"] = round(run.n_frames / run.wall_s, 1)
     return res
