@@ -32,13 +32,17 @@ def serve(argv: Sequence[str]) -> int:
     import uvicorn
 
     from app.main import create_app
-    from app.security import InsecureBind, TokenError
+    from app.security import InsecureBind, TokenError, data_dir_problem
     from app.settings import load_settings
 
     args = _serve_parser().parse_args(argv)
     settings = load_settings(
         host=args.host, port=args.port, data_dir=args.data_dir, token_file=args.token_file
     )
+    problem = data_dir_problem(settings)
+    if problem is not None:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
     try:
         app = create_app(settings)
     except (InsecureBind, TokenError) as exc:

@@ -195,6 +195,20 @@ def require_free_space(settings: Settings, incoming: int = 0) -> None:
         )
 
 
+def data_dir_problem(settings: Settings) -> str | None:
+    """Why the data dir cannot be used (missing and not creatable, read-only, not a folder),
+    or None. Checked by ``python -m app`` before it starts serving."""
+    d = Path(settings.data_dir)
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        probe = d / f".echotrack-write-test-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        return f"data dir {d} is not usable: {exc.strerror or exc} (choose another with --data-dir)"
+    return None
+
+
 FULL_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
 READONLY_ERRNOS = frozenset({errno.EROFS, errno.EACCES, errno.EPERM})
 

@@ -85,7 +85,11 @@ class Store:
         except sqlite3.IntegrityError as exc:
             raise Conflict(f"a session named {name!r} already exists") from exc
         sid = int(cur.lastrowid or 0)
-        self.frames_dir(sid).mkdir(parents=True, exist_ok=True)
+        try:
+            self.frames_dir(sid).mkdir(parents=True, exist_ok=True)
+        except OSError:  # read-only / full data dir: leave no half-made session behind
+            self.db.execute("DELETE FROM sessions WHERE id = ?", (sid,))
+            raise
         return sid
 
     def session_row(self, sid: int) -> sqlite3.Row:
