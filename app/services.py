@@ -24,6 +24,7 @@ import zipfile
 import zlib
 from collections import OrderedDict
 from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 from pathlib import Path, PurePosixPath
@@ -56,7 +57,7 @@ from app.schemas import (
     UploadOut,
 )
 from app.settings import Settings
-from app.store import Conflict, NotFound, Store
+from app.store import Conflict, FrameRow, NotFound, Store
 from pipeline.config import Params, SensorConfig
 from pipeline.frames import (
     Frame,
@@ -644,14 +645,16 @@ class Services:
         """All decoded frames of a session (from the in-memory cache; loads on a miss)."""
         sensor = self._sensor(sid)
 
+        def one(r: FrameRow) -> Frame:
+            data = self.store.read_frame(sid, r.index)
+            img, _ = self._decode(data, f"session {sid} frame {r.index}", sensor)
+            ts = datetime.fromisoformat(r.timestamp) if r.timestamp else None
+            return Frame(index=r.index, t=r.t, image=img, name=r.name, timestamp=ts)
+
         def load() -> list[Frame]:
-            out = []
-            for r in self.store.frame_rows(sid):
-                data = self.store.read_frame(sid, r.index)
-                img, _ = self._decode(data, f"session {sid} frame {r.index}", sensor)
-                ts = datetime.fromisoformat(r.timestamp) if r.timestamp else None
-                out.append(Frame(index=r.index, t=r.t, image=img, name=r.name, timestamp=ts))
-            return out
+            # PNG decoding releases the GIL: decode on a few threads, keep index order
+            with ThreadPoolExecutor(max_workers=min(4, os.cpu_count() or 1)) as pool:
+                return list(pool.map(one, self.store.frame_rows(sid)))
 
         return self.cache.get(sid, load)
 

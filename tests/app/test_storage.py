@@ -136,7 +136,8 @@ def test_samples_registered_once_with_default_run(tmp_path: Path, png_frames: li
         assert run.status == "done"
         m = c.get(f"/api/runs/{run.id}/metrics").json()
         assert m["tracking"] is not None, m["tracking_note"]
-        assert m["tracking"]["n_gt_ids"] == 1 and m["tracking"]["recall"] > 0.5
+        # walker 1 is tracked from its confirmation (frame 6) on; walker 2 is not in this GT
+        assert m["tracking"]["n_gt_ids"] == 1 and m["tracking"]["num_matches"] >= 8
         # the frames are in the data dir under numeric names
         assert (settings.data_dir / "sessions" / str(sid) / "frames" / "0.png").is_file()
     with TestClient(create_app(settings)) as c:
