@@ -128,7 +128,6 @@ class SessionViewer:
             return
         pos, look = fit_camera(w, h, self.sensor, panel_px=410, fov=cam.fov)
         with client.atomic():
-            cam.up_direction = (0.0, 1.0, 0.0)
             cam.position = pos  # position first: it drags look_at along
             cam.look_at = look
 
@@ -896,7 +895,7 @@ class SessionViewer:
             f"{counts['total']} tracks · {counts['pedestrian']} pedestrian · {counts['noise']} noise · "
             f"{counts['unsure']} unsure · {counts['unlabelled']} unlabelled  \n"
             f"Noise-ID share: **{tables.fmt(share * 100 if share is not None else None, 1)} %**"
-            + (f" · pedestrian +1 s RMSE {pm}" if pm else "")
+            + (f"  \n+1 s RMSE / hit rate (pedestrians): {pm}" if pm else "")
         )
         self.gui_track_table.content = tables.track_table_md(rows, self.selected)
         if self.run_id is not None:
@@ -906,14 +905,26 @@ class SessionViewer:
             )
 
     def _pedestrian_prediction_metrics(self) -> str:
+        """+1 s RMSE / hit rate on pedestrian-labelled tracks: the backend's scores (this run and
+        the cv / kalman baselines) when present, else the per-frame estimate from the results."""
         ped = {tid for tid, lab in self.labels.items() if lab == "pedestrian"}
         if not ped:
             return ""
-        _, err = tables.prediction_errors(self.results, only_ids=ped)
         m = self.metrics.get(self.run_id or -1, {})
         pred = m.get("prediction") if isinstance(m, dict) else None
-        if isinstance(pred, dict) and pred.get("rmse") is not None:
-            return f"**{tables.fmt(pred.get('rmse'))} m**, hit rate **{tables.fmt(pred.get('hit_rate'))}**"
+        if isinstance(pred, dict) and pred.get("online"):
+            parts = []
+            for name in ("online", "cv", "kalman"):
+                p = pred.get(name) or {}
+                if p.get("rmse_m") is not None:
+                    hr = p.get("hit_rate")
+                    parts.append(
+                        f"{'this run' if name == 'online' else name} **{p['rmse_m']:.3f} m** / "
+                        f"{tables.fmt(hr * 100 if isinstance(hr, float) else None, 0)} %"
+                    )
+            if parts:
+                return " · ".join(parts)
+        _, err = tables.prediction_errors(self.results, only_ids=ped)
         good = err[~np.isnan(err)]
         return f"≈ **{float(np.sqrt(np.mean(good**2))):.3f} m** ({len(good)} frames)" if len(good) else ""
 

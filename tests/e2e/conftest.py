@@ -1,0 +1,143 @@
+"""End-to-end fixtures: the real app on a free port (uvicorn in a thread) over a temp data dir
+with one simulated sample session, and headless Chromium (Debian's /usr/bin/chromium) through
+playwright. Screenshots go to tests/e2e/screenshots/ (git-ignored)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import socket
+import tempfile
+import threading
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+
+CHROMIUM = os.environ.get("ECHOTRACK_CHROMIUM", "/usr/bin/chromium")
+SCREENSHOTS = Path(__file__).resolve().parent / "screenshots"
+CHROME_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+
+pytestmark = pytest.mark.e2e
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@dataclass
+class LiveServer:
+    url: str
+    session_id: int
+    run_id: int
+    client: httpx.Client
+
+    def get(self, path: str, **kw: Any) -> Any:
+        r = self.client.get(self.url + path, **kw)
+        r.raise_for_status()
+        return r.json()
+
+
+@pytest.fixture(scope="session")
+def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    import uvicorn
+
+    from app.main import create_app
+    from app.settings import load_settings
+    from pipeline.sim.scenes import load_scene
+    from pipeline.sim.session import simulate_session
+
+    root = tmp_path_factory.mktemp("e2e")
+    samples = root / "samples"
+    # 10 s of the lab scene (40 frames): a walker, the car and the near-field splash.
+    simulate_session(load_scene("lab"), 10.0, 11, samples / "lab-e2e")
+    port = _free_port()
+    settings = load_settings(data_dir=root / "data", samples_dir=samples, port=port, workers=1)
+    app = create_app(settings)
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
+    thread = threading.Thread(target=server.run, name="e2e-uvicorn", daemon=True)
+    thread.start()
+    url = f"http://127.0.0.1:{port}"
+    client = httpx.Client(timeout=30.0)
+    deadline = time.monotonic() + 60
+    while True:
+        try:
+            if client.get(url + "/api/health").status_code == 200:
+                break
+        except httpx.TransportError:
+            pass
+        if time.monotonic() > deadline:
+            raise RuntimeError("the app did not start within 60 s")
+        time.sleep(0.1)
+    sessions = client.get(url + "/api/sessions").json()
+    assert sessions, "the sample session was not registered"
+    sid = int(sessions[0]["id"])
+    rid = int(sessions[0]["latest_run_id"])
+    while client.get(f"{url}/api/runs/{rid}").json()["status"] in ("queued", "running"):
+        if time.monotonic() > deadline:
+            raise RuntimeError("the sample run did not finish")
+        time.sleep(0.1)
+    try:
+        yield LiveServer(url=url, session_id=sid, run_id=rid, client=client)
+    finally:
+        server.should_exit = True
+        thread.join(timeout=15)
+        client.close()
+
+
+@pytest.fixture(scope="session")
+def playwright_sync() -> Iterator[Any]:
+    if not Path(CHROMIUM).exists():
+        if os.environ.get("CI"):
+            pytest.fail(f"{CHROMIUM} is missing (apt-get install -y chromium)")
+        pytest.skip(f"{CHROMIUM} is not installed")
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        yield p
+
+
+@pytest.fixture
+def open_browser(playwright_sync: Any) -> Iterator[Callable[[], Any]]:
+    """Factory of fresh Chromium browsers (each its own profile); returns a page."""
+    contexts: list[Any] = []
+    dirs: list[str] = []
+
+    def make(width: int = 1280, height: int = 760) -> Any:
+        d = tempfile.mkdtemp(prefix="echotrack-chromium-")
+        dirs.append(d)
+        ctx = playwright_sync.chromium.launch_persistent_context(
+            d, executable_path=CHROMIUM, headless=True, args=CHROME_ARGS, viewport={"width": width, "height": height}
+        )
+        contexts.append(ctx)
+        page = ctx.pages[0] if ctx.pages else ctx.new_page()
+        page.set_default_timeout(60_000)
+        return page
+
+    yield make
+    for ctx in contexts:
+        ctx.close()
+    for d in dirs:
+        shutil.rmtree(d, ignore_errors=True)
+
+
+def screenshot(page: Any, name: str) -> Path:
+    SCREENSHOTS.mkdir(parents=True, exist_ok=True)
+    path = SCREENSHOTS / f"{name}.png"
+    page.screenshot(path=str(path))
+    return path
