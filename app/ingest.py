@@ -164,7 +164,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
     logging.getLogger("httpx").setLevel(logging.WARNING)
     sensor = SensorConfig.load(args.sensor) if args.sensor else None
-    with httpx.Client(base_url=args.server, timeout=30.0) as client:
+    from app.security import auth_headers, client_token
+
+    # the access token (ECHOTRACK_TOKEN / ECHOTRACK_TOKEN_FILE) when the server requires one
+    with httpx.Client(base_url=args.server, timeout=30.0, headers=auth_headers(client_token())) as client:
         ing = Ingester(args.watch, args.session, client, include_existing=args.existing, sensor=sensor)
         try:
             sid = ing.ensure_session()
