@@ -81,10 +81,12 @@ def bench_rerun(svc: Services, sid: int) -> dict[str, Any]:
     out["cold_load_s"] = r.timings.get("load_s")
     p = Params.model_validate({"detect": {"pats": {"red_min": 6}}})
     best: tuple[float, Any] | None = None
+    cpu = []
     for _ in range(2):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         r = svc.wait_run(svc.create_run(sid, params=p, name="rerun").id, timeout=600)
         dt = time.perf_counter() - t0
+        cpu.append(time.process_time() - c0)
         if r.status != "done":
             raise RuntimeError(f"bench run failed: {r.error}")
         if best is None or dt < best[0]:
@@ -92,6 +94,9 @@ def bench_rerun(svc: Services, sid: int) -> dict[str, Any]:
     assert best is not None
     dt, r = best
     out["rerun_s"] = dt
+    # CPU seconds the re-run used (all threads of this process): what it costs on an idle
+    # machine, insensitive to other people's load
+    out["rerun_cpu_s"] = min(cpu)
     out["rerun_fps"] = r.total / dt
     pipe_ms = float(r.timings.get("mean_ms_total", 0.0))
     out["rerun_pipeline_ms_per_frame"] = pipe_ms
