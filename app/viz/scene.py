@@ -62,10 +62,8 @@ def set_top_down_camera(target: Any, sensor: SensorConfig, distance: float = 5.6
     cy = (0.0 + sensor.fov_y[1]) / 2
     target.position = (cx, cy, distance)  # position first: on a client camera it drags look_at
     target.look_at = (cx, cy, 0.0)
-    if hasattr(target, "up"):
-        target.up = (0.0, 1.0, 0.0)
-    else:
-        target.up_direction = (0.0, 1.0, 0.0)
+    # No explicit camera up: the scene's up direction (+y, `SceneLayers`) orients the view, and
+    # setting a camera up vector made the 1.1.1 client stall for ~45 s in software WebGL.
     target.fov = 0.9
 
 
