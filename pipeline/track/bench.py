@@ -1,8 +1,8 @@
 """Tracking figures for ``python -m pipeline bench``.
 
-- ``track_ms_per_frame_10_tracks``: mean milliseconds of one `track_step` (default kind) with 10
-  live tracks, on scripted detections of 10 walkers with centroid jitter (and the same figure for
-  each kind under ``track_ms_per_frame_10_tracks_by_kind``).
+- ``track_ms_per_frame_10_tracks``: mean CPU milliseconds (thread time) of one `track_step`
+  (default kind) with 10 live tracks, on scripted detections of 10 walkers with centroid jitter;
+  ``track_ms_per_frame_10_tracks_by_kind`` gives CPU and wall ms for each kind.
 - ``pipeline_fps``: frames per second of detect + track (no prediction) over the first
   ``--frames`` frames of ``sample_sessions/lab``.
 - ``tracking_scenes`` (only when the section is asked for explicitly, ``--only tracking``, as it
@@ -50,20 +50,26 @@ def _walker_detections(n_frames: int, n_walkers: int, rng: np.random.Generator) 
     return frames
 
 
-def time_tracker(params: TrackerParams, n_frames: int = 400, n_walkers: int = 10, seed: int = 7) -> float:
-    """Mean ms per `track_step` over the frames where ``n_walkers`` tracks are live."""
+def time_tracker(
+    params: TrackerParams, n_frames: int = 400, n_walkers: int = 10, seed: int = 7
+) -> tuple[float, float]:
+    """Mean ms per `track_step` over the frames where ``n_walkers`` tracks are live:
+    (thread CPU time, wall time). CPU time is the figure that does not depend on how busy the
+    machine is; wall time is what a caller waits on an idle machine-share."""
     frames = _walker_detections(n_frames, n_walkers, np.random.default_rng(seed))
     state = init_track_state(params)
-    times: list[float] = []
+    cpu: list[float] = []
+    wall: list[float] = []
     for k, dets in enumerate(frames):
-        t0 = time.perf_counter()
+        c0, t0 = time.thread_time(), time.perf_counter()
         state, out = track_step(state, dets, 0.25 * k, params)
-        dt = time.perf_counter() - t0
+        c1, t1 = time.thread_time(), time.perf_counter()
         if len(out.tracks) == n_walkers:
-            times.append(dt)
-    if not times:
+            cpu.append(c1 - c0)
+            wall.append(t1 - t0)
+    if not cpu:
         raise RuntimeError(f"{params.kind}: never had {n_walkers} live tracks in the bench scene")
-    return 1e3 * float(np.mean(times))
+    return 1e3 * float(np.mean(cpu)), 1e3 * float(np.mean(wall))
 
 
 def pipeline_fps(session: Path, frames: int, params: Params | None = None) -> float:
@@ -108,12 +114,14 @@ def scene_sessions(root: Path = SAMPLES) -> list[Path]:
 def bench(args: argparse.Namespace) -> dict[str, Any]:
     res: dict[str, Any] = {}
     default = TrackerParams()
-    by_kind = {
-        kind: round(time_tracker(TrackerParams(kind=kind), seed=args.seed), 4)  # type: ignore[arg-type]
+    timed = {
+        kind: time_tracker(TrackerParams(kind=kind), seed=args.seed)  # type: ignore[arg-type]
         for kind in ("nearest", "kalman")
     }
-    res["track_ms_per_frame_10_tracks"] = by_kind[default.kind]
-    res["track_ms_per_frame_10_tracks_by_kind"] = by_kind
+    res["track_ms_per_frame_10_tracks"] = round(timed[default.kind][0], 4)
+    res["track_ms_per_frame_10_tracks_by_kind"] = {
+        kind: {"cpu_ms": round(c, 4), "wall_ms": round(w, 4)} for kind, (c, w) in timed.items()
+    }
     lab = SAMPLES / "lab"
     if lab.is_dir():
         res["pipeline_fps"] = round(pipeline_fps(lab, args.frames), 2)

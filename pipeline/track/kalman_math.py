@@ -18,7 +18,11 @@ H_POS: F64 = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]])
 def cv_transition(dt: ArrayLike) -> F64:
     """Constant-velocity transition matrix for elapsed time ``dt`` (s): shape (..., 4, 4)."""
     d = np.asarray(dt, dtype=np.float64)
-    F = np.broadcast_to(np.eye(4), d.shape + (4, 4)).copy()
+    if d.ndim == 0:
+        F = np.eye(4)
+    else:
+        F = np.zeros(d.shape + (4, 4))
+        F[..., range(4), range(4)] = 1.0
     F[..., 0, 2] = d
     F[..., 1, 3] = d
     return F
@@ -44,16 +48,28 @@ def cv_process_noise(dt: ArrayLike, accel_sigma: float) -> F64:
 
 def predict(x: F64, P: F64, F: F64, Q: F64) -> tuple[F64, F64]:
     """Time update: ``x' = F x``, ``P' = F P F^T + Q``. Shapes (..., 4) and (..., 4, 4)."""
-    x_new = np.einsum("...ij,...j->...i", F, x)
+    x_new = (F @ x[..., None])[..., 0]
     P_new = F @ P @ np.swapaxes(F, -1, -2) + Q
     return x_new, P_new
 
 
 def innovation(x: F64, P: F64, z: F64, R: F64, H: F64 = H_POS) -> tuple[F64, F64]:
     """Innovation ``y = z - H x`` (..., 2) and its covariance ``S = H P H^T + R`` (..., 2, 2)."""
-    y = z - np.einsum("ij,...j->...i", H, x)
+    y = z - (H @ x[..., None])[..., 0]
     S = H @ P @ H.T + R
     return y, S
+
+
+def inv2(S: F64) -> F64:
+    """Inverse of symmetric 2x2 matrices (..., 2, 2) by the closed form."""
+    a, b, c, d = S[..., 0, 0], S[..., 0, 1], S[..., 1, 0], S[..., 1, 1]
+    det = a * d - b * c
+    out = np.empty_like(S)
+    out[..., 0, 0] = d / det
+    out[..., 0, 1] = -b / det
+    out[..., 1, 0] = -c / det
+    out[..., 1, 1] = a / det
+    return out
 
 
 def mahalanobis2(y: F64, S: F64) -> F64:
@@ -63,15 +79,16 @@ def mahalanobis2(y: F64, S: F64) -> F64:
 
 
 def update(x: F64, P: F64, z: F64, R: F64, H: F64 = H_POS) -> tuple[F64, F64]:
-    """Measurement update with position ``z`` (..., 2) and noise ``R`` (2, 2).
+    """Measurement update with a 2-D measurement ``z`` (..., 2), noise ``R`` (2, 2), ``H`` (2, 4).
 
-    Uses the Joseph form ``(I - K H) P (I - K H)^T + K R K^T`` so P stays symmetric positive
-    definite. Returns the posterior ``x`` (..., 4) and ``P`` (..., 4, 4).
+    Gain ``K = P H^T S^-1``; posterior ``x + K y`` and ``P - K S K^T`` (equal to the Joseph form
+    for this optimal gain), symmetrised. Returns ``x`` (..., 4) and ``P`` (..., 4, 4).
     """
-    y, S = innovation(x, P, z, R, H)
     PHt = P @ H.T
-    K = np.swapaxes(np.linalg.solve(S, np.swapaxes(PHt, -1, -2)), -1, -2)
-    x_new = x + np.einsum("...ij,...j->...i", K, y)
-    I_KH = np.eye(x.shape[-1]) - K @ H
-    P_new = I_KH @ P @ np.swapaxes(I_KH, -1, -2) + K @ R @ np.swapaxes(K, -1, -2)
+    S = H @ PHt + R
+    K = PHt @ inv2(S)
+    y = z - (H @ x[..., None])[..., 0]
+    x_new = x + (K @ y[..., None])[..., 0]
+    P_new = P - K @ S @ np.swapaxes(K, -1, -2)
+    P_new = 0.5 * (P_new + np.swapaxes(P_new, -1, -2))
     return x_new, P_new
