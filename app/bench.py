@@ -148,6 +148,7 @@ def bench_stream(svc_settings: Settings, files: list[UploadFile], sensor: Sensor
                 ws.send(files[i % len(files)].data)
             done.wait(timeout=60)
         server_side = svc.live_latencies_ms(sid)
+        worker_cpu = svc.live_cpu_ms(sid)
     finally:
         server.should_exit = True
         th.join(timeout=30)
@@ -155,6 +156,8 @@ def bench_stream(svc_settings: Settings, files: list[UploadFile], sensor: Sensor
         "stream_rate_hz": rate_hz,
         "stream_latency_ms": _pct(latencies),
         "stream_server_latency_ms": _pct(server_side),
+        # CPU the live worker spent per frame: the latency floor on an idle machine
+        "stream_worker_cpu_ms": _pct(worker_cpu),
     }
 
 

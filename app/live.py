@@ -61,6 +61,7 @@ class LiveSession:
         self.processed = 0
         self.last_index = -1
         self.latencies_ms: list[float] = []
+        self.cpu_ms: list[float] = []  # CPU time of this thread per frame (process + store)
         self._queue: queue.Queue[Pending | None] = queue.Queue(maxsize=max_queue)
         self._on_stop = on_stop
         self._thread = threading.Thread(
@@ -88,6 +89,7 @@ class LiveSession:
             item = self._queue.get()
             if item is None:
                 break
+            c0 = time.thread_time()
             try:
                 r = self.pipeline.process(item.frame)
                 d = frame_result_dict(r)
@@ -98,8 +100,10 @@ class LiveSession:
                 )
                 latency = (time.perf_counter() - item.arrived) * 1e3
                 self.latencies_ms.append(latency)
+                self.cpu_ms.append((time.thread_time() - c0) * 1e3)
                 if len(self.latencies_ms) > 10_000:
                     del self.latencies_ms[:5_000]
+                    del self.cpu_ms[:5_000]
                 item.result = d
                 self.bus.emit(
                     "frame_processed",

@@ -794,6 +794,12 @@ class Services:
             self.store.update_run(live.run_id, status="done", finished_at=time.time())
             self.bus.emit("run_done", session_id=sid, run_id=live.run_id, run=self.get_run(live.run_id).model_dump(mode="json"))
 
+    def live_cpu_ms(self, sid: int) -> list[float]:
+        """CPU time (ms) the live worker spent per frame (pipeline + result row) in this process."""
+        with self._live_lock:
+            live = self._live.get(sid)
+        return [] if live is None else list(live.cpu_ms)
+
     def live_latencies_ms(self, sid: int) -> list[float]:
         """Arrival-to-result latencies (ms) of the frames processed live in this process."""
         with self._live_lock:
