@@ -3,20 +3,27 @@ finished run and labels ("what is already stored"), and a snapshot to prove noth
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import json
 import sqlite3
+import threading
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+import httpx
 import pytest
 from fastapi.testclient import TestClient
+from websockets.sync.client import connect
 
 from app.bench import synthetic_frames
 from app.main import create_app
 from app.settings import Settings
 from pipeline.config import SensorConfig
 from tests.app.conftest import make_zip, run_and_wait, upload
+from tests.reliability.server import ServerProc, start_server
 
 N_FRAMES = 12
 
@@ -61,17 +68,21 @@ def snapshot(data_dir: Path) -> dict[str, object]:
     try:
         rows = {
             table: con.execute(f"SELECT COUNT(*) FROM {table}").fetchone()[0]
-            for table in ("sessions", "frames", "runs", "run_frames", "labels", "ground_truth")
+            for table in ("sessions", "frames", "runs", "labels", "ground_truth")
         }
+        rows["batch_results"] = con.execute(
+            "SELECT COUNT(*) FROM run_frames JOIN runs ON runs.id = run_frames.run_id WHERE runs.kind = 'batch'"
+        ).fetchone()[0]
         integrity = con.execute("PRAGMA integrity_check").fetchone()[0]
     finally:
         con.close()
     return {"files": files, "rows": rows, "integrity": integrity}
 
 
-@pytest.fixture
-def seeded(tmp_path: Path, frames: list[bytes]) -> Iterator[Seeded]:
-    settings = small_settings(tmp_path / "data")
+@pytest.fixture(scope="module")
+def seeded(tmp_path_factory: pytest.TempPathFactory, frames: list[bytes]) -> Iterator[Seeded]:
+    """One app per test module (tests use their own session names and snapshot first)."""
+    settings = small_settings(tmp_path_factory.mktemp("seeded") / "data")
     with TestClient(create_app(settings)) as c:
         sid = upload(c, make_zip(frames), name="kept")["session"]["id"]
         rid = run_and_wait(c, sid)["id"]
@@ -91,3 +102,101 @@ def assert_nothing_lost(s: Seeded, before: dict[str, object]) -> None:
     assert c.get(f"/api/sessions/{s.sid}").json()["frame_count"] == N_FRAMES
     got = {lab["track_id"]: lab["label"] for lab in c.get(f"/api/runs/{s.rid}/labels").json()["labels"]}
     assert got == s.labels
+
+
+# ---- a real server, killed with SIGKILL and started again -------------------------------
+BIG = 40  # frames of the session whose batch run gets killed
+
+
+def db_check(data_dir: Path) -> sqlite3.Connection:
+    con = sqlite3.connect(data_dir / "echotrack.db")
+    con.row_factory = sqlite3.Row
+    assert con.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+    assert con.execute("PRAGMA foreign_key_check").fetchall() == []
+    return con
+
+
+def wait_for(pred, timeout: float = 60.0, what: str = "condition") -> None:  # type: ignore[no-untyped-def]
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+@dataclass
+class Crash:
+    """What the client saw before the SIGKILL, and the server started again on the same dir."""
+
+    srv: ServerProc
+    data: Path
+    sa: int
+    ra: int
+    sb: int
+    rb: int
+    live_sid: int
+    labels: dict[str, str]
+    acked: dict[int, str]  # frame index -> sha1 of the bytes the server acknowledged
+    big: list[bytes]
+
+
+@pytest.fixture(scope="session")
+def crash(tmp_path_factory: pytest.TempPathFactory, frames: list[bytes]) -> Iterator[Crash]:
+    """Kill -9 the server while a batch run is going and a client streams frames, then start
+    it again on the same data dir (the restarted server also serves the connection and load tests)."""
+    tmp = tmp_path_factory.mktemp("crash")
+    data, log = tmp / "data", tmp / "server.log"
+    big = synthetic_frames(BIG, SensorConfig.model_validate({}), seed=11)
+    srv = start_server(data, log)
+    try:
+        with httpx.Client(base_url=srv.url, timeout=60) as h:
+            up = h.post("/api/sessions/upload", files=[("files", ("a.zip", make_zip(frames), "application/zip"))], data={"name": "labelled"})
+            sa = up.json()["session"]["id"]
+            ra = h.post(f"/api/sessions/{sa}/runs", json={}).json()["id"]
+            wait_for(lambda: h.get(f"/api/runs/{ra}").json()["status"] == "done", what="run a")
+            tids = [t["id"] for t in h.get(f"/api/runs/{ra}/tracks").json()["tracks"]]
+            labels = {str(tids[0]): "pedestrian", str(tids[-1]): "noise"} if len(tids) > 1 else {str(tids[0]): "noise"}
+            assert h.put(f"/api/runs/{ra}/labels", json={"labels": labels}).status_code == 200
+            up = h.post("/api/sessions/upload", files=[("files", ("b.zip", make_zip(big), "application/zip"))], data={"name": "big"})
+            sb = up.json()["session"]["id"]
+            live_sid = h.post("/api/sessions", json={"name": "live"}).json()["id"]
+            rb = h.post(f"/api/sessions/{sb}/runs", json={}).json()["id"]
+
+            acked: dict[int, str] = {}
+            sent: list[str] = []
+            stop = threading.Event()
+
+            def stream() -> None:
+                with connect(f"{srv.ws}/api/sessions/{live_sid}/stream", max_size=None) as ws:
+                    def reader() -> None:
+                        with contextlib.suppress(Exception):
+                            while True:
+                                m = json.loads(ws.recv())
+                                if m["type"] == "stored":
+                                    acked[m["index"]] = sent[m["index"]]
+                    threading.Thread(target=reader, daemon=True).start()
+                    with contextlib.suppress(Exception):
+                        i = 0
+                        while not stop.is_set():
+                            payload = big[i % BIG]
+                            sent.append(hashlib.sha1(payload).hexdigest())
+                            ws.send(json.dumps({"t": 0.25 * i}))
+                            ws.send(payload)
+                            i += 1
+                            time.sleep(0.02)
+
+            th = threading.Thread(target=stream, daemon=True)
+            th.start()
+            wait_for(lambda: h.get(f"/api/runs/{rb}").json()["status"] == "running" and len(acked) >= 10, what="run b running + 10 frames acknowledged")
+            assert h.get(f"/api/runs/{rb}").json()["done"] < BIG, "the run finished before the kill; make it longer"
+            srv.kill9()
+            stop.set()
+            th.join(timeout=10)
+    finally:
+        srv.stop()
+    state = Crash(srv, data, sa, ra, sb, rb, live_sid, labels, dict(acked), big)
+    state.srv = start_server(data, log)
+    yield state
+    state.srv.stop()
+    db_check(data).close()

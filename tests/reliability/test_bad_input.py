@@ -133,16 +133,16 @@ def test_16_bit_and_rgb_frames_are_converted_with_a_warning(seeded: Seeded, fram
     "member",
     ["../evil.png", "rec/../../evil.png", "/tmp/evil.png", "C:/evil.png", "..\\evil.png", "\\evil.png"],
 )
-def test_zip_traversal_names_refused(seeded: Seeded, frames: list[bytes], member: str, tmp_path: Path) -> None:
+def test_zip_traversal_names_refused(seeded: Seeded, frames: list[bytes], member: str) -> None:
     before = snapshot(seeded.settings.data_dir)
     data = zip_of({"rec/f0.png": frames[0], member: frames[1]})
     got, detail = post_files(seeded, [("rec.zip", data)])
     assert got == 422 and repr(member) in detail and "absolute or parent path" in detail, detail
     assert_nothing_lost(seeded, before)
-    assert not list(tmp_path.rglob("evil.png")) and not Path("/tmp/evil.png").exists()
+    assert not list(seeded.settings.data_dir.parent.rglob("evil.png")) and not Path("/tmp/evil.png").exists()
 
 
-def test_file_names_are_never_paths(seeded: Seeded, frames: list[bytes], tmp_path: Path) -> None:
+def test_file_names_are_never_paths(seeded: Seeded, frames: list[bytes]) -> None:
     """PNG uploads named like paths are stored under integer names inside the data dir; the
     client's name is kept as data only."""
     r = seeded.client.post(
@@ -153,14 +153,15 @@ def test_file_names_are_never_paths(seeded: Seeded, frames: list[bytes], tmp_pat
     )
     assert r.status_code == 201, r.text
     sid = r.json()["session"]["id"]
-    assert not list(tmp_path.rglob("outside.png")) and not Path("/etc/passwd2.png").exists()
+    root = seeded.settings.data_dir.parent
+    assert not list(root.rglob("outside.png")) and not Path("/etc/passwd2.png").exists()
     stored = sorted(p.name for p in (seeded.settings.data_dir / "sessions" / str(sid) / "frames").iterdir())
     assert stored == ["0.png", "1.png"]
     assert r.json()["session"]["name"] == "../../escape"
     # a sensor-style name or path in ?name= on the stream endpoint is data too
     r = seeded.client.post(f"/api/sessions/{sid}/frames", params={"name": "../../x/../[2025-06-01 12-30-05-250].png"}, content=frames[2])
     assert r.status_code == 201 and r.json()["name"] == "[2025-06-01 12-30-05-250].png"
-    assert not list(tmp_path.rglob("[[]2025*"))
+    assert not list(root.rglob("[[]2025*"))
 
 
 def test_zip_bombs_and_member_counts(seeded: Seeded, frames: list[bytes]) -> None:
@@ -203,7 +204,7 @@ def test_size_and_count_limits(seeded: Seeded, frames: list[bytes]) -> None:
     got, detail = post_files(seeded, [("long.zip", data)])
     assert got == 413 and "max_frames_per_session=40" in detail, detail
     # one frame above max_frame_bytes (512 KiB), posted to a stream
-    sid = seeded.client.post("/api/sessions", json={"name": "live"}).json()["id"]
+    sid = seeded.client.post("/api/sessions", json={"name": "live-limits"}).json()["id"]
     before = snapshot(s.data_dir)
     r = seeded.client.post(f"/api/sessions/{sid}/frames", content=b"\x89PNG" + bytes(600 * 1024))
     assert r.status_code == 413 and "max_frame_bytes" in r.json()["detail"]
@@ -228,7 +229,7 @@ def test_stream_timestamps_duplicate_out_of_order_and_gaps(seeded: Seeded, frame
     """Times on a stream must increase: a repeated or earlier time answers 409 naming both
     times (nothing stored); a gap is accepted and the frame keeps its real time."""
     c = seeded.client
-    sid = c.post("/api/sessions", json={"name": "live"}).json()["id"]
+    sid = c.post("/api/sessions", json={"name": "live-times"}).json()["id"]
     for i, t in enumerate((0.0, 0.25, 0.5)):
         r = c.post(f"/api/sessions/{sid}/frames", params={"t": t, "wait": True}, content=frames[i])
         assert r.status_code == 201, r.text

@@ -177,30 +177,35 @@ def test_security_headers(tmp_path: Path, frames: list[bytes]) -> None:
         assert c.get("/api/nope").headers["x-content-type-options"] == "nosniff"  # errors too
 
 
-@pytest.mark.parametrize(
-    "path",
-    [
-        "/static/..%2f..%2fapp%2fmain.py", "/static/%2e%2e%2fREADME.md", "/static/../README.md",
-        "/static/..%5c..%5cREADME.md", "/static/.hidden.js", "/static/%2fetc%2fpasswd",
-        "/api/sessions/..%2f..%2fechotrack.db", "/api/sessions/1/frames/..%2f..%2f..%2fechotrack.db",
-        "/api/sessions/1/frames/%2e%2e", "/api/presets/..%2f..%2fetc%2fpasswd", "/api/presets/../../etc/passwd",
-        "/viser/s/..%2f..%2fetc/", "/api/runs/1/tracks.csv/../../echotrack.db", "/..%2f..%2fetc%2fpasswd",
-    ],
-)
-def test_no_path_outside_the_data_dir(tmp_path: Path, frames: list[bytes], path: str) -> None:
+TRAVERSALS = [
+    "/static/..%2f..%2fapp%2fmain.py", "/static/%2e%2e%2fREADME.md", "/static/../README.md",
+    "/static/..%5c..%5cREADME.md", "/static/.hidden.js", "/static/%2fetc%2fpasswd",
+    "/api/sessions/..%2f..%2fechotrack.db", "/api/sessions/1/frames/..%2f..%2f..%2fechotrack.db",
+    "/api/sessions/1/frames/%2e%2e", "/api/presets/..%2f..%2fetc%2fpasswd", "/api/presets/../../etc/passwd",
+    "/viser/s/..%2f..%2fetc/", "/api/runs/1/tracks.csv/../../echotrack.db", "/..%2f..%2fetc%2fpasswd",
+    "/viser/s/1/replay.html?start=..%2f..", "/api/sessions/1/frames/0?name=../../echotrack.db",
+]
+
+
+def test_no_path_outside_the_data_dir(tmp_path: Path, frames: list[bytes]) -> None:
     """Traversal attempts in every path parameter: never a file from outside (the database,
-    the code, /etc/passwd); ids are integers, names are data."""
+    the code, /etc/passwd); ids are integers, names are data, nothing is written outside."""
     settings = small_settings(tmp_path / "data")
     with TestClient(create_app(settings)) as c:
         c.post("/api/sessions/upload", files=[("files", ("a.png", frames[0], "image/png"))], data={"name": "s"})
-        r = c.get(path)
-        assert r.status_code in (404, 405, 422), (path, r.status_code)
-        body = r.content
-        assert b"SQLite format 3" not in body and b"root:x:0:0" not in body and b"create_app" not in body
-        r = c.put(path, json={"params": {}})
-        assert r.status_code in (404, 405, 422) or (path.startswith("/api/presets") and r.status_code == 200), (path, r.status_code)
-    outside = {p.name for p in tmp_path.iterdir()}
-    assert outside == {"data"}  # nothing was written next to the data dir
+        for path in TRAVERSALS:
+            r = c.get(path)
+            ok = r.status_code in (404, 405, 422) or (path.endswith("name=../../echotrack.db") and r.status_code == 200)
+            assert ok, (path, r.status_code)
+            body = r.content
+            assert b"SQLite format 3" not in body and b"root:x:0:0" not in body and b"create_app" not in body, path
+            if path.startswith("/api/sessions/1/frames/0"):
+                assert body[:8] == b"\x89PNG\r\n\x1a\n"  # the stored frame, whatever ?name= says
+            r = c.put(path, json={"params": {}})
+            assert r.status_code in (404, 405, 422) or path.startswith("/api/presets"), (path, r.status_code)
+        names = [p["name"] for p in c.get("/api/presets").json()]
+        assert all("/" not in n for n in names), names  # a preset name never holds a slash
+    assert {p.name for p in tmp_path.iterdir()} == {"data"}  # nothing was written next to the data dir
 
 
 # ---- a real browser --------------------------------------------------------------------------
