@@ -39,6 +39,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--sensor", default=None, help="sensor profile JSON/YAML")
     p.add_argument("--overlays", action="store_true", help="also write Fig. 6 style overlay PNGs")
     p.set_defaults(func=run)
+    from pipeline.detect import diagnose
+
+    diagnose.register(sub)
 
 
 def load_detect_params(path: str | None) -> DetectParams:

@@ -87,6 +87,34 @@ class ConsolidateParams(_Stage):
     """In-frame consolidation of candidates whose centroids lie within a radius."""
 
     radius_m: float = Field(default=1.0, ge=0.0, le=10.0)
+    representative: Literal["largest", "weighted_mean"] = Field(
+        default="largest",
+        description=(
+            "largest: the group's most supported / extended candidate (the dissertation); "
+            "weighted_mean: the point-count-weighted mean position of the whole group"
+        ),
+    )
+
+
+class PositionParams(_Stage):
+    """Where a detection is placed inside its candidate cluster (improvements; defaults = the
+    dissertation's plain centroid)."""
+
+    centroid: Literal["mean", "intensity", "foreground"] = Field(
+        default="mean",
+        description=(
+            "mean: mean pixel centre of the cluster; intensity: weighted by the blurred image "
+            "(the current echo, not the decaying blue trail); foreground: mean of the cluster "
+            "pixels that are foreground in this frame (all pixels when none are)"
+        ),
+    )
+    range_offset_m: float = Field(
+        default=0.0,
+        ge=-1.0,
+        le=1.0,
+        description="move the position this far away from the sensor along the range (the echo "
+        "comes from the body's near surface; its centre is further)",
+    )
 
 
 class ExclusionParams(_Stage):
@@ -106,4 +134,5 @@ class DetectParams(_Stage):
     boundary: BoundaryParams = Field(default_factory=BoundaryParams)
     blue: ClusterParams = Field(default_factory=lambda: ClusterParams(min_extent_m=0.2))
     consolidate: ConsolidateParams = Field(default_factory=ConsolidateParams)
+    position: PositionParams = Field(default_factory=PositionParams)
     exclusion: ExclusionParams = Field(default_factory=ExclusionParams)

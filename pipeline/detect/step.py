@@ -32,10 +32,10 @@ from numpy.typing import NDArray
 from pipeline.config import SensorConfig
 from pipeline.detect import boundary, calibration, occlusion, pats, preprocess
 from pipeline.detect.clusters import clusters_from_dbscan, extent_filter
-from pipeline.detect.consolidate import consolidate
+from pipeline.detect.consolidate import consolidate, consolidation_groups
 from pipeline.detect.dbscan import dbscan_mask
 from pipeline.detect.params import DetectParams
-from pipeline.detect.types import Cluster, Detection, DetectionResult, PixelBox, Removal
+from pipeline.detect.types import Cluster, Detection, DetectionResult, MetreBox, PixelBox, Removal
 from pipeline.frames import Frame, FrameSizeError
 
 
@@ -113,6 +113,43 @@ def init_detect_state(sensor: SensorConfig, params: DetectParams) -> DetectState
 def noise_map(state: DetectState) -> NDArray[np.float64]:
     """Per-pixel share of processed frames in which the pixel was foreground, float (H, W)."""
     return calibration.noise_share(state.fg_counts, state.frame_count)
+
+
+def cluster_position(
+    cl: Cluster,
+    blurred: NDArray[np.uint8],
+    foreground: NDArray[np.bool_],
+    method: str,
+    sensor: SensorConfig,
+) -> tuple[float, float]:
+    """Position (m) of a candidate cluster: ``mean`` = its centroid; ``intensity`` = the mean
+    pixel centre weighted by the blurred image (uint8 (H, W)); ``foreground`` = the mean of its
+    pixels that are foreground (bool (H, W)) now. Falls back to the centroid when the weights
+    are all zero."""
+    if method == "mean":
+        return cl.x, cl.y
+    if method == "intensity":
+        wts = blurred[cl.rows, cl.cols].astype(np.float64)
+    elif method == "foreground":
+        wts = foreground[cl.rows, cl.cols].astype(np.float64)
+    else:
+        raise ValueError(f"position.centroid: unknown method {method!r}")
+    tot = float(wts.sum())
+    if tot <= 0.0:
+        return cl.x, cl.y
+    px = sensor.pixel_size
+    x = sensor.fov_x[0] + (float(np.dot(wts, cl.cols)) / tot + 0.5) * px
+    y = sensor.fov_y[0] + (float(np.dot(wts, cl.rows)) / tot + 0.5) * px
+    return x, y
+
+
+def range_offset(x: float, y: float, offset_m: float) -> tuple[float, float]:
+    """(x, y) moved ``offset_m`` metres away from the sensor (at the origin) along the range."""
+    r = float(np.hypot(x, y))
+    if offset_m == 0.0 or r <= 0.0:
+        return x, y
+    f = max(r + offset_m, 0.0) / r
+    return x * f, y * f
 
 
 def detect_step(
@@ -224,11 +261,17 @@ def detect_step(
             ok_pos.append(i)
         else:
             removed.append(Removal(cl, "blue_extent", f"extent<{bp.min_extent_m:g}m"))
-    kept_local, cons_removed = consolidate(
-        [candidates[i] for i in ok_pos], params.consolidate.radius_m, ok_pos
-    )
+    ok = [candidates[i] for i in ok_pos]
+    cp = params.consolidate
+    kept_local, cons_removed = consolidate(ok, cp.radius_m, ok_pos)
     removed.extend(cons_removed)
     warming = state.frame_count < pp.warmup_frames
+    members: dict[int, list[int]] = {j: [j] for j in kept_local}
+    if cp.representative == "weighted_mean" and len(ok) > len(kept_local):
+        kept_set = set(kept_local)
+        for group in consolidation_groups(ok, cp.radius_m):
+            rep = next(j for j in group if j in kept_set)
+            members[rep] = group
     detections: list[Detection] = []
     for j in kept_local:
         i = ok_pos[j]
@@ -236,13 +279,30 @@ def detect_step(
         if warming:
             removed.append(Removal(cl, "warmup", "warmup"))
             continue
+        grp = [ok[g] for g in members[j]]
+        pos = [cluster_position(c, blurred, foreground, params.position.centroid, sensor) for c in grp]
+        n_pts = np.array([c.n_points for c in grp], dtype=np.float64)
+        if len(grp) == 1:
+            x, y = pos[0]
+        else:
+            x = float(np.dot(n_pts, [p[0] for p in pos]) / n_pts.sum())
+            y = float(np.dot(n_pts, [p[1] for p in pos]) / n_pts.sum())
+        x, y = range_offset(x, y, params.position.range_offset_m)
+        box = cl.box_m
+        if len(grp) > 1:
+            box = MetreBox(
+                min(c.box_m.x0 for c in grp),
+                min(c.box_m.y0 for c in grp),
+                max(c.box_m.x1 for c in grp),
+                max(c.box_m.y1 for c in grp),
+            )
         detections.append(
             Detection(
-                x=cl.x,
-                y=cl.y,
-                n_points=cl.n_points,
+                x=x,
+                y=y,
+                n_points=int(n_pts.sum()),
                 extent_m=cl.extent_m,
-                box_m=cl.box_m,
+                box_m=box,
                 band="blue",
                 cluster_index=i,
             )

@@ -1,0 +1,55 @@
+"""Named parameter profiles shipped in ``pipeline/profiles/*.json`` (full root `Params` files).
+
+``load_profile("sim_tuned")`` -> `Params`; ``list_profiles()`` -> available names;
+``load_params_file(path)`` reads a file holding either the root `Params` or only `DetectParams`.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from pipeline.config import ConfigFileError, Params
+from pipeline.detect.params import DetectParams
+
+PROFILE_DIR = Path(__file__).resolve().parent.parent / "profiles"
+
+
+def list_profiles() -> list[str]:
+    """Names of the bundled profiles (file stems in ``pipeline/profiles``), sorted."""
+    return sorted(p.stem for p in PROFILE_DIR.glob("*.json"))
+
+
+def load_params_file(path: str | Path) -> Params:
+    """Root `Params` from a JSON/YAML file holding the root model or only `DetectParams`."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigFileError(f"{p}: cannot read ({exc.strerror})") from exc
+    try:
+        if p.suffix.lower() in (".yaml", ".yml"):
+            import yaml
+
+            data: Any = yaml.safe_load(text)
+        else:
+            data = json.loads(text)
+    except (ValueError, ImportError) as exc:
+        raise ConfigFileError(f"{p}: not valid {p.suffix.lstrip('.') or 'JSON'}: {exc}") from exc
+    if not isinstance(data, dict):
+        raise ConfigFileError(f"{p}: expected a mapping at the top level")
+    if data and set(data) <= {"detect", "tracker", "predictor"}:
+        return Params.model_validate(data)
+    return Params(detect=DetectParams.model_validate(data))
+
+
+def load_profile(name: str) -> Params:
+    """The bundled profile ``name`` (e.g. ``"sim_tuned"``) as root `Params`.
+
+    Raises ``ConfigFileError`` naming the available profiles when there is no such profile.
+    """
+    path = PROFILE_DIR / f"{name}.json"
+    if not path.is_file():
+        raise ConfigFileError(f"unknown profile {name!r}; available: {', '.join(list_profiles()) or 'none'}")
+    return load_params_file(path)
