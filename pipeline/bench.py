@@ -19,6 +19,7 @@ SECTIONS: tuple[tuple[str, str, str], ...] = (
     ("tracking", "pipeline.track.bench", "bench"),
     ("prediction", "pipeline.predict.bench", "bench"),
     ("simulator", "pipeline.sim.bench", "bench"),
+    ("app", "app.bench", "bench"),
 )
 
 

@@ -31,7 +31,7 @@ class SensorConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     name: str = "calyo-pulse-lab"
-    pixel_size: float = Field(0.010, gt=0.0, le=0.2, description="metres per pixel")
+    pixel_size: float = Field(0.010, ge=0.001, le=0.2, description="metres per pixel")
     fov_x: tuple[float, float] = (-3.0, 3.0)
     fov_y: tuple[float, float] = (0.1, 3.6)
     frame_rate_hz: float = Field(4.0, gt=0.0, le=100.0)
