@@ -111,7 +111,7 @@ class KalmanParams(_Kind):
         description="no new track from a detection this close to a confirmed track (fragments); 0 = off",
     )
     protect_radius_m: float = Field(
-        default=0.3, ge=0.0, le=5.0, description="PaTS protection disc (m)"
+        default=0.7, ge=0.0, le=5.0, description="PaTS protection disc (m)"
     )
 
     @model_validator(mode="after")

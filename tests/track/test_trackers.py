@@ -186,7 +186,7 @@ def test_wrapper_and_pure_step_agree() -> None:
 
 def test_protection_radius_per_kind() -> None:
     assert NEAREST.protect_radius_m == 0.5
-    assert KALMAN.protect_radius_m < 0.5
+    assert KALMAN.protect_radius_m == KALMAN.kalman.protect_radius_m == 0.7
     out = run([[xy] for xy in walker(5)], KALMAN)[-1]
     assert out.protect_radius_m == KALMAN.kalman.protect_radius_m
 
