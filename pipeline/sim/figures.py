@@ -33,7 +33,7 @@ def _sep(w: int) -> NDArray[np.uint8]:
 
 def lab_frames(session: Path) -> NDArray[np.uint8]:
     names = sorted((session / "frames").glob("*.png"))
-    ims = [cv2.imread(str(names[i]), cv2.IMREAD_GRAYSCALE) for i in (40, 160, 280, 400)]
+    ims = [np.asarray(cv2.imread(str(names[i]), cv2.IMREAD_GRAYSCALE), np.uint8) for i in (40, 160, 280, 400)]
     vs = np.full((350, 4), 128, np.uint8)
     top = np.hstack([ims[0], vs, ims[1]])
     bot = np.hstack([ims[2], vs, ims[3]])
@@ -52,8 +52,8 @@ def label_figure(scene_name: str = "lab", seed: int = 1) -> NDArray[np.uint8]:
     for k in range(1, 20):
         col[fr.labels == 10 + k] = PED_COLOURS[(k - 1) % len(PED_COLOURS)]
     for g in fr.truth:
-        r, c = m_to_px(g.x, g.y, sensor)
-        cv2.drawMarker(col, (int(round(float(c))), int(round(float(r)))), PED_COLOURS[(g.id - 1) % len(PED_COLOURS)], cv2.MARKER_CROSS, 14, 2)
+        rr, cc = m_to_px(g.x, g.y, sensor)
+        cv2.drawMarker(col, (int(round(float(cc))), int(round(float(rr)))), PED_COLOURS[(g.id - 1) % len(PED_COLOURS)], cv2.MARKER_CROSS, 14, 2)
     img = cv2.cvtColor(fr.image, cv2.COLOR_GRAY2BGR)
     return np.asarray(np.hstack([img, np.full((350, 4, 3), 128, np.uint8), col]), np.uint8)
 

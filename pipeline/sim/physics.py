@@ -37,7 +37,7 @@ class PhysicsParams(BaseModel):
     floor_reflection: float = Field(default=0.35, ge=0.0, le=1.0)
     shadow_factor: float = Field(default=0.12, ge=0.0, le=1.0, description="amplitude left behind an occluder")
     noise_level: float = Field(default=0.0015, ge=0.0, description="receiver noise amplitude per cell")
-    static_phase_jitter_rad: float = Field(default=0.12, ge=0.0)
+    static_phase_jitter_rad: float = Field(default=0.05, ge=0.0)
     standing_phase_jitter_rad: float = Field(default=0.7, ge=0.0)
     glint_points: int = Field(default=3, ge=1, le=10, description="sub-glints of a specular zone")
     glint_spread_m: float = Field(default=0.12, ge=0.0, description="spread of the sub-glints along the face")

@@ -32,7 +32,7 @@ from pipeline.sim.render import (
 )
 from pipeline.sim.scenes import Face, Scene, WalkerPath, build_paths
 
-SIMULATOR_VERSION = "1.1"
+SIMULATOR_VERSION = "1.2"
 GT_COLUMNS: tuple[str, ...] = ("frame", "t", "id", "x", "y", "vx", "vy", "visible")
 DEFAULT_START = datetime(2025, 6, 1, 12, 0, 0)
 
@@ -347,24 +347,29 @@ class SceneSimulator:
         # static echoes share a phase jitter per cluster (object x 20 deg of azimuth): the
         # cluster fields are precomputed once, a frame only mixes them
         st = self.static
-        self.cl_s, self.f_s = self._clusters(st.fixed, st.owner)
-        self.cl_g, self.f_g = self._clusters(st.ghosts, st.owner[st.ghost_src])
+        key_s = self._keys(st.fixed, st.owner)
+        key_g = self._keys(st.ghosts, st.owner[st.ghost_src])
+        self.cluster_keys = np.unique(np.concatenate([key_s, key_g]))
+        self.cl_s, self.f_s = self._clusters(st.fixed, key_s, self.cluster_keys)
+        self.cl_g, self.f_g = self._clusters(st.ghosts, key_g, self.cluster_keys)
 
     @staticmethod
-    def _clusters(fx: FixedEchoes, owner: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.complex64]]:
+    def _keys(fx: FixedEchoes, owner: NDArray[np.int64]) -> NDArray[np.int64]:
         az_bin = np.floor(np.rad2deg(fx.az) / 20.0).astype(np.int64)
-        key = (owner + 10) * 100 + az_bin + 50
-        uniq, cl = np.unique(key, return_inverse=True)
+        return np.asarray((owner + 10) * 100 + az_bin + 50, dtype=np.int64)
+
+    @staticmethod
+    def _clusters(fx: FixedEchoes, keys: NDArray[np.int64], uniq: NDArray[np.int64]) -> tuple[NDArray[np.int64], NDArray[np.complex64]]:
+        cl = np.searchsorted(uniq, keys)
         fields = np.zeros((uniq.size, fx.rpsf.shape[0], fx.apsf.shape[1]), np.complex64)
         base = fx.amp * np.exp(1j * fx.phase)
-        for c in range(uniq.size):
+        for c in np.unique(cl):
             sel = np.flatnonzero(cl == c)
             fields[c] = field_from(fx.rpsf[:, sel], fx.apsf[sel], base[sel])
         return cl.astype(np.int64), fields
 
-    def _static_field(self, fx: FixedEchoes, cl: NDArray[np.int64], fields: NDArray[np.complex64], shadowed: NDArray[np.bool_]) -> NDArray[np.complex64]:
+    def _static_field(self, fx: FixedEchoes, cl: NDArray[np.int64], fields: NDArray[np.complex64], shadowed: NDArray[np.bool_], w: NDArray[np.complex64]) -> NDArray[np.complex64]:
         prm = self.prm
-        w = np.exp(1j * self.rng.normal(0.0, prm.static_phase_jitter_rad, fields.shape[0])).astype(np.complex64)
         out = np.tensordot(w, fields, axes=(0, 0)).astype(np.complex64)
         idx = np.flatnonzero(shadowed)
         if idx.size:
@@ -449,8 +454,10 @@ class SceneSimulator:
         st = self.static
         # static field: fixed phases with a little jitter, shadowed by walkers standing in front
         sh = blocked_by_circles(st.x, st.y, np.full(st.x.size, -5, dtype=np.int64), cx, cy, crad, cown)
-        f_static = self._static_field(st.fixed, self.cl_s, self.f_s, sh)
-        f_sghost = self._static_field(st.ghosts, self.cl_g, self.f_g, sh[st.ghost_src])
+        # one phase jitter per cluster, shared by an object's direct echoes and floor ghosts
+        w = np.exp(1j * rng.normal(0.0, prm.static_phase_jitter_rad, self.cluster_keys.size)).astype(np.complex64)
+        f_static = self._static_field(st.fixed, self.cl_s, self.f_s, sh, w)
+        f_sghost = self._static_field(st.ghosts, self.cl_g, self.f_g, sh[st.ghost_src], w)
         fields: list[NDArray[np.complex64]] = [f_static, f_sghost]
         labels: list[int] = [LABEL_STATIC, LABEL_GHOST]
         # per-frame echoes grouped by label
