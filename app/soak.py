@@ -47,6 +47,7 @@ class SoakConfig:
     viewers: int = 5
     seconds: float = 300.0
     viser: bool = True
+    viser_viewers: int | None = None  # how many viewers also hold a viser socket (None = all)
     frame_interval_s: float = 0.25
     warmup_s: float = 10.0
     drain_timeout_s: float = 120.0
@@ -215,8 +216,9 @@ def run_soak(
 
     threads: list[threading.Thread] = []
     readies: list[threading.Event] = []
-    for v in viewers:
-        targets = [viewer_events] + ([viewer_viser] if cfg.viser else [])
+    n_viser = len(viewers) if cfg.viser_viewers is None else cfg.viser_viewers
+    for k, v in enumerate(viewers):
+        targets = [viewer_events] + ([viewer_viser] if cfg.viser and k < n_viser else [])
         for target in targets:
             ev = threading.Event()
             th = threading.Thread(target=target, args=(v, ev), daemon=True)
@@ -337,7 +339,7 @@ def run_soak(
         "viewer_events_missed": sum(
             max(0, next(s.processed for s in streams if s.session_id == v.session_id) - v.events_processed) for v in viewers
         ),
-        "viewer_viser_messages": [v.viser_messages for v in viewers] if cfg.viser else [],
+        "viewer_viser_messages": [v.viser_messages for v in viewers[:n_viser]] if cfg.viser else [],
         "viewer_errors": [e for v in viewers for e in v.errors][:10],
     }
     if base_rss:

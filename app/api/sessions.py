@@ -61,7 +61,10 @@ def create_session(body: SessionCreate, svc: Svc) -> SessionOut:
     "/sessions/upload",
     response_model=UploadOut,
     status_code=201,
-    responses={**ERRORS, 413: {"description": "Above a size limit"}},
+    responses={
+        **ERRORS, 409: {"description": "Session name taken"}, 413: {"description": "Above a size limit"},
+        503: {"description": "Data dir not writable"}, 507: {"description": "Data dir full (min_free_bytes)"},
+    },
     openapi_extra=UPLOAD_BODY,
 )
 async def upload_session(request: Request, svc: Svc) -> UploadOut:

@@ -85,7 +85,10 @@ def make_router() -> APIRouter:
             page_cache["page"] = client_html()
         return HTMLResponse(page_cache["page"], headers={"Cache-Control": "no-cache"})
 
-    @router.get("/viser/s/{sid}/replay.html", summary="Standalone offline HTML replay of a session")
+    @router.get(
+        "/viser/s/{sid}/replay.html", summary="Standalone offline HTML replay of a session",
+        responses={404: {"description": "Unknown session"}},
+    )
     async def viser_replay(request: Request, sid: int, start: int = 0, stop: int | None = None, max_width: int = 300) -> Response:
         hub = _hub(request)
         if not await run_in_threadpool(hub.session_exists, sid):
