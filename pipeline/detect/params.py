@@ -81,6 +81,12 @@ class BoundaryParams(_Stage):
     """Object boundary filter: a rim around red structure where blue pixels are dropped."""
 
     rim_px: int = Field(default=20, ge=0, le=200)
+    require_foreground: bool = Field(
+        default=False,
+        description="candidate pixels must also be foreground in this frame (drops the decaying "
+        "trail of blue pixels a mover leaves behind, which drags centroids back and merges "
+        "neighbours)",
+    )
 
 
 class ConsolidateParams(_Stage):

@@ -248,6 +248,8 @@ def detect_step(
     cand_mask = boundary.candidate_mask(
         blue_mask, red_mask, params.boundary.rim_px, box_mask, geo.exclusion
     )
+    if params.boundary.require_foreground:
+        np.logical_and(cand_mask, foreground, out=cand_mask)
     lap("boundary")
     bp = params.blue
     blue_res = dbscan_mask(cand_mask, bp.eps_m, bp.min_samples, sensor.pixel_size, origin, bp.algorithm)
