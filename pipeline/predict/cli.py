@@ -32,6 +32,9 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "--label", choices=("auto", "columns", "self"), default="auto",
         help="targets from the x_1s,y_1s columns (auto: when present) or the track itself",
     )
+    p.add_argument(
+        "--mirror", action="store_true", help="augment with every sequence mirrored in x"
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)
 
@@ -75,7 +78,7 @@ def _train(args: argparse.Namespace) -> int:
 
     cfg = TrainConfig(
         epochs=args.epochs, lr=args.lr, seed=args.seed, threads=args.threads,
-        time_budget_s=args.time_budget,
+        time_budget_s=args.time_budget, mirror=args.mirror,
     )
     meta = train_and_save(
         args.train, args.val, args.out, cfg, init_path=args.init,

@@ -25,6 +25,6 @@ class PredictorParams(BaseModel):
     model_path: str | None = Field(default=None, description="LSTM checkpoint; None = the shipped default")
     horizon_s: float = Field(default=1.0, gt=0.0, le=10.0)
     max_gap_s: float = Field(default=0.375, gt=0.0, le=60.0, description="longer steps are gaps (s)")
-    kalman_accel_std: float = Field(default=1.0, gt=0.0, le=100.0, description="m/s^2")
-    kalman_meas_std: float = Field(default=0.1, gt=0.0, le=10.0, description="m")
+    kalman_accel_std: float = Field(default=4.0, gt=0.0, le=100.0, description="m/s^2")
+    kalman_meas_std: float = Field(default=0.2, gt=0.0, le=10.0, description="m")
     kalman_reset_gap_s: float = Field(default=2.0, gt=0.0, le=600.0, description="s")

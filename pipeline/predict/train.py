@@ -47,6 +47,7 @@ class TrainConfig:
     seed: int = 0
     threads: int = 2
     time_budget_s: float | None = None
+    mirror: bool = False
 
 
 @dataclass
@@ -64,7 +65,11 @@ class TrainResult:
 Chunk = tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.bool_]]
 
 
-def _chunks(seqs: Sequence[TrackSequence], norm: Norm, max_len: int) -> list[Chunk]:
+def _chunks(
+    seqs: Sequence[TrackSequence], norm: Norm, max_len: int, mirror: bool = False
+) -> list[Chunk]:
+    """Training chunks; ``mirror`` adds every chunk mirrored in x (x -> -x, a symmetry of the
+    sensor geometry about its axis), doubling the data."""
     out: list[Chunk] = []
     for s in seqs:
         if not s.mask_1s.any():
@@ -73,7 +78,15 @@ def _chunks(seqs: Sequence[TrackSequence], norm: Norm, max_len: int) -> list[Chu
         d, m = sequence_to_targets(s, norm)
         for a in range(0, len(s), max_len):
             if m[a : a + max_len].any():
-                out.append((f[a : a + max_len], d[a : a + max_len], m[a : a + max_len]))
+                fc, dc, mc = f[a : a + max_len], d[a : a + max_len], m[a : a + max_len]
+                out.append((fc, dc, mc))
+                if mirror:
+                    fm = fc.copy()
+                    fm[:, 0] *= -1.0
+                    fm[:, 2] *= -1.0
+                    dm = dc.copy()
+                    dm[:, 0] *= -1.0
+                    out.append((fm, dm, mc))
     return out
 
 
@@ -155,7 +168,7 @@ def train_model(
     model = DisplacementLSTM(init.arch if init is not None else arch)
     if init is not None:
         model.load_state_dict(init.state_dict())
-    chunks = _chunks(train_seqs, norm, cfg.max_len)
+    chunks = _chunks(train_seqs, norm, cfg.max_len, cfg.mirror)
     if not chunks:
         raise ValueError("training data has no labelled rows (+1 s targets)")
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)

@@ -1,0 +1,188 @@
+"""Rebuild the shipped +1 s model from scratch: ``python -m pipeline.predict.retrain_default``.
+
+Steps (each skipped when its output already exists in ``--workdir``, so a run can resume):
+
+1. ``simulate-trajectories``: 90 min training / 30 min validation (the dissertation's recipe).
+2. ``simulate-session`` + ``track`` + ``label-tracks`` for every scene x seed of the training
+   seeds and of the held-out seeds: pipeline-extracted tracks labelled with ground-truth futures.
+3. ``train`` two models: ``lstm_sim`` (simulated trajectories only, the dissertation's recipe)
+   and ``lstm_pipeline`` (pipeline-extracted tracks only, x-mirror augmentation, up to 60
+   epochs; early stopping on the validation sessions, which are separate renders).
+4. ``evaluate-prediction`` of both beside cv and kalman on the held-out pipeline tracks and on
+   the simulated validation set; ``report.json`` holds every figure.
+5. With ``--install``, copy the model that is best on held-out pipeline tracks to
+   ``pipeline/predict/default_lstm.pt`` (the README/docs say which predictor is the default).
+
+Everything is seeded; the same code and seeds give the same data and models (CPU, same thread
+count).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+SCENES = ("lab", "corridor", "crowd", "stop_and_go")
+TRAIN_SEEDS = (201,)
+VAL_SEEDS = (902,)
+HELDOUT_SEEDS = (901,)
+SESSION_SECONDS = 60.0
+
+
+def _run(cmd: list[str], log: Path) -> None:
+    print("+ " + " ".join(cmd), file=sys.stderr, flush=True)
+    t0 = time.perf_counter()
+    with open(log, "a", encoding="utf-8") as fh:
+        fh.write("+ " + " ".join(cmd) + "\n")
+        fh.flush()
+        rc = subprocess.call(cmd, stdout=fh, stderr=fh)
+    if rc != 0:
+        raise SystemExit(f"command failed ({rc}): {' '.join(cmd)}; see {log}")
+    print(f"  done in {time.perf_counter() - t0:.0f} s", file=sys.stderr, flush=True)
+
+
+def _pipe(*args: str) -> list[str]:
+    return [sys.executable, "-m", "pipeline", *args]
+
+
+def session_dataset(work: Path, scene: str, seed: int, seconds: float, log: Path) -> Path:
+    """Render, track and label one session; returns the labelled dataset CSV."""
+    sess = work / "sessions" / f"{scene}_{seed}"
+    trk = work / "tracks" / f"{scene}_{seed}"
+    lab = work / "labelled" / f"{scene}_{seed}.csv"
+    if lab.exists():
+        return lab
+    if not (sess / "ground_truth.csv").exists():
+        _run(
+            _pipe("simulate-session", "--scene", scene, "--seed", str(seed),
+                  "--seconds", f"{seconds:g}", "--out", str(sess)),
+            log,
+        )
+    if not (trk / "tracks.csv").exists():
+        _run(_pipe("track", str(sess), "--out", str(trk), "--predictor", "none", "--no-progress"), log)
+    _run(
+        _pipe("label-tracks", str(trk / "tracks.csv"), "--ground-truth",
+              str(sess / "ground_truth.csv"), "--out", str(lab), "--id-prefix", f"{scene}{seed}-"),
+        log,
+    )
+    return lab
+
+
+def _eval(model: Path | str, data: Path, log: Path) -> dict[str, Any]:
+    out = subprocess.run(
+        _pipe("evaluate-prediction", "--model", str(model), "--data", str(data), "--json"),
+        check=True, capture_output=True, text=True,
+    )
+    with open(log, "a", encoding="utf-8") as fh:
+        fh.write(out.stderr)
+    return dict(json.loads(out.stdout))
+
+
+KF_ACCEL = (0.1, 0.3, 0.5, 1.0, 2.0, 4.0)
+KF_MEAS = (0.05, 0.1, 0.2, 0.3, 0.5)
+
+
+def tune_kalman(data: Path) -> dict[str, Any]:
+    """Grid search of the kalman baseline's noise settings on ``data`` (training tracks only).
+
+    Returns every grid point's RMSE and the best (accel_std, meas_std); the package defaults
+    in ``PredictorParams`` are set from this on the pipeline training tracks, so the baseline
+    every report shows is a tuned one, not a straw man.
+    """
+    from pipeline.metrics.prediction import euclidean_errors, summarize
+    from pipeline.predict.dataset import read_tracks_csv, targets_of
+    from pipeline.predict.kalman import KalmanPredictor
+
+    table = read_tracks_csv(data, confirmed_only=True)
+    t1, _ = targets_of(table)
+    grid = []
+    for a in KF_ACCEL:
+        for m in KF_MEAS:
+            r = summarize(euclidean_errors(KalmanPredictor(accel_std=a, meas_std=m).predict_table(table), t1))
+            grid.append({"accel_std": a, "meas_std": m, "rmse_m": r["rmse_m"], "hit_rate": r["hit_rate"]})
+    best = min(grid, key=lambda g: g["rmse_m"])
+    return {"data": str(data), "grid": grid, "best": best}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m pipeline.predict.retrain_default", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--workdir", default="build/retrain_default", help="data, models and report")
+    ap.add_argument("--seed", type=int, default=0, help="training seed")
+    ap.add_argument("--seconds", type=float, default=SESSION_SECONDS, help="seconds per session")
+    ap.add_argument("--train-seeds", type=int, nargs="*", default=list(TRAIN_SEEDS))
+    ap.add_argument("--val-seeds", type=int, nargs="*", default=list(VAL_SEEDS))
+    ap.add_argument("--heldout-seeds", type=int, nargs="*", default=list(HELDOUT_SEEDS))
+    ap.add_argument("--scenes", nargs="*", default=list(SCENES))
+    ap.add_argument("--data-only", action="store_true", help="stop after building the data")
+    ap.add_argument("--install", action="store_true", help="copy the best model to the package")
+    args = ap.parse_args(argv)
+
+    from pipeline.predict.dataset import concat_csvs
+
+    work = Path(args.workdir)
+    work.mkdir(parents=True, exist_ok=True)
+    log = work / "log.txt"
+    sim_train = work / "sim_train.csv"
+    sim_val = work / "sim_val.csv"
+    if not sim_train.exists():
+        _run(_pipe("simulate-trajectories", "--minutes", "90", "--seed", "1", "--out", str(sim_train)), log)
+    if not sim_val.exists():
+        _run(_pipe("simulate-trajectories", "--minutes", "30", "--seed", "2", "--out", str(sim_val)), log)
+
+    # held-out first: it is what every report needs
+    sets: dict[str, list[Path]] = {"heldout": [], "val": [], "train": []}
+    for name, seeds in (("heldout", args.heldout_seeds), ("val", args.val_seeds), ("train", args.train_seeds)):
+        for seed in seeds:
+            for scene in args.scenes:
+                sets[name].append(session_dataset(work, scene, seed, args.seconds, log))
+    for name, files in sets.items():
+        concat_csvs(files, work / f"pipeline_{name}.csv")
+    tuning = tune_kalman(work / "pipeline_train.csv")
+    (work / "kalman_tuning.json").write_text(json.dumps(tuning, indent=1))
+    print(f"kalman tuned on pipeline_train.csv: {tuning['best']}", file=sys.stderr)
+    if args.data_only:
+        return 0
+
+    models = work / "models"
+    m_sim = models / "lstm_sim.pt"
+    m_pipe = models / "lstm_pipeline.pt"
+    common = ["--seed", str(args.seed), "--no-progress"]
+    if not m_sim.exists():
+        _run(_pipe("train", "--train", str(sim_train), "--val", str(sim_val), "--out", str(m_sim), *common), log)
+    if not m_pipe.exists():
+        _run(
+            _pipe("train", "--train", str(work / "pipeline_train.csv"), "--val",
+                  str(work / "pipeline_val.csv"), "--out", str(m_pipe), "--mirror",
+                  "--epochs", "60", "--threads", "1", *common),
+            log,
+        )
+    report: dict[str, Any] = {"models": {}, "heldout_files": [str(p) for p in sets["heldout"]]}
+    for name, path in (("lstm_sim", m_sim), ("lstm_pipeline", m_pipe)):
+        report["models"][name] = {
+            "pipeline_heldout": _eval(path, work / "pipeline_heldout.csv", log),
+            "sim_val": _eval(path, sim_val, log),
+        }
+    (work / "report.json").write_text(json.dumps(report, indent=1, sort_keys=True))
+    best = min(
+        report["models"],
+        key=lambda k: report["models"][k]["pipeline_heldout"]["results"]["lstm"]["rmse_m"],
+    )
+    print(json.dumps({k: {s: v[s]["results"] for s in v} for k, v in report["models"].items()}, indent=1))
+    print(f"best on held-out pipeline tracks: {best}")
+    if args.install:
+        from pipeline.predict.lstm import DEFAULT_MODEL_PATH
+
+        shutil.copyfile(models / f"{best}.pt", DEFAULT_MODEL_PATH)
+        print(f"installed {best} as {DEFAULT_MODEL_PATH}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
