@@ -8,7 +8,8 @@ unless ``--no-viser``, the viser client's websocket through the ``/viser`` proxy
 a lab would have open). The server is a subprocess (``python -m app`` on a temp data dir)
 unless ``--server URL`` is given.
 
-Figures: frames sent / acknowledged (stored) / processed and lost; latency from frame arrival
+Figures: frames sent / acknowledged (stored) / processed, lost (acknowledged, then missing or
+never processed) and unacknowledged (the connection died first); latency from frame arrival
 at the server to its results (the ``latency_ms`` the server reports) and from the client's
 send to the ``processed`` message back (p50 / p99 / max); the server's RSS (start after
 warm-up, end, max, growth); the backlog drain time (last frame sent -> last frame processed);
@@ -243,7 +244,10 @@ def run_soak(
 
     def stream(s: StreamStats, start_at: float) -> None:
         try:
-            with connect(f"{base}/api/sessions/{s.session_id}/stream", additional_headers=ws_headers, max_size=None) as ws:
+            # no client keepalive: a sensor client waits on TCP backpressure rather than
+            # dropping a slow server (frames then queue at the client, seen in client latency)
+            with connect(f"{base}/api/sessions/{s.session_id}/stream", additional_headers=ws_headers,
+                         max_size=None, ping_interval=None) as ws:
                 done = threading.Event()
 
                 def reader() -> None:
@@ -303,9 +307,11 @@ def run_soak(
     # every frame stored and processed, seen through the REST API
     rest_missing_frames = 0
     rest_missing_results = 0
+    rest_missing_acked = 0
     for s in streams:
         info = http.get(f"/api/sessions/{s.session_id}").raise_for_status().json()
         rest_missing_frames += max(0, s.sent - int(info["frame_count"]))
+        rest_missing_acked += max(0, s.stored - int(info["frame_count"]))
         rid = info["live_run_id"]
         got: set[int] = set()
         if rid is not None:
@@ -329,7 +335,10 @@ def run_soak(
         "frames_sent": sent,
         "frames_stored_acked": stored,
         "frames_processed": processed,
-        "frames_lost": (sent - stored) + (stored - processed),
+        # acknowledged (durably stored) by the server, then missing or never processed
+        "frames_lost": (stored - processed) + rest_missing_acked,
+        # sent, but the connection died before the server acknowledged them (the client resends)
+        "frames_unacknowledged": sent - stored,
         "rest_missing_frames": rest_missing_frames,
         "rest_missing_results": rest_missing_results,
         "latency_server_ms": percentiles([x for s in streams for x in s.server_ms]),
@@ -351,7 +360,8 @@ def run_soak(
     p99 = figures["latency_server_ms"].get("p99", float("inf"))
     growth = figures.get("rss_mb", {}).get("growth", 0.0)
     figures["verdict"] = {
-        "no_frame_lost": figures["frames_lost"] == 0 and rest_missing_frames == 0 and rest_missing_results == 0,
+        "no_frame_lost": figures["frames_lost"] == 0 and figures["frames_unacknowledged"] == 0
+        and rest_missing_frames == 0 and rest_missing_results == 0,
         "p99_within_target": p99 <= cfg.p99_target_ms,
         "memory_within_target": growth <= cfg.max_growth_mb,
     }

@@ -21,7 +21,8 @@ def check(fig: dict[str, object], cfg: SoakConfig) -> None:
     print({k: v for k, v in fig.items() if k != "config"})
     n = cfg.streams * round(cfg.seconds * cfg.rate_hz)
     assert fig["frames_sent"] == n and fig["frames_stored_acked"] == n and fig["frames_processed"] == n, fig
-    assert fig["frames_lost"] == 0 and fig["rest_missing_frames"] == 0 and fig["rest_missing_results"] == 0
+    assert fig["frames_lost"] == 0 and fig["frames_unacknowledged"] == 0
+    assert fig["rest_missing_frames"] == 0 and fig["rest_missing_results"] == 0
     assert fig["stream_errors"] == [] and fig["viewer_errors"] == []
     assert fig["viewer_events_missed"] == 0
     lat = fig["latency_server_ms"]
