@@ -25,7 +25,7 @@ def replay_html(viewer: SessionViewer, start: int = 0, stop: int | None = None, 
     start = max(0, min(start, stop))
     scratch = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     try:
-        set_top_down_camera(scratch.initial_camera, viewer.sensor)
+        set_top_down_camera(scratch.initial_camera, viewer.sensor, viewport=(1200, 760), panel_px=0)
         layers = SceneLayers(scratch, viewer.sensor, jpeg_quality=75)
         layers.set_visible(viewer.scene.visible)
         layers.set_font_scale(viewer.scene.font_scale)

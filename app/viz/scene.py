@@ -52,19 +52,16 @@ SEGMENT_THICKNESS = {
 }
 
 
-def set_top_down_camera(target: Any, sensor: SensorConfig, distance: float = 5.6, x_shift: float = 0.9) -> None:
-    """Point a camera (``server.initial_camera`` or ``client.camera``) straight down at the map.
+def set_top_down_camera(target: Any, sensor: SensorConfig, viewport: tuple[int, int] = (1000, 760), panel_px: int = 410) -> None:
+    """Point a camera (``server.initial_camera``) straight down at the map, framed by
+    `fit_camera` for a ``viewport`` (width, height) px canvas with the GUI panel on the right.
 
-    Scene up is +y (away from the sensor), so the map shows x to the right and y upwards. The
-    view centre is shifted ``x_shift`` m to the right so the GUI panel does not hide the map.
+    Scene up is +y (set by `SceneLayers`), so the map shows x to the right and y upwards.
     """
-    cx = (sensor.fov_x[0] + sensor.fov_x[1]) / 2 + x_shift
-    cy = (0.0 + sensor.fov_y[1]) / 2
-    target.position = (cx, cy, distance)  # position first: on a client camera it drags look_at
-    target.look_at = (cx, cy, 0.0)
-    # No explicit camera up: the scene's up direction (+y, `SceneLayers`) orients the view, and
-    # setting a camera up vector made the 1.1.1 client stall for ~45 s in software WebGL.
     target.fov = 0.9
+    pos, look = fit_camera(viewport[0], viewport[1], sensor, panel_px=panel_px, fov=0.9)
+    target.position = pos  # position first: on a client camera it drags look_at along
+    target.look_at = look
 
 
 def fit_camera(

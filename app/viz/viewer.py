@@ -30,7 +30,7 @@ from app.viz import draw, params_ui, tables
 from app.viz.adapt import view_from_json
 from app.viz.backend import VizBackend
 from app.viz.layers import LayerCache
-from app.viz.scene import SceneLayers, fit_camera, set_top_down_camera
+from app.viz.scene import SceneLayers, set_top_down_camera
 from pipeline.config import SensorConfig
 from pipeline.frames import decode_png
 
@@ -89,17 +89,13 @@ class SessionViewer:
         self._load_ground_truth()
 
         server = self.server
-        set_top_down_camera(server.initial_camera, self.sensor)
+        # Frame the map for a ~1000 x 760 px canvas (the landing page's embedded view) left of the
+        # GUI panel. Not re-fitted per client: moving a client's camera from the server made the
+        # 1.1.1 client stall for up to a minute in software WebGL.
+        set_top_down_camera(server.initial_camera, self.sensor, viewport=(1000, 760))
         server.gui.configure_theme(control_width="large", dark_mode=True, show_logo=False, show_share_button=False)
         self.scene = SceneLayers(server, self.sensor)
         self._build_gui()
-
-        @server.on_client_connect
-        def _(client: viser.ClientHandle) -> None:
-            # The client applies the initial camera after connecting; fit afterwards.
-            t = threading.Timer(0.7, self.fit_client_camera, args=(client,))
-            t.daemon = True
-            t.start()
 
         @server.scene.on_click()
         def _(event: viser.SceneClickEvent) -> None:
@@ -119,17 +115,6 @@ class SessionViewer:
             self.show_run(int(rid))
         else:
             self.request_render()
-
-    def fit_client_camera(self, client: viser.ClientHandle) -> None:
-        """Frame the whole map left of the GUI panel in this client's canvas."""
-        cam = client.camera
-        w, h = cam.image_width, cam.image_height
-        if w <= 0 or h <= 0:
-            return
-        pos, look = fit_camera(w, h, self.sensor, panel_px=410, fov=cam.fov)
-        with client.atomic():
-            cam.position = pos  # position first: it drags look_at along
-            cam.look_at = look
 
     # ------------------------------------------------------------------ data
     def _load_ground_truth(self) -> None:
