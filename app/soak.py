@@ -71,6 +71,7 @@ class StreamStats:
     last_sent_at: float = 0.0
     last_processed_at: float = 0.0
     processed_indices: set[int] = field(default_factory=set)
+    acked_indices: set[int] = field(default_factory=set)
 
 
 @dataclass
@@ -257,6 +258,7 @@ def run_soak(
                             now = time.perf_counter()
                             if m["type"] == "stored":
                                 s.stored += 1
+                                s.acked_indices.add(int(m["index"]))
                             elif m["type"] == "processed":
                                 idx = int(m["index"])
                                 if idx not in s.processed_indices:
@@ -304,29 +306,41 @@ def run_soak(
         th.join(timeout=10)
     rss_thread.join(timeout=5)
 
-    # every frame stored and processed, seen through the REST API
-    rest_missing_frames = 0
-    rest_missing_results = 0
-    rest_missing_acked = 0
-    for s in streams:
+    # every frame stored and processed, seen through the REST API (after the backlog drained:
+    # the server goes on processing what it stored even when a client's socket died)
+    def results_of(s: StreamStats) -> tuple[int, set[int]]:
         info = http.get(f"/api/sessions/{s.session_id}").raise_for_status().json()
-        rest_missing_frames += max(0, s.sent - int(info["frame_count"]))
-        rest_missing_acked += max(0, s.stored - int(info["frame_count"]))
-        rid = info["live_run_id"]
-        got: set[int] = set()
+        rid, got = info["live_run_id"], set[int]()
         if rid is not None:
             start = 0
             while start < s.sent:
                 page = http.get(f"/api/runs/{rid}/results", params={"start": start, "stop": s.sent}).raise_for_status().json()
                 got.update(int(f["index"]) for f in page["frames"])
                 start = int(page["stop"])
-        rest_missing_results += len(set(range(s.sent)) - got)
+        return int(info["frame_count"]), got
+
+    deadline = time.monotonic() + cfg.drain_timeout_s
+    rest: dict[int, tuple[int, set[int]]] = {}
+    while True:
+        rest = {s.session_id: results_of(s) for s in streams}
+        if all(len(got) >= count for count, got in rest.values()) or time.monotonic() > deadline:
+            break
+        time.sleep(1.0)
+    drained_at = time.perf_counter()
+    rest_missing_frames = sum(max(0, s.sent - rest[s.session_id][0]) for s in streams)
+    rest_missing_results = sum(len(set(range(s.sent)) - rest[s.session_id][1]) for s in streams)
+    # acknowledged frames that are not stored with a result: the figure that must be 0
+    lost = sum(len(s.acked_indices - set(range(rest[s.session_id][0]))) + len(s.acked_indices - rest[s.session_id][1]) for s in streams)
     http.close()
 
     sent = sum(s.sent for s in streams)
     stored = sum(s.stored for s in streams)
     processed = sum(s.processed for s in streams)
-    drain = max((s.last_processed_at - s.last_sent_at) for s in streams) if streams else 0.0
+    last_sent = max((s.last_sent_at for s in streams), default=0.0)
+    if all(s.processed == s.sent and s.sent for s in streams):
+        drain = max(s.last_processed_at for s in streams) - last_sent
+    else:  # some results came only through the REST check
+        drain = drained_at - last_sent if last_sent else float("nan")
     base_rss = [m for t, m in rss if t - t_start >= cfg.warmup_s] or [m for _, m in rss]
     figures: dict[str, Any] = {
         "config": asdict(cfg),
@@ -336,14 +350,14 @@ def run_soak(
         "frames_stored_acked": stored,
         "frames_processed": processed,
         # acknowledged (durably stored) by the server, then missing or never processed
-        "frames_lost": (stored - processed) + rest_missing_acked,
+        "frames_lost": lost,
         # sent, but the connection died before the server acknowledged them (the client resends)
         "frames_unacknowledged": sent - stored,
         "rest_missing_frames": rest_missing_frames,
         "rest_missing_results": rest_missing_results,
         "latency_server_ms": percentiles([x for s in streams for x in s.server_ms]),
         "latency_client_ms": percentiles([x for s in streams for x in s.client_ms]),
-        "backlog_drain_s": round(max(0.0, drain), 3),
+        "backlog_drain_s": round(max(0.0, drain), 3) if drain == drain else None,
         "stream_errors": [e for s in streams for e in s.errors][:10],
         "viewer_events_missed": sum(
             max(0, next(s.processed for s in streams if s.session_id == v.session_id) - v.events_processed) for v in viewers
