@@ -16,7 +16,8 @@ detections:
 - why missed: for each visible GT with no detection within 0.5 m, the stage that removed the
   nearest candidate within 0.5 m (``blue_extent``, ``consolidate``), or, when no candidate
   was near, what its pixels were (within 0.25 m of the GT): ``red`` (absorbed into the red
-  band), ``masked`` (blue pixels dropped by the rim / boxes / exclusion), ``dbscan`` (candidate
+  band), ``masked_box`` (blue pixels, the GT inside a red or occlusion box), ``masked_rim``
+  (blue pixels dropped by the rim around red structure or the exclusion mask), ``dbscan`` (candidate
   pixels that formed no cluster), ``blue_low`` / ``no_foreground`` (no blue pixels / no
   foreground at all).
 
@@ -185,7 +186,10 @@ def why_missed(res: DetectionResult, xy: NDArray[np.float64], sensor: SensorConf
     if n(res.candidate_mask) >= 15:
         return "dbscan"
     if n(res.blue_mask) >= 15:
-        return "masked"
+        for b in (*res.occlusion_boxes, *(c.box_px for c in res.red_clusters)):
+            if b.col0 <= col <= b.col1 and b.row0 <= row <= b.row1:
+                return "masked_box"
+        return "masked_rim"
     if n(res.red_mask) >= 15:
         return "red"
     if n(res.foreground) >= 15:

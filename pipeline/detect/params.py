@@ -40,6 +40,14 @@ class PatsParams(_Stage):
     protect_radius_m: float = Field(
         default=0.5, ge=0.0, le=5.0, description="ID-protection radius (m)"
     )
+    protect_min_radius_m: float = Field(
+        default=0.0,
+        ge=0.0,
+        le=5.0,
+        description="protection discs are at least this large whatever radius the tracker asks "
+        "for (a standing walker's echo is wider than a small tracker disc; the rest of it turns "
+        "red and its rim and occlusion box then hide the walker); 0 = the tracker's radius",
+    )
     protect_cap: int = Field(
         default=4, ge=0, le=255, description="score cap inside protection discs"
     )

@@ -222,6 +222,7 @@ def detect_step(
         score_fg = np.greater(foreground, occ)  # foreground and not occluded
     scores = pats.update_scores(state.scores, score_fg, held, pp.score_max)
     radius = pp.protect_radius_m if protect_radius_m is None else float(protect_radius_m)
+    radius = max(radius, pp.protect_min_radius_m)
     if protected_xy is not None:
         prot = pats.protection_mask(shape, geo.col_x, geo.row_y, protected_xy, radius)
         pats.apply_cap(scores, prot, pp.protect_cap)
