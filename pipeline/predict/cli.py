@@ -26,7 +26,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--epochs", type=int, default=30, help="maximum epochs (early stopping, patience 5)")
     p.add_argument("--lr", type=float, default=1e-3)
-    p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (1: fastest on a shared machine)")
     p.add_argument("--time-budget", type=float, default=None, help="stop after this many seconds")
     p.add_argument(
         "--label", choices=("auto", "columns", "self"), default="auto",

@@ -21,7 +21,7 @@ class PredictorParams(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    kind: Literal["lstm", "cv", "kalman", "none"] = "kalman"
+    kind: Literal["lstm", "cv", "kalman", "none"] = "lstm"
     model_path: str | None = Field(default=None, description="LSTM checkpoint; None = the shipped default")
     horizon_s: float = Field(default=1.0, gt=0.0, le=10.0)
     max_gap_s: float = Field(default=0.375, gt=0.0, le=60.0, description="longer steps are gaps (s)")

@@ -155,7 +155,11 @@ def main(argv: list[str] | None = None) -> int:
     m_pipe = models / "lstm_pipeline.pt"
     common = ["--seed", str(args.seed), "--no-progress"]
     if not m_sim.exists():
-        _run(_pipe("train", "--train", str(sim_train), "--val", str(sim_val), "--out", str(m_sim), *common), log)
+        _run(
+            _pipe("train", "--train", str(sim_train), "--val", str(sim_val), "--out", str(m_sim),
+                  "--epochs", "5", "--threads", "1", *common),
+            log,
+        )
     if not m_pipe.exists():
         _run(
             _pipe("train", "--train", str(work / "pipeline_train.csv"), "--val",

@@ -45,7 +45,7 @@ class TrainConfig:
     lr_factor: float = 0.5
     max_len: int = 256
     seed: int = 0
-    threads: int = 2
+    threads: int = 1
     time_budget_s: float | None = None
     mirror: bool = False
 
