@@ -89,10 +89,10 @@ class SessionViewer:
         self._load_ground_truth()
 
         server = self.server
-        # Frame the map for a ~1000 x 760 px canvas (the landing page's embedded view) left of the
+        # Frame the map for a ~880 x 720 px canvas (the landing page's embedded view) left of the
         # GUI panel. Not re-fitted per client: moving a client's camera from the server made the
         # 1.1.1 client stall for up to a minute in software WebGL.
-        set_top_down_camera(server.initial_camera, self.sensor, viewport=(1000, 760))
+        set_top_down_camera(server.initial_camera, self.sensor, viewport=(880, 720))
         server.gui.configure_theme(control_width="large", dark_mode=True, show_logo=False, show_share_button=False)
         self.scene = SceneLayers(server, self.sensor)
         self._build_gui()
@@ -952,4 +952,5 @@ class SessionViewer:
             self.layer_cache.stop()
         with self._render_cv:
             self._render_cv.notify_all()
+        self._render_thread.join(timeout=5.0)  # let a frame being drawn finish first
         self.server.stop()
