@@ -149,3 +149,36 @@ def test_quality_figures_on_a_scripted_session(tmp_path: Path, sensor: SensorCon
     assert q["missed_because"] == {"no_foreground": 8}
     acc = QualityAccumulator()
     assert acc.summary()["frames"] == 0
+
+
+def test_protect_min_radius_widens_small_tracker_discs(sensor: SensorConfig) -> None:
+    # a static disc r = 0.3 m held for 6 frames, protected at its centre with a 0.1 m disc:
+    # outside 0.1 m it turns red (s >= 5); with protect_min_radius_m 0.5 it all stays blue
+    x, y = pixel_grid_m(sensor)
+    img = np.where((x - 0.0) ** 2 + (y - 2.0) ** 2 <= 0.3**2, 200, 0).astype(np.uint8)
+    centre = np.array([[0.0, 2.0]])
+    for min_r, red_expected in ((0.0, True), (0.5, False)):
+        det = Detector(sensor, _binary({"pats": {"warmup_frames": 0, "protect_min_radius_m": min_r}}))
+        for i in range(6):
+            res = det.step(_frame(img, i), centre, 0.1)
+        assert bool(res.red_mask.any()) == red_expected
+        assert res.scores.max() == (6 if red_expected else 4)
+
+
+def test_detect_quality_cli(tmp_path: Path, sensor: SensorConfig, capsys: pytest.CaptureFixture[str]) -> None:
+    from pipeline.cli import main
+
+    x, y = pixel_grid_m(sensor)
+    folder = tmp_path / "s" / "frames"
+    folder.mkdir(parents=True)
+    rows = ["frame,t,id,x,y,vx,vy,visible"]
+    for i in range(6):
+        cx = -1.0 + 0.2 * i
+        img = np.where((x - cx) ** 2 + (y - 2.0) ** 2 <= 0.15**2, 200, 0).astype(np.uint8)
+        (folder / f"f{i:02d}.png").write_bytes(encode_png(img))
+        rows.append(f"{i},{0.25 * i:.3f},1,{cx:.4f},2.0000,0.8,0,1")
+    (tmp_path / "s" / "ground_truth.csv").write_text("\n".join(rows) + "\n")
+    assert main(["detect-quality", str(tmp_path / "s"), "--profile", "sim_tuned", "--json", "--no-track"]) == 0
+    q = json.loads(capsys.readouterr().out)
+    assert q["frames"] == 2 and q["visible_gt"] == 2  # 4 warm-up frames
+    assert q["recall_0.3"] == 1.0
