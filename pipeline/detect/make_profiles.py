@@ -14,7 +14,7 @@ from pipeline.detect.profiles import PROFILE_DIR
 
 # detection changes of the `sim_tuned` profile relative to the dissertation's defaults
 SIM_TUNED: dict[str, Any] = {
-    "boundary": {"require_foreground": True, "rim_px": 10},
+    "boundary": {"require_foreground": True},
     "consolidate": {"radius_m": 0.35, "representative": "weighted_mean"},
     "position": {"centroid": "intensity", "range_offset_m": 0.08},
 }
