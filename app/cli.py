@@ -9,6 +9,14 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+# Websocket settings of the server. Stream sockets are always read (frames wait in a bounded
+# queue to be stored, app/api/streams.py), so the keepalive's pongs are not stuck behind unread
+# frames; a 60 s pong timeout (uvicorn: 20 s) still drops dead peers within ~80 s but survives
+# a machine whose event loop is delayed by CPU contention. No per-message deflate: frames are
+# PNG already, and compressing every result / viser message costs event-loop CPU per viewer.
+WS_PING_INTERVAL_S = 20.0
+WS_PING_TIMEOUT_S = 60.0
+
 
 def _serve_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
@@ -48,7 +56,11 @@ def serve(argv: Sequence[str]) -> int:
     except (InsecureBind, TokenError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    config = uvicorn.Config(app, host=settings.host, port=settings.port, log_level=args.log_level)
+    config = uvicorn.Config(
+        app, host=settings.host, port=settings.port, log_level=args.log_level,
+        ws_ping_interval=WS_PING_INTERVAL_S, ws_ping_timeout=WS_PING_TIMEOUT_S,
+        ws_per_message_deflate=False, ws_max_size=settings.max_frame_bytes + 4096,
+    )
     server = uvicorn.Server(config)
 
     def announce() -> None:

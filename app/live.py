@@ -2,8 +2,11 @@
 session that receives frames.
 
 Frames arrive already stored (file + row); `LiveSession.submit` queues them and the worker
-processes them in order, stores each result in the session's live run and publishes
-``frame_processed`` with the arrival-to-result latency.
+processes them in order on its own thread (never on the server's event loop), stores each
+result in the session's live run and publishes ``frame_processed`` with the
+arrival-to-result latency. The result is encoded to JSON once (`EncodedResult`): the stored
+row and every websocket reuse that text. When frames are waiting, up to `BATCH_FRAMES` of them
+are processed and their results committed in one transaction.
 """
 
 from __future__ import annotations
@@ -23,6 +26,22 @@ from app.store import Store
 from pipeline.frames import Frame
 
 log = logging.getLogger(__name__)
+
+BATCH_FRAMES = 16  # at most this many waiting frames share one result commit
+BATCH_S = 0.05  # ... and at most this long of processing
+
+
+class EncodedResult(dict[str, Any]):
+    """A result dict that carries its JSON text (``.json``), encoded once by the live worker."""
+
+    def __init__(self, d: dict[str, Any], text: str):
+        super().__init__(d)
+        self.json = text
+
+
+def result_json(d: Any) -> str:
+    """JSON text of a result: the cached encoding of an `EncodedResult`, else ``json.dumps``."""
+    return d.json if isinstance(d, EncodedResult) else json.dumps(d)
 
 
 @dataclass
@@ -85,47 +104,79 @@ class LiveSession:
         return self._queue.qsize()
 
     def _loop(self) -> None:
-        while True:
+        stopping = False
+        while not stopping:
             item = self._queue.get()
             if item is None:
                 break
-            c0 = time.thread_time()
-            try:
-                r = self.pipeline.process(item.frame)
-                d = frame_result_dict(r)
-                self.processed += 1
-                self.last_index = item.frame.index
-                self.store.add_run_frames(
-                    self.run_id, [(d["index"], d["t"], json.dumps(d))], done=self.processed
-                )
-                latency = (time.perf_counter() - item.arrived) * 1e3
-                self.latencies_ms.append(latency)
-                self.cpu_ms.append((time.thread_time() - c0) * 1e3)
-                if len(self.latencies_ms) > 10_000:
-                    del self.latencies_ms[:5_000]
-                    del self.cpu_ms[:5_000]
-                item.result = d
+            batch = [item]
+            t_end = time.perf_counter() + BATCH_S
+            done: list[tuple[Pending, EncodedResult, float]] = []
+            while batch:
+                it = batch.pop()
+                c0 = time.thread_time()
+                try:
+                    r = self.pipeline.process(it.frame)
+                    d = frame_result_dict(r)
+                    done.append((it, EncodedResult(d, json.dumps(d)), time.thread_time() - c0))
+                except Exception as exc:  # noqa: BLE001 - record, tell viewers, keep streaming
+                    log.exception("live processing failed on session %d", self.session_id)
+                    it.error = f"{type(exc).__name__}: {exc}"
+                    self.bus.emit(
+                        "frame_failed", session_id=self.session_id, run_id=self.run_id,
+                        index=it.frame.index, error=it.error,
+                    )
+                    it.done.set()
+                if len(done) < BATCH_FRAMES and time.perf_counter() < t_end:
+                    try:
+                        nxt = self._queue.get_nowait()
+                    except queue.Empty:
+                        pass
+                    else:
+                        if nxt is None:
+                            stopping = True
+                        else:
+                            batch.append(nxt)
+            if done:
+                self._commit(done)
+
+    def _commit(self, done: list[tuple[Pending, EncodedResult, float]]) -> None:
+        """Store the batch's results in one transaction, then publish them in order.
+
+        ``done`` holds (frame, result, CPU seconds spent processing it)."""
+        c0 = time.thread_time()
+        try:
+            self.store.add_run_frames(
+                self.run_id, [(d["index"], d["t"], d.json) for _, d, _ in done],
+                done=self.processed + len(done),
+            )
+        except Exception as exc:  # noqa: BLE001 - e.g. disk full: tell viewers, keep streaming
+            log.exception("storing live results failed on session %d", self.session_id)
+            for it, _, _ in done:
+                it.error = f"{type(exc).__name__}: {exc}"
                 self.bus.emit(
-                    "frame_processed",
-                    session_id=self.session_id,
-                    run_id=self.run_id,
-                    index=d["index"],
-                    t=d["t"],
-                    result=d,
-                    latency_ms=latency,
+                    "frame_failed", session_id=self.session_id, run_id=self.run_id,
+                    index=it.frame.index, error=it.error,
                 )
-            except Exception as exc:  # noqa: BLE001 - record, tell viewers, keep streaming
-                log.exception("live processing failed on session %d", self.session_id)
-                item.error = f"{type(exc).__name__}: {exc}"
-                self.bus.emit(
-                    "frame_failed",
-                    session_id=self.session_id,
-                    run_id=self.run_id,
-                    index=item.frame.index,
-                    error=item.error,
-                )
-            finally:
-                item.done.set()
+                it.done.set()
+            return
+        now = time.perf_counter()
+        commit_cpu = (time.thread_time() - c0) / len(done)
+        for it, d, cpu in done:
+            self.processed += 1
+            self.last_index = it.frame.index
+            latency = (now - it.arrived) * 1e3
+            self.latencies_ms.append(latency)
+            self.cpu_ms.append((cpu + commit_cpu) * 1e3)
+            it.result = d
+            self.bus.emit(
+                "frame_processed", session_id=self.session_id, run_id=self.run_id,
+                index=d["index"], t=d["t"], result=d, latency_ms=latency,
+            )
+            it.done.set()
+        if len(self.latencies_ms) > 10_000:
+            del self.latencies_ms[:5_000]
+            del self.cpu_ms[:5_000]
 
     def stop(self, timeout: float = 10.0) -> None:
         """Process what is queued, then stop the thread."""

@@ -56,6 +56,10 @@ class SoakConfig:
     seed: int = 7
     p99_target_ms: float = 100.0
     max_growth_mb: float = 50.0
+    # frames a stream client has sent and not yet seen acknowledged (stored or refused) before
+    # it waits: below the server's per-socket backlog (app.api.streams.STREAM_INBOX_FRAMES),
+    # so a well-behaved client is never refused with "backpressure"
+    max_in_flight: int = 32
 
 
 @dataclass
@@ -72,6 +76,9 @@ class StreamStats:
     last_processed_at: float = 0.0
     processed_indices: set[int] = field(default_factory=set)
     acked_indices: set[int] = field(default_factory=set)
+    answered: int = 0  # frames answered "stored" or with an error
+    backpressure: int = 0  # frames refused with a 503 backpressure error
+    window_wait_s: float = 0.0  # time the sender waited for acknowledgements
 
 
 @dataclass
@@ -250,6 +257,12 @@ def run_soak(
             with connect(f"{base}/api/sessions/{s.session_id}/stream", additional_headers=ws_headers,
                          max_size=None, ping_interval=None) as ws:
                 done = threading.Event()
+                acks = threading.Condition()
+
+                def answered() -> None:
+                    with acks:
+                        s.answered += 1
+                        acks.notify_all()
 
                 def reader() -> None:
                     try:
@@ -259,6 +272,7 @@ def run_soak(
                             if m["type"] == "stored":
                                 s.stored += 1
                                 s.acked_indices.add(int(m["index"]))
+                                answered()
                             elif m["type"] == "processed":
                                 idx = int(m["index"])
                                 if idx not in s.processed_indices:
@@ -268,6 +282,10 @@ def run_soak(
                                     s.client_ms.append((now - s.send_times[idx]) * 1e3)
                                     s.last_processed_at = now
                             else:
+                                if m.get("backpressure"):
+                                    s.backpressure += 1
+                                if "seq" in m:
+                                    answered()
                                 s.errors.append(str(m)[:300])
                     except Exception as exc:  # noqa: BLE001
                         s.errors.append(f"reader: {type(exc).__name__}: {exc}")
@@ -282,6 +300,11 @@ def run_soak(
                     delay = target - time.perf_counter()
                     if delay > 0:
                         time.sleep(delay)
+                    w0 = time.perf_counter()
+                    with acks:
+                        while s.sent - s.answered >= cfg.max_in_flight and not done.is_set():
+                            acks.wait(timeout=1.0)
+                    s.window_wait_s += time.perf_counter() - w0
                     ws.send(json.dumps({"t": round(i * cfg.frame_interval_s, 6)}))
                     s.send_times[i] = time.perf_counter()
                     ws.send(frames[i % len(frames)])
@@ -358,6 +381,8 @@ def run_soak(
         "latency_server_ms": percentiles([x for s in streams for x in s.server_ms]),
         "latency_client_ms": percentiles([x for s in streams for x in s.client_ms]),
         "backlog_drain_s": round(max(0.0, drain), 3) if drain == drain else None,
+        "backpressure_refusals": sum(s.backpressure for s in streams),
+        "client_window_wait_s": round(sum(s.window_wait_s for s in streams), 2),
         "stream_errors": [e for s in streams for e in s.errors][:10],
         "viewer_events_missed": sum(
             max(0, next(s.processed for s in streams if s.session_id == v.session_id) - v.events_processed) for v in viewers

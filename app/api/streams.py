@@ -14,6 +14,9 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
+import logging
+import time
 from typing import Any
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
@@ -22,18 +25,56 @@ from fastapi.concurrency import run_in_threadpool
 from app.api.deps import error_status, ws_services
 from app.api.sessions import parse_frame_meta
 from app.events import AsyncQueueSubscriber, Event
+from app.live import result_json
 from app.security import require_free_space, storage_error
 from app.services import BadInput, NotFound
 
 router = APIRouter(tags=["streams"])
+log = logging.getLogger(__name__)
 
 
-async def _sender(ws: WebSocket, out: asyncio.Queue[dict[str, Any] | None]) -> None:
+# Frames read off a stream socket and waiting to be stored, per socket. The socket is always
+# read (so the websocket keepalive's ping/pong keeps flowing even when storing is slower than
+# the client sends); a frame that arrives when this backlog is full is answered with a 503
+# ``backpressure`` error naming its ``seq`` and is not stored: the client resends it later.
+STREAM_INBOX_FRAMES = 64
+STREAM_INBOX_BYTES = 64 * 1024 * 1024
+
+Outgoing = dict[str, Any] | str  # a dict is sent as JSON; a str is already-encoded JSON text
+
+
+async def _sender(ws: WebSocket, out: asyncio.Queue[Outgoing | None]) -> None:
     while True:
         msg = await out.get()
         if msg is None:
             return
-        await ws.send_json(msg)
+        if isinstance(msg, str):
+            await ws.send_text(msg)
+        else:
+            await ws.send_json(msg)
+
+
+def processed_text(ev: Event) -> str:
+    """The ``processed`` stream message of a ``frame_processed`` event as JSON text, reusing the
+    result's JSON encoded once by the live worker (no per-socket re-encoding on the event loop)."""
+    p = ev.payload
+    head = json.dumps(
+        {"type": "processed", "index": p["index"], "t": p["t"], "run_id": ev.run_id,
+         "latency_ms": p["latency_ms"]}
+    )
+    return f'{head[:-1]}, "result": {result_json(p["result"])}}}'
+
+
+def event_text(ev: Event) -> str:
+    """``ev.to_json()`` as JSON text; a live result inside is not encoded again."""
+    payload = dict(ev.payload)
+    res = payload.pop("result", None)
+    head = json.dumps({"kind": ev.kind, "session_id": ev.session_id, "run_id": ev.run_id, "payload": payload})
+    if res is None:
+        return head
+    body = head[:-2]  # drop the closing "}}" of payload and message
+    sep = ", " if payload else ""
+    return f'{body}{sep}"result": {result_json(res)}}}}}'
 
 
 @router.websocket("/sessions/{sid}/stream")
@@ -46,7 +87,7 @@ async def stream(ws: WebSocket, sid: int) -> None:
         return
     await ws.accept()
     loop = asyncio.get_running_loop()
-    out: asyncio.Queue[dict[str, Any] | None] = asyncio.Queue()
+    out: asyncio.Queue[Outgoing | None] = asyncio.Queue()
     sender = asyncio.create_task(_sender(ws, out))
     sub = AsyncQueueSubscriber(
         svc.bus, loop, maxsize=svc.settings.event_queue, kinds={"frame_processed", "frame_failed"}, session_id=sid
@@ -56,20 +97,54 @@ async def stream(ws: WebSocket, sid: int) -> None:
         while True:
             ev = await sub.get()
             if ev.kind == "frame_processed":
-                p = ev.payload
-                await out.put(
-                    {"type": "processed", "index": p["index"], "t": p["t"], "run_id": ev.run_id,
-                     "latency_ms": p["latency_ms"], "result": p["result"]}
-                )
+                await out.put(processed_text(ev))
             else:
                 await out.put({"type": "failed", "index": ev.payload.get("index"), "detail": ev.payload.get("error")})
 
+    # (seq, PNG bytes, frame meta, arrival time) read off the socket, stored in order by `store`
+    inbox: asyncio.Queue[tuple[int, bytes, dict[str, Any], float] | None] = asyncio.Queue()
+    inbox_bytes = 0
+
+    def store_one(data: bytes, meta: dict[str, Any], arrived: float) -> Any:
+        require_free_space(svc.settings, len(data))
+        return svc.add_frame(
+            sid, data, meta.get("t"), meta.get("name"), meta.get("timestamp"), arrived=arrived
+        )
+
+    async def store() -> None:
+        nonlocal inbox_bytes
+        while True:
+            item = await inbox.get()
+            if item is None:
+                return
+            seq, data, meta, arrived = item
+            try:
+                stored = await run_in_threadpool(store_one, data, meta, arrived)
+            except Exception as exc:  # noqa: BLE001 - report it to the client, keep the socket
+                storage = storage_error(exc, svc.settings.data_dir)  # disk full / read-only
+                status = storage.status if storage is not None else error_status(exc)
+                if status == 500:
+                    log.exception("storing a streamed frame of session %d failed", sid)
+                detail = str(storage if storage is not None else exc).strip("'\"")
+                await out.put({"type": "error", "status": status, "seq": seq, "detail": detail})
+            else:
+                await out.put(
+                    {"type": "stored", "seq": seq, "index": stored.index, "t": stored.t,
+                     "name": stored.name, "warnings": stored.warnings}
+                )
+            finally:
+                inbox_bytes -= len(data)
+
     forwarder = asyncio.create_task(forward())
+    storer = asyncio.create_task(store())
     meta: dict[str, Any] = {}
+    seq = -1
     try:
         while True:
             msg = await ws.receive()
             if msg["type"] == "websocket.disconnect":
+                break
+            if storer.done():  # storing failed unexpectedly: close rather than pile up frames
                 break
             if msg.get("text") is not None:
                 try:
@@ -80,27 +155,29 @@ async def stream(ws: WebSocket, sid: int) -> None:
             data = msg.get("bytes")
             if data is None:
                 continue
-            try:
-                require_free_space(svc.settings, len(data))
-                stored = await run_in_threadpool(
-                    svc.add_frame, sid, data, meta.get("t"), meta.get("name"), meta.get("timestamp")
-                )
-            except Exception as exc:  # noqa: BLE001 - report it to the client, keep the socket
-                storage = storage_error(exc, svc.settings.data_dir)  # disk full / read-only
-                status = storage.status if storage is not None else error_status(exc)
-                if status == 500:
-                    raise
-                detail = str(storage if storage is not None else exc).strip("'\"")
-                await out.put({"type": "error", "status": status, "detail": detail})
-            else:
+            seq += 1
+            arrived = time.perf_counter()
+            waiting = inbox.qsize()
+            if waiting >= STREAM_INBOX_FRAMES or inbox_bytes + len(data) > STREAM_INBOX_BYTES:
                 await out.put(
-                    {"type": "stored", "index": stored.index, "t": stored.t, "name": stored.name,
-                     "warnings": stored.warnings}
+                    {"type": "error", "status": 503, "seq": seq, "backpressure": True,
+                     "detail": f"backpressure: {waiting} frames ({inbox_bytes} bytes) of this stream "
+                     f"are waiting to be stored (limits {STREAM_INBOX_FRAMES} frames, "
+                     f"{STREAM_INBOX_BYTES} bytes); frame seq {seq} was not stored, send it again "
+                     "once earlier frames are acknowledged"}
                 )
+            else:
+                inbox_bytes += len(data)
+                inbox.put_nowait((seq, data, meta, arrived))
             meta = {}
     except WebSocketDisconnect:
         pass
     finally:
+        # frames already read are stored (not acknowledged if the socket is gone: a client
+        # resending them gets 409 "not after the last frame" for those already stored)
+        await inbox.put(None)
+        with contextlib.suppress(Exception):
+            await asyncio.wait_for(asyncio.shield(storer), timeout=60.0)
         sub.close()
         forwarder.cancel()
         await out.put(None)
@@ -128,7 +205,7 @@ async def _pump_events(ws: WebSocket, sub: AsyncQueueSubscriber, hello: dict[str
                      "payload": {"dropped": sub.dropped - reported}}
                 )
                 reported = sub.dropped
-            await ws.send_json(ev.to_json())
+            await ws.send_text(event_text(ev))
 
     tasks = [asyncio.create_task(drain_client()), asyncio.create_task(push())]
     try:
