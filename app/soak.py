@@ -16,6 +16,10 @@ warm-up, end, max, growth); the backlog drain time (last frame sent -> last fram
 events each viewer missed; and a check through the REST API that every frame is stored and has
 a result. Exit status 1 when a frame is lost or a target is missed (``--p99-ms``,
 ``--max-growth-mb``).
+
+A stream client keeps at most ``max_in_flight`` (32) frames unacknowledged, below the server's
+per-socket backlog, so it is never refused with ``backpressure``; the time it waited for
+acknowledgements is ``client_window_wait_s`` (seen in the client latency, not the server's).
 """
 
 from __future__ import annotations

@@ -5,9 +5,19 @@ Stream protocol: send binary messages, each one PNG frame. To give a frame its t
 JSON text message just before it: ``{"t": 1.25}`` (s since the session's first frame) or
 ``{"name": "[2025-06-01 12-30-05-250].png"}`` or ``{"timestamp": "2025-06-01T12:30:05.250"}``;
 it applies to the next binary message only. The server answers each frame with
-``{"type": "stored", "index", "t", "name", "warnings"}`` once it is durably stored, then
-``{"type": "processed", "index", "t", "latency_ms", "result"}`` when its results are in.
-Problems answer ``{"type": "error", "status": 4xx, "detail": "..."}`` and the socket stays open.
+``{"type": "stored", "seq", "index", "t", "name", "warnings"}`` once it is durably stored, then
+``{"type": "processed", "index", "t", "run_id", "latency_ms", "result"}`` when its results are
+in (``seq`` counts this socket's binary messages from 0). Problems answer
+``{"type": "error", "status": 4xx, "seq", "detail": "..."}`` and the socket stays open.
+
+The socket is read all the time: frames wait in a bounded per-socket queue
+(`STREAM_INBOX_FRAMES` / `STREAM_INBOX_BYTES`) to be stored on a worker thread, in order, and
+stored frames go to the session's live worker (`app.live`); nothing is decoded, stored or
+processed on the event loop. A frame that arrives while that queue is full is refused at once
+with ``{"type": "error", "status": 503, "seq", "backpressure": true, "detail"}`` (not stored;
+send it again later; frames sent after it may be stored, so a client that must keep every
+frame keeps fewer than `STREAM_INBOX_FRAMES` frames unacknowledged). Latency is counted from
+the frame's arrival on the socket.
 """
 
 from __future__ import annotations
