@@ -91,7 +91,7 @@ def event_text(ev: Event) -> str:
 async def stream(ws: WebSocket, sid: int) -> None:
     svc = ws_services(ws)
     try:
-        svc.get_session(sid)
+        await run_in_threadpool(svc.get_session, sid)
     except NotFound as exc:
         await ws.close(code=4404, reason=str(exc)[:120])
         return
@@ -232,7 +232,7 @@ async def session_events(ws: WebSocket, sid: int) -> None:
     ``{"kind": "hello", "payload": {"session": ..., "live_run_id": ...}}`` (the view to restore)."""
     svc = ws_services(ws)
     try:
-        session = svc.get_session(sid)
+        session = await run_in_threadpool(svc.get_session, sid)
     except NotFound as exc:
         await ws.close(code=4404, reason=str(exc)[:120])
         return
