@@ -4,7 +4,6 @@ playwright. Screenshots go to tests/e2e/screenshots/ (git-ignored)."""
 
 from __future__ import annotations
 
-import os
 import shutil
 import socket
 import tempfile
@@ -18,18 +17,9 @@ from typing import Any
 import httpx
 import pytest
 
-CHROMIUM = os.environ.get("ECHOTRACK_CHROMIUM", "/usr/bin/chromium")
+from tests.conftest import CHROME_ARGS, CHROMIUM
+
 SCREENSHOTS = Path(__file__).resolve().parent / "screenshots"
-CHROME_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
 
 pytestmark = pytest.mark.e2e
 
@@ -98,18 +88,6 @@ def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer
         server.should_exit = True
         thread.join(timeout=15)
         client.close()
-
-
-@pytest.fixture(scope="session")
-def playwright_sync() -> Iterator[Any]:
-    if not Path(CHROMIUM).exists():
-        if os.environ.get("CI"):
-            pytest.fail(f"{CHROMIUM} is missing (apt-get install -y chromium)")
-        pytest.skip(f"{CHROMIUM} is not installed")
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        yield p
 
 
 @pytest.fixture

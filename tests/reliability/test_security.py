@@ -10,6 +10,7 @@ import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 import uvicorn
@@ -20,6 +21,7 @@ from app.cli import main as cli_main
 from app.main import create_app
 from app.security import InsecureBind, TokenError, check_bind, is_loopback
 from tests.app.conftest import make_zip
+from tests.conftest import CHROME_ARGS, CHROMIUM
 from tests.reliability.conftest import small_settings
 
 TOKEN = "s3cret-token-for-tests-0123456789"
@@ -226,12 +228,12 @@ def live_server(app: object) -> Iterator[str]:
 
 
 @pytest.mark.e2e
-def test_viser_page_loads_under_the_csp_with_a_token(tmp_path: Path, frames: list[bytes]) -> None:
+def test_viser_page_loads_under_the_csp_with_a_token(
+    tmp_path: Path, frames: list[bytes], playwright_sync: Any
+) -> None:
     """Headless Chromium opens the landing page and the viser client through the token flow
     (?token= once, then the cookie): no CSP violation, the viser websocket connects through the
     proxy and receives the scene."""
-    sync_api = pytest.importorskip("playwright.sync_api")
-    chromium = Path("/usr/bin/chromium")
     settings = small_settings(tmp_path / "data", token=TOKEN)
     app = create_app(settings)
     with live_server(app) as url:
@@ -240,28 +242,25 @@ def test_viser_page_loads_under_the_csp_with_a_token(tmp_path: Path, frames: lis
         r = httpx.post(f"{url}/api/sessions/upload", files=[("files", ("a.zip", make_zip(frames[:4]), "application/zip"))],
                        data={"name": "s"}, headers={"Authorization": f"Bearer {TOKEN}"}, timeout=60)
         sid = r.json()["session"]["id"]
-        with sync_api.sync_playwright() as pw:
-            try:
-                browser = pw.chromium.launch(executable_path=str(chromium) if chromium.exists() else None,
-                                             args=["--no-sandbox", "--use-gl=swiftshader", "--enable-unsafe-swiftshader"])
-            except Exception as exc:  # noqa: BLE001 - no browser on this machine
-                pytest.skip(f"no headless Chromium: {exc}")
-            try:
-                page = browser.new_page()
-                problems: list[str] = []
-                page.on("console", lambda m: problems.append(m.text) if "Content Security Policy" in m.text or "Refused to" in m.text else None)
-                frames_in: list[int] = []
-                page.on("websocket", lambda ws: ws.on("framereceived", lambda payload: frames_in.append(len(payload))))
-                page.add_init_script("document.addEventListener('securitypolicyviolation', e => console.log('Refused to (CSP) ' + e.violatedDirective + ' ' + e.blockedURI))")
-                resp = page.goto(f"{url}/?token={TOKEN}")
-                assert resp is not None and resp.ok and "?token" not in page.url
-                page.wait_for_selector("#sessions")
-                page.goto(f"{url}/viser/s/{sid}/")
-                page.wait_for_selector("#root > *", timeout=60_000)
-                deadline = time.monotonic() + 60
-                while len(frames_in) < 3 and time.monotonic() < deadline:
-                    page.wait_for_timeout(250)
-                assert len(frames_in) >= 3, "the viser client got no scene over its websocket"
-                assert problems == [], problems
-            finally:
-                browser.close()
+        browser = playwright_sync.chromium.launch(
+            executable_path=CHROMIUM, headless=True, args=CHROME_ARGS
+        )
+        try:
+            page = browser.new_page()
+            problems: list[str] = []
+            page.on("console", lambda m: problems.append(m.text) if "Content Security Policy" in m.text or "Refused to" in m.text else None)
+            frames_in: list[int] = []
+            page.on("websocket", lambda ws: ws.on("framereceived", lambda payload: frames_in.append(len(payload))))
+            page.add_init_script("document.addEventListener('securitypolicyviolation', e => console.log('Refused to (CSP) ' + e.violatedDirective + ' ' + e.blockedURI))")
+            resp = page.goto(f"{url}/?token={TOKEN}")
+            assert resp is not None and resp.ok and "?token" not in page.url
+            page.wait_for_selector("#sessions")
+            page.goto(f"{url}/viser/s/{sid}/")
+            page.wait_for_selector("#root > *", timeout=60_000)
+            deadline = time.monotonic() + 60
+            while len(frames_in) < 3 and time.monotonic() < deadline:
+                page.wait_for_timeout(250)
+            assert len(frames_in) >= 3, "the viser client got no scene over its websocket"
+            assert problems == [], problems
+        finally:
+            browser.close()
