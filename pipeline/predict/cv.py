@@ -27,22 +27,26 @@ class ConstantVelocityPredictor:
 
     def predict(self, histories: Sequence[History]) -> NDArray[np.float64]:
         """(N, 2) positions (m) at t_last + horizon for N histories."""
-        out = np.empty((len(histories), 2))
-        h = self.horizon_s
+        n = len(histories)
+        out = np.empty((n, 2))
+        if n == 0:
+            return out
+        # per history: x, y, vx, vy of the last row (one list each, then array maths)
+        rows = np.empty((n, 4))
         for i, hist in enumerate(histories):
-            n = hist.t.shape[0]
-            x = float(hist.x[-1])
-            y = float(hist.y[-1])
             if hist.vx is not None and hist.vy is not None:
-                vx, vy = float(hist.vx[-1]), float(hist.vy[-1])
-            elif n >= 2 and 0.0 < hist.t[-1] - hist.t[-2] <= self.max_gap_s:
-                dt = float(hist.t[-1] - hist.t[-2])
-                vx = (x - float(hist.x[-2])) / dt
-                vy = (y - float(hist.y[-2])) / dt
+                rows[i] = (hist.x[-1], hist.y[-1], hist.vx[-1], hist.vy[-1])
+                continue
+            t2 = hist.t[-2:].tolist()
+            x2 = hist.x[-2:].tolist()
+            y2 = hist.y[-2:].tolist()
+            if len(t2) == 2 and 0.0 < t2[1] - t2[0] <= self.max_gap_s:
+                dt = t2[1] - t2[0]
+                rows[i] = (x2[1], y2[1], (x2[1] - x2[0]) / dt, (y2[1] - y2[0]) / dt)
             else:
-                vx = vy = 0.0
-            out[i, 0] = x + vx * h
-            out[i, 1] = y + vy * h
+                rows[i] = (x2[-1], y2[-1], 0.0, 0.0)
+        out[:, 0] = rows[:, 0] + rows[:, 2] * self.horizon_s
+        out[:, 1] = rows[:, 1] + rows[:, 3] * self.horizon_s
         return out
 
     def predict_table(self, table: TrackTable) -> NDArray[np.float64]:

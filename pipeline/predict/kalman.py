@@ -60,6 +60,45 @@ def kf_step(
     return (px, vx, py, vy, p00, p01, p11, t)
 
 
+def kf_step_arrays(
+    s: NDArray[np.float64],
+    t: NDArray[np.float64],
+    x: NDArray[np.float64],
+    y: NDArray[np.float64],
+    accel_std: float,
+    meas_std: float,
+) -> NDArray[np.float64]:
+    """:func:`kf_step` for B filters at once: states s (B, 8), measurements t, x, y (B,) -> (B, 8).
+
+    The float operations are the same as :func:`kf_step`'s, in the same order, so results are
+    identical.
+    """
+    px, vx, py, vy, p00, p01, p11, t0 = (s[:, k] for k in range(8))
+    dt = t - t0
+    q = accel_std * accel_std
+    dt2 = dt * dt
+    px = px + vx * dt
+    py = py + vy * dt
+    p00 = p00 + 2.0 * dt * p01 + dt2 * p11 + q * dt2 * dt2 * 0.25
+    p01 = p01 + dt * p11 + q * dt2 * dt * 0.5
+    p11 = p11 + q * dt2
+    sinv = 1.0 / (p00 + meas_std * meas_std)
+    k0 = p00 * sinv
+    k1 = p01 * sinv
+    ex = x - px
+    ey = y - py
+    out = np.empty_like(s)
+    out[:, 0] = px + k0 * ex
+    out[:, 1] = vx + k1 * ex
+    out[:, 2] = py + k0 * ey
+    out[:, 3] = vy + k1 * ey
+    out[:, 6] = p11 - k1 * p01
+    out[:, 5] = (1.0 - k0) * p01
+    out[:, 4] = (1.0 - k0) * p00
+    out[:, 7] = t
+    return out
+
+
 class KalmanPredictor:
     """Constant-velocity Kalman filter forecast (see module docstring).
 
@@ -90,15 +129,39 @@ class KalmanPredictor:
         return kf_step(s, t, x, y, self.accel_std, self.meas_std)
 
     def predict(self, histories: Sequence[History]) -> NDArray[np.float64]:
-        """(N, 2) positions (m) at t_last + horizon; filter states are cached between calls."""
-        out = np.empty((len(histories), 2))
+        """(N, 2) positions (m) at t_last + horizon; filter states are cached between calls.
+
+        Histories that extend a cached row by one row (the online case) are advanced together
+        with array maths (:func:`kf_step_arrays`, same float operations as :func:`kf_step`);
+        the others fall back to the per-row filter from the latest cached row (or the start).
+        """
+        n_h = len(histories)
+        out = np.empty((n_h, 2))
         h = self.horizon_s
         cache = self._cache
+        warm_i: list[int] = []
+        warm_s: list[KState] = []
+        warm_m: list[tuple[float, float, float]] = []
         for i, hist in enumerate(histories):
+            t2 = hist.t[-2:].tolist()
+            x2 = hist.x[-2:].tolist()
+            y2 = hist.y[-2:].tolist()
+            key = (t2[-1], x2[-1], y2[-1])
+            s: KState | None = cache.get(key)
+            if s is not None:
+                out[i, 0] = s[0] + s[1] * h
+                out[i, 1] = s[2] + s[3] * h
+                continue
+            if len(t2) == 2:
+                prev = cache.get((t2[0], x2[0], y2[0]))
+                if prev is not None:
+                    warm_i.append(i)
+                    warm_s.append(prev)
+                    warm_m.append(key)
+                    continue
             n = hist.t.shape[0]
-            s: KState | None = None
             start = 0
-            for back in range(n - 1, max(-1, n - 5), -1):
+            for back in range(n - 3, max(-1, n - 5), -1):
                 hit = cache.get(row_key(hist.t, hist.x, hist.y, back))
                 if hit is not None:
                     s, start = hit, back + 1
@@ -106,9 +169,28 @@ class KalmanPredictor:
             for j in range(start, n):
                 s = self._advance(s, float(hist.t[j]), float(hist.x[j]), float(hist.y[j]))
             assert s is not None
-            cache.put(row_key(hist.t, hist.x, hist.y, n - 1), s)
+            cache.put(key, s)
             out[i, 0] = s[0] + s[1] * h
             out[i, 1] = s[2] + s[3] * h
+        if warm_i:
+            st = np.array(warm_s)
+            m = np.array(warm_m)
+            new = kf_step_arrays(st, m[:, 0], m[:, 1], m[:, 2], self.accel_std, self.meas_std)
+            reset = (m[:, 0] - st[:, 7] > self.reset_gap_s) | (m[:, 0] <= st[:, 7])
+            if reset.any():
+                new[reset, 0] = m[reset, 1]
+                new[reset, 1] = 0.0
+                new[reset, 2] = m[reset, 2]
+                new[reset, 3] = 0.0
+                new[reset, 4] = self.meas_std**2
+                new[reset, 5] = 0.0
+                new[reset, 6] = self.vel_std0**2
+                new[reset, 7] = m[reset, 0]
+            wi = np.asarray(warm_i)
+            out[wi, 0] = new[:, 0] + new[:, 1] * h
+            out[wi, 1] = new[:, 2] + new[:, 3] * h
+            for key, row in zip(warm_m, new.tolist(), strict=True):
+                cache.put(key, tuple(row))  # type: ignore[arg-type]
         cache.tick()
         return out
 

@@ -31,7 +31,6 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
-from pipeline.predict.cache import StateCache
 from pipeline.predict.dataset import (
     DEFAULT_MAX_GAP_S,
     TrackSequence,
@@ -219,7 +218,50 @@ def load_checkpoint(path: str | Path) -> tuple[DisplacementLSTM, Norm, dict[str,
 # ---------------------------------------------------------------------------------------------
 # Predictor
 
-LState = tuple[torch.Tensor, torch.Tensor, float, float]  # h (layers, H), c, out dx, out dy
+class _SlotCache:
+    """Online LSTM states in preallocated pools, keyed by each history's last row.
+
+    ``h``, ``c``: (layers, capacity, hidden) float32 pools; an entry is
+    ``key -> [generation, slot, x_pred, y_pred]`` with key = the row's exact (t, x, y). Entries
+    unused for ``keep_calls`` calls are evicted (their slots reused), so memory stays bounded;
+    the pools double when full. Gather/scatter of a frame's states is one ``index_select`` /
+    ``index_copy_`` each, never a tensor per track.
+    """
+
+    def __init__(self, layers: int, hidden: int, capacity: int = 256, keep_calls: int = 16) -> None:
+        self.h = torch.zeros(layers, capacity, hidden)
+        self.c = torch.zeros(layers, capacity, hidden)
+        self.free: list[int] = list(range(capacity - 1, -1, -1))
+        self.d: dict[tuple[float, float, float], list[Any]] = {}
+        self.gen = 0
+        self.keep = keep_calls
+
+    def alloc(self, n: int) -> list[int]:
+        """``n`` free slot indices (grows the pools when needed)."""
+        if len(self.free) < n:
+            cap = self.h.shape[1]
+            new_cap = max(2 * cap, cap + n)
+            self.h = torch.cat([self.h, self.h.new_zeros(self.h.shape[0], new_cap - cap, self.h.shape[2])], 1)
+            self.c = torch.cat([self.c, self.c.new_zeros(self.c.shape[0], new_cap - cap, self.c.shape[2])], 1)
+            self.free.extend(range(new_cap - 1, cap - 1, -1))
+        out = self.free[-n:]
+        del self.free[-n:]
+        return out
+
+    def tick(self) -> None:
+        self.gen += 1
+        if self.gen % self.keep == 0:
+            old = self.gen - self.keep
+            stale = [k for k, v in self.d.items() if v[0] < old]
+            for k in stale:
+                self.free.append(self.d.pop(k)[1])
+
+    def clear(self) -> None:
+        self.free.extend(v[1] for v in self.d.values())
+        self.d.clear()
+
+    def __len__(self) -> int:
+        return len(self.d)
 
 
 class LSTMPredictor:
@@ -247,17 +289,20 @@ class LSTMPredictor:
         self.max_gap_s = norm.max_gap_s
         self.max_cold_rows = max_cold_rows
         self._threads = threads
-        self._cache: StateCache[LState] = StateCache()
         lstm = self.model.lstm
+        hid = lstm.hidden_size
+        self._cache = _SlotCache(lstm.num_layers, hid)
+        # gate columns reordered from PyTorch's (i, f, g, o) to (i, f, o, g): one sigmoid, one tanh
+        perm = torch.cat([torch.arange(0, 2 * hid), torch.arange(3 * hid, 4 * hid), torch.arange(2 * hid, 3 * hid)])
         with torch.no_grad():
             self._w = [
                 torch.cat(
                     [getattr(lstm, f"weight_ih_l{k}"), getattr(lstm, f"weight_hh_l{k}")], 1
-                ).t().contiguous()
+                ).t()[:, perm].contiguous()
                 for k in range(lstm.num_layers)
             ]
             self._b = [
-                (getattr(lstm, f"bias_ih_l{k}") + getattr(lstm, f"bias_hh_l{k}")).detach().clone()
+                (getattr(lstm, f"bias_ih_l{k}") + getattr(lstm, f"bias_hh_l{k}"))[perm].detach().clone()
                 for k in range(lstm.num_layers)
             ]
 
@@ -266,19 +311,20 @@ class LSTMPredictor:
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """One LSTM time step with fused [x, h] weights (same maths as nn.LSTM in eval mode).
 
-        x: (B, F); h, c: (layers, B, H) -> top output (B, H), new h, new c.
+        x: (B, F); h, c: (layers, B, H) -> top output (B, H), new h, new c (layers, B, H).
         """
+        hid = h.shape[2]
+        hn = torch.empty_like(h)
+        cn = torch.empty_like(c)
         inp = x
-        hs = []
-        cs = []
         for k in range(len(self._w)):
             g = torch.addmm(self._b[k], torch.cat([inp, h[k]], 1), self._w[k])
-            gi, gf, gg, go = g.chunk(4, 1)
-            ck = torch.sigmoid(gf) * c[k] + torch.sigmoid(gi) * torch.tanh(gg)
-            inp = torch.sigmoid(go) * torch.tanh(ck)
-            hs.append(inp)
-            cs.append(ck)
-        return inp, torch.stack(hs), torch.stack(cs)
+            s = g[:, : 3 * hid].sigmoid_()
+            gg = g[:, 3 * hid :].tanh_()
+            ck = torch.mul(s[:, hid : 2 * hid], c[k], out=cn[k])
+            ck.addcmul_(s[:, :hid], gg)
+            inp = torch.mul(s[:, 2 * hid :], ck.tanh(), out=hn[k])
+        return inp, hn, cn
 
     @classmethod
     def load(cls, path: str | Path | None = None, **kw: Any) -> LSTMPredictor:
@@ -291,51 +337,92 @@ class LSTMPredictor:
             torch.set_num_threads(self._threads)
 
     def predict(self, histories: Sequence[History]) -> NDArray[np.float64]:
-        """(N, 2) positions (m) at t_last + horizon; one batched LSTM step per known track."""
+        """(N, 2) positions (m) at t_last + horizon; one batched LSTM step per known track.
+
+        A history whose last row is cached returns its stored forecast; one that extends a
+        cached row by one step (<= max_gap_s) is advanced by one batched LSTM step from the
+        gathered states; the rest start cold over their last gap-free sequence.
+        """
         n = len(histories)
         out = np.empty((n, 2))
         if n == 0:
             return out
         self._set_threads()
         cache = self._cache
-        vs = self.norm.v_scale
-        clip = self.norm.clip
+        d = cache.d
+        gen = cache.gen
+        max_gap = self.max_gap_s
         warm_i: list[int] = []
-        warm_f: list[list[float]] = []
-        warm_h: list[torch.Tensor] = []
-        warm_c: list[torch.Tensor] = []
+        warm_slot: list[int] = []
+        warm_rows: list[list[float]] = []  # t1, x1, y1, t0, x0, y0, vx, vy
         cold_i: list[int] = []
-        cold_f: list[NDArray[np.float32]] = []
+        keys: list[tuple[float, float, float]] = []
         for i, hist in enumerate(histories):
-            t, x, y = hist.t, hist.x, hist.y
-            m = t.shape[0]
-            last = cache.get((float(t[-1]), float(x[-1]), float(y[-1])))
-            if last is not None:
-                out[i, 0] = last[2]
-                out[i, 1] = last[3]
+            t2 = hist.t[-2:].tolist()
+            x2 = hist.x[-2:].tolist()
+            y2 = hist.y[-2:].tolist()
+            key = (t2[-1], x2[-1], y2[-1])
+            keys.append(key)
+            hit = d.get(key)
+            if hit is not None:
+                hit[0] = gen
+                out[i, 0] = hit[2]
+                out[i, 1] = hit[3]
                 continue
-            if m >= 2:
-                dt = float(t[-1] - t[-2])
-                if 0.0 < dt <= self.max_gap_s:
-                    prev = cache.get((float(t[-2]), float(x[-2]), float(y[-2])))
+            if len(t2) == 2:
+                dt = t2[1] - t2[0]
+                if 0.0 < dt <= max_gap:
+                    prev = d.get((t2[0], x2[0], y2[0]))
                     if prev is not None:
-                        dx = (float(x[-1]) - float(x[-2])) / dt
-                        dy = (float(y[-1]) - float(y[-2])) / dt
+                        prev[0] = gen
                         if hist.vx is not None and hist.vy is not None:
                             vx, vy = float(hist.vx[-1]), float(hist.vy[-1])
                         else:
-                            vx, vy = dx, dy
+                            vx = (x2[1] - x2[0]) / dt
+                            vy = (y2[1] - y2[0]) / dt
                         warm_i.append(i)
-                        warm_f.append(
-                            [min(max(v / vs, -clip), clip) for v in (dx, dy, vx, vy)]
-                        )
-                        warm_h.append(prev[0])
-                        warm_c.append(prev[1])
+                        warm_slot.append(prev[1])
+                        warm_rows.append([t2[1], x2[1], y2[1], t2[0], x2[0], y2[0], vx, vy])
                         continue
+            cold_i.append(i)
+        with torch.inference_mode():
+            if warm_i:
+                r = np.array(warm_rows)
+                dt_w = r[:, 0] - r[:, 3]
+                f = np.empty((r.shape[0], 4))
+                f[:, 0] = (r[:, 1] - r[:, 4]) / dt_w
+                f[:, 1] = (r[:, 2] - r[:, 5]) / dt_w
+                f[:, 2:4] = r[:, 6:8]
+                f /= self.norm.v_scale
+                np.clip(f, -self.norm.clip, self.norm.clip, out=f)
+                xw = torch.from_numpy(f.astype(np.float32))
+                idx = torch.tensor(warm_slot)
+                yw, hn, cn = self._step(xw, cache.h.index_select(1, idx), cache.c.index_select(1, idx))
+                dw = self.model.readout(yw, xw).numpy()
+                self._store(warm_i, r[:, 1], r[:, 2], dw, hn, cn, keys, out)
+            if cold_i:
+                self._cold(histories, cold_i, keys, out)
+        cache.tick()
+        return out
+
+    def _cold(
+        self,
+        histories: Sequence[History],
+        rows: list[int],
+        keys: list[tuple[float, float, float]],
+        out: NDArray[np.float64],
+    ) -> None:
+        """Whole-sequence forward (packed) over the last gap-free sequence of each history."""
+        cold_f: list[NDArray[np.float32]] = []
+        lx = np.empty(len(rows))
+        ly = np.empty(len(rows))
+        for k, i in enumerate(rows):
+            hist = histories[i]
+            t, x, y = hist.t, hist.x, hist.y
+            m = t.shape[0]
             gaps = np.flatnonzero(np.diff(t) > self.max_gap_s)
             s0 = int(gaps[-1]) + 1 if gaps.shape[0] else 0
             s0 = max(s0, m - self.max_cold_rows)
-            cold_i.append(i)
             cold_f.append(
                 sequence_features(
                     t[s0:], x[s0:], y[s0:],
@@ -344,53 +431,52 @@ class LSTMPredictor:
                     self.norm,
                 )
             )
-        with torch.no_grad():
-            if warm_i:
-                xw = torch.tensor(warm_f, dtype=torch.float32)
-                h0 = torch.stack(warm_h, dim=1)
-                c0 = torch.stack(warm_c, dim=1)
-                yw, hn, cn = self._step(xw, h0, c0)
-                d = self.model.readout(yw, xw).numpy()
-                self._store(histories, warm_i, d, hn, cn, out)
-            if cold_i:
-                lens = [f.shape[0] for f in cold_f]
-                b = len(cold_i)
-                xb = np.zeros((b, max(lens), cold_f[0].shape[1]), dtype=np.float32)
-                for k, f in enumerate(cold_f):
-                    xb[k, : f.shape[0]] = f
-                xt = torch.from_numpy(xb)
-                ln = torch.tensor(lens)
-                packed = nn.utils.rnn.pack_padded_sequence(
-                    xt, ln, batch_first=True, enforce_sorted=False
-                )
-                yp, (hn, cn) = self.model.lstm(packed)
-                yc, _ = nn.utils.rnn.pad_packed_sequence(yp, batch_first=True)
-                idx = torch.arange(b)
-                d = self.model.readout(yc[idx, ln - 1], xt[idx, ln - 1]).numpy()
-                self._store(histories, cold_i, d, hn, cn, out)
-        cache.tick()
-        return out
+            lx[k] = keys[i][1]
+            ly[k] = keys[i][2]
+        lens = [f.shape[0] for f in cold_f]
+        b = len(rows)
+        xb = np.zeros((b, max(lens), cold_f[0].shape[1]), dtype=np.float32)
+        for k, f in enumerate(cold_f):
+            xb[k, : f.shape[0]] = f
+        xt = torch.from_numpy(xb)
+        ln = torch.tensor(lens)
+        packed = nn.utils.rnn.pack_padded_sequence(xt, ln, batch_first=True, enforce_sorted=False)
+        yp, (hn, cn) = self.model.lstm(packed)
+        yc, _ = nn.utils.rnn.pad_packed_sequence(yp, batch_first=True)
+        idx = torch.arange(b)
+        dc = self.model.readout(yc[idx, ln - 1], xt[idx, ln - 1]).numpy()
+        self._store(rows, lx, ly, dc, hn, cn, keys, out)
 
     def _store(
         self,
-        histories: Sequence[History],
         rows: list[int],
+        lx: NDArray[np.float64],
+        ly: NDArray[np.float64],
         d: NDArray[np.float32],
         hn: torch.Tensor,
         cn: torch.Tensor,
+        keys: list[tuple[float, float, float]],
         out: NDArray[np.float64],
     ) -> None:
+        """Write forecasts to ``out[rows]`` and scatter the new states into fresh pool slots."""
         scale = self.norm.disp_scale
         cache = self._cache
-        dl = d.tolist()
-        for k, i in enumerate(rows):
-            hist = histories[i]
-            lx, ly = float(hist.x[-1]), float(hist.y[-1])
-            px = lx + dl[k][0] * scale
-            py = ly + dl[k][1] * scale
-            out[i, 0] = px
-            out[i, 1] = py
-            cache.put((float(hist.t[-1]), lx, ly), (hn[:, k], cn[:, k], px, py))
+        px = lx + d[:, 0].astype(np.float64) * scale
+        py = ly + d[:, 1].astype(np.float64) * scale
+        ri = np.asarray(rows)
+        out[ri, 0] = px
+        out[ri, 1] = py
+        slots = cache.alloc(len(rows))
+        st = torch.tensor(slots)
+        cache.h.index_copy_(1, st, hn)
+        cache.c.index_copy_(1, st, cn)
+        gen = cache.gen
+        dct = cache.d
+        for i, s, a, b in zip(rows, slots, px.tolist(), py.tolist(), strict=True):
+            old = dct.get(keys[i])
+            if old is not None:  # same row twice in one call: keep one slot
+                cache.free.append(old[1])
+            dct[keys[i]] = [gen, s, a, b]
 
     def predict_sequences(self, seqs: Sequence[TrackSequence]) -> list[NDArray[np.float64]]:
         """Per sequence (L, 2) causal +1 s positions (m) from a whole-sequence forward."""

@@ -58,3 +58,37 @@ def test_make_predictor_kinds() -> None:
     for kind in ("cv", "kalman", "lstm"):
         p = make_predictor(PredictorParams(kind=kind))
         assert p is not None and p.name == kind and p.horizon_s == 1.0
+
+
+def test_batched_online_baselines_match_whole_table() -> None:
+    """Many tracks per call, one row more per call (the runner's pattern), with and without
+    source velocities: cv and kalman online equal their whole-table forecasts."""
+    rng = np.random.default_rng(3)
+    n_tr, n = 6, 20
+    t = 0.25 * np.arange(n, dtype=np.float64)
+    xs = [0.3 * k + 0.8 * t + rng.normal(0, 0.05, n) for k in range(n_tr)]
+    ys = [2.0 - 0.4 * t + rng.normal(0, 0.05, n) for _ in range(n_tr)]
+    vxs = [np.full(n, 0.8) for _ in range(n_tr)]
+    for with_v in (False, True):
+        for pred in (ConstantVelocityPredictor(), KalmanPredictor()):
+            online = np.empty((n_tr, n, 2))
+            for k in range(n):
+                hs = [
+                    History(
+                        t=t[: k + 1], x=xs[j][: k + 1], y=ys[j][: k + 1],
+                        vx=vxs[j][: k + 1] if with_v else None,
+                        vy=np.full(k + 1, -0.4) if with_v else None,
+                    )
+                    for j in range(n_tr)
+                ]
+                online[:, k] = pred.predict(hs)
+            for j in range(n_tr):
+                whole = [  # a fresh predictor per row: a cold start over the whole history
+                    type(pred)(horizon_s=1.0).predict([History(
+                        t=t[: k + 1], x=xs[j][: k + 1], y=ys[j][: k + 1],
+                        vx=vxs[j][: k + 1] if with_v else None,
+                        vy=np.full(k + 1, -0.4) if with_v else None,
+                    )])[0]
+                    for k in range(n)
+                ]
+                np.testing.assert_allclose(online[j], np.array(whole), atol=1e-12)
