@@ -674,15 +674,18 @@ class Services:
         timestamp: datetime | None = None,
         wait: bool = False,
         timeout: float = 30.0,
+        arrived: float | None = None,
     ) -> FrameStored:
         """Store one streamed PNG frame durably, then queue it for the live pipeline.
 
         Time, in order of precedence: ``t`` (s since the session's first frame), ``timestamp``
         or a sensor-style ``name`` (``[YYYY-MM-DD HH-MM-SS-mmm].png``, relative to the
         session's first timestamp), else the previous frame's t + 1/frame_rate. Times must
-        increase (`Conflict` otherwise). With ``wait`` the result is returned too.
+        increase (`Conflict` otherwise). With ``wait`` the result is returned too. ``arrived``
+        (`time.perf_counter`) is when the frame reached the server, if earlier than this call
+        (the latency of its results is counted from there).
         """
-        arrived = time.perf_counter()
+        arrived = time.perf_counter() if arrived is None else arrived
         sensor = self._sensor(sid)
         label = name or "frame"
         img, notes = self._decode(data, label, sensor)

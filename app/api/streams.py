@@ -111,9 +111,11 @@ async def stream(ws: WebSocket, sid: int) -> None:
             else:
                 await out.put({"type": "failed", "index": ev.payload.get("index"), "detail": ev.payload.get("error")})
 
-    # (seq, PNG bytes, frame meta, arrival time) read off the socket, stored in order by `store`
-    inbox: asyncio.Queue[tuple[int, bytes, dict[str, Any], float] | None] = asyncio.Queue()
+    # (seq, PNG bytes, frame meta, arrival time) read off the socket, stored in order by
+    # `store`; a dict is a reply to send in its turn (answers keep the order of the messages)
+    inbox: asyncio.Queue[tuple[int, bytes, dict[str, Any], float] | dict[str, Any] | None] = asyncio.Queue()
     inbox_bytes = 0
+    unanswered = 0  # frames put in the inbox whose answer is not out yet
 
     def store_one(data: bytes, meta: dict[str, Any], arrived: float) -> Any:
         require_free_space(svc.settings, len(data))
@@ -122,11 +124,14 @@ async def stream(ws: WebSocket, sid: int) -> None:
         )
 
     async def store() -> None:
-        nonlocal inbox_bytes
+        nonlocal inbox_bytes, unanswered
         while True:
             item = await inbox.get()
             if item is None:
                 return
+            if isinstance(item, dict):
+                await out.put(item)
+                continue
             seq, data, meta, arrived = item
             try:
                 stored = await run_in_threadpool(store_one, data, meta, arrived)
@@ -144,6 +149,7 @@ async def stream(ws: WebSocket, sid: int) -> None:
                 )
             finally:
                 inbox_bytes -= len(data)
+                unanswered -= 1
 
     forwarder = asyncio.create_task(forward())
     storer = asyncio.create_task(store())
@@ -160,7 +166,11 @@ async def stream(ws: WebSocket, sid: int) -> None:
                 try:
                     meta = parse_frame_meta(msg["text"])
                 except BadInput as exc:
-                    await out.put({"type": "error", "status": 422, "detail": str(exc)})
+                    reply = {"type": "error", "status": 422, "detail": str(exc)}
+                    if unanswered == 0 or inbox.qsize() >= STREAM_INBOX_FRAMES:
+                        await out.put(reply)
+                    else:
+                        inbox.put_nowait(reply)
                 continue
             data = msg.get("bytes")
             if data is None:
@@ -178,6 +188,7 @@ async def stream(ws: WebSocket, sid: int) -> None:
                 )
             else:
                 inbox_bytes += len(data)
+                unanswered += 1
                 inbox.put_nowait((seq, data, meta, arrived))
             meta = {}
     except WebSocketDisconnect:
