@@ -81,24 +81,51 @@ def _clip_speed(X: F64, vmax: float) -> F64:
     return X
 
 
-def _gate_costs(X: F64, P: F64, det_xy: F64, r2: float, p: KalmanParams) -> tuple[F64, NDArray[np.bool_]]:
+def _gate_costs(
+    X: F64, P: F64, det_xy: F64, r2: float, p: KalmanParams, coasting: NDArray[np.bool_]
+) -> tuple[F64, NDArray[np.bool_]]:
     """Association cost (T, D) and gate mask (T, D) for predicted states X (T, 4), P (T, 4, 4).
 
     Mahalanobis: cost = d^2 + ln det S (the negative log-likelihood up to a constant, so an
     uncertain coasting track does not win by its wide gate alone); metric: cost = distance.
+    The tracks flagged in ``coasting`` (T,) (missed the last frame) get their metric limit
+    (``max_gate_m``, or ``gate_m`` for the metric gate) widened by ``reacquire_gate_m -
+    max_gate_m`` when that is positive, so a track can be re-acquired after a gap.
     """
     y0 = det_xy[None, :, 0] - X[:, None, 0]
     y1 = det_xy[None, :, 1] - X[:, None, 1]
     dist = np.sqrt(y0 * y0 + y1 * y1)
+    extra = np.where(coasting, max(0.0, p.reacquire_gate_m - p.max_gate_m), 0.0)[:, None]
     if p.gate == "metric":
-        return dist, dist <= p.gate_m
+        return dist, dist <= p.gate_m + extra
+    cap = p.max_gate_m + extra
     a = (P[:, 0, 0] + r2)[:, None]
     b = P[:, 0, 1][:, None]
     d = (P[:, 1, 1] + r2)[:, None]
     det = a * d - b * b
     d2 = (d * y0 * y0 - 2.0 * b * y0 * y1 + a * y1 * y1) / det
-    valid = (d2 <= p.gate_chi2) & (dist <= p.max_gate_m)
+    valid = (d2 <= p.gate_chi2) & (dist <= cap)
     return d2 + np.log(det), valid
+
+
+def _duplicates(
+    X: F64, ids: _I64, hits: _I64, keep: NDArray[np.bool_], radius: float
+) -> NDArray[np.bool_]:
+    """Confirmed tracks (N,) that duplicate another one: of every pair of kept confirmed tracks
+    whose positions are within ``radius`` (m), the one with fewer hits (then the younger ID)."""
+    dup = np.zeros(ids.shape[0], dtype=bool)
+    live = np.flatnonzero((ids > 0) & keep)
+    if live.size < 2:
+        return dup
+    order = live[np.lexsort((ids[live], -hits[live]))]  # strongest first
+    for a, i in enumerate(order.tolist()):
+        if dup[i]:
+            continue
+        rest = order[a + 1 :]
+        rest = rest[~dup[rest]]
+        near = np.hypot(X[rest, 0] - X[i, 0], X[rest, 1] - X[i, 1]) < radius
+        dup[rest[near]] = True
+    return dup
 
 
 def kalman_step(
@@ -125,7 +152,7 @@ def kalman_step(
     det_of = np.full(n, -1, dtype=np.int64)
     free = np.ones(n_det, dtype=bool)
     if n and n_det:
-        cost, valid = _gate_costs(X, P, det_xy, r2, p)
+        cost, valid = _gate_costs(X, P, det_xy, r2, p, (ids > 0) & (state.misses > 0))
         for group in (np.flatnonzero(ids > 0), np.flatnonzero(ids == 0)):
             if group.size == 0 or not free.any():
                 continue
@@ -163,6 +190,8 @@ def kalman_step(
     next_id += k
     keep = np.where(ids > 0, misses <= p.max_misses, misses <= p.tentative_max_misses)
     keep &= ~((ids == 0) & (age >= p.tentative_max_age))
+    if p.merge_distance_m > 0.0:
+        keep &= ~_duplicates(X, ids, hits, keep, p.merge_distance_m)
 
     # 5. unmatched detections start tentative tracks
     if p.birth_exclusion_m > 0.0 and free.any() and (ids > 0).any():
@@ -197,7 +226,8 @@ def kalman_step(
 
     conf = np.flatnonzero(new.ids > 0)
     conf = conf[np.argsort(new.ids[conf], kind="stable")]
-    Xc = new.X[conf].tolist()
+    shown = conf[new.misses[conf] <= p.report_max_misses]
+    Xc = new.X[shown].tolist()
     out_tracks = tuple(
         Track(
             id=int(new.ids[i]),
@@ -211,12 +241,12 @@ def kalman_step(
             misses=int(new.misses[i]),
             detection_index=int(det_rows[i]),
         )
-        for i, xc in zip(conf.tolist(), Xc, strict=True)
+        for i, xc in zip(shown.tolist(), Xc, strict=True)
     )
     out = TrackOutput(
         tracks=out_tracks,
         tentative_xy=new.X[new.ids == 0, :2].copy(),
-        protected_xy=new.X[conf, :2].copy(),
+        protected_xy=new.X[shown, :2].copy(),
         protect_radius_m=p.protect_radius_m,
     )
     return new, out

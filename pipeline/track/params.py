@@ -104,6 +104,28 @@ class KalmanParams(_Kind):
         le=100,
         description="consecutive misses a confirmed track coasts; the next retires",
     )
+    report_max_misses: int = Field(
+        default=2,
+        ge=0,
+        le=100,
+        description="a coasting track is reported (and scored) only while its misses are at most "
+        "this; beyond it the track is kept hidden (its ID survives, it stays protected) until "
+        "re-acquired or retired after max_misses",
+    )
+    reacquire_gate_m: float = Field(
+        default=1.8,
+        gt=0.0,
+        le=10.0,
+        description="hard metric gate cap for a track that missed the last frame (re-acquisition"
+        " after a gap); never below max_gate_m",
+    )
+    merge_distance_m: float = Field(
+        default=0.0,
+        ge=0.0,
+        le=5.0,
+        description="two confirmed tracks closer than this (m) are one pedestrian: the one with "
+        "fewer hits is retired (fragment merging); 0 = off",
+    )
     birth_exclusion_m: float = Field(
         default=0.0,
         ge=0.0,

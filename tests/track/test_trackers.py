@@ -13,6 +13,11 @@ from tests.track.helpers import det, ids_at, run
 
 NEAREST = TrackerParams(kind="nearest")
 KALMAN = TrackerParams(kind="kalman")
+# the issue's retirement rule (5th consecutive miss retires, every coasting frame reported), which
+# the tuned kalman defaults relax (hidden coasting up to 12 misses, wider re-acquisition gate)
+KALMAN_SHORT = TrackerParams(
+    kind="kalman", kalman=KalmanParams(max_misses=4, report_max_misses=4, reacquire_gate_m=1.2)
+)
 BOTH = [NEAREST, KALMAN]
 
 
@@ -49,7 +54,7 @@ def test_nearest_swaps_ids_at_the_same_crossing() -> None:
     assert after[id_low][1] < 1.6
 
 
-@pytest.mark.parametrize("params", BOTH, ids=["nearest", "kalman"])
+@pytest.mark.parametrize("params", [NEAREST, KALMAN_SHORT], ids=["nearest", "kalman"])
 def test_gap_of_three_keeps_id_and_fifth_miss_retires(params: TrackerParams) -> None:
     path = walker(30)
     frames: list[list[tuple[float, float]]] = [[path[k]] for k in range(10)]
@@ -94,7 +99,7 @@ def test_static_clutter_needs_displacement_under_kalman_only() -> None:
     assert [tr.id for tr in outs[1].tracks] == [1]  # the dissertation's rule confirms it
 
 
-@pytest.mark.parametrize("params", BOTH, ids=["nearest", "kalman"])
+@pytest.mark.parametrize("params", [NEAREST, KALMAN_SHORT], ids=["nearest", "kalman"])
 def test_ids_unique_contiguous_and_never_reused(params: TrackerParams) -> None:
     # Walkers appear, vanish for good, and new ones appear at the same places.
     frames: list[list[tuple[float, float]]] = [[] for _ in range(60)]
@@ -227,3 +232,59 @@ def test_birth_exclusion_drops_fragments_next_to_a_confirmed_track() -> None:
     assert max(tr.id for o in plain for tr in o.tracks) == 2  # the fragment became a track
     excl = TrackerParams(kind="kalman", kalman=KalmanParams(birth_exclusion_m=0.6))
     assert {tr.id for o in run(frames, excl) for tr in o.tracks} == {1}
+
+
+def test_kalman_default_hides_later_coasting_and_reacquires_the_same_id() -> None:
+    """Defaults: coasting rows are reported for misses 1-2, misses 3-4 keep the track hidden (not
+    reported, not protected) with its ID, re-acquisition after 4 misses keeps the ID, and the
+    5th consecutive miss retires it."""
+    k_ = KALMAN.kalman
+    assert (k_.max_misses, k_.report_max_misses, k_.reacquire_gate_m) == (4, 2, 1.8)
+    path = walker(60, x0=-3.0, vx=0.4)
+    frames: list[list[tuple[float, float]]] = [[path[k]] for k in range(10)]
+    frames += [[]] * 4  # frames 10-13: misses 1..4
+    frames += [[path[k]] for k in range(14, 20)]
+    frames += [[]] * 5  # frames 20-24: misses 1..5
+    frames += [[path[k]] for k in range(25, 28)]
+    outs = run(frames, KALMAN)
+    assert [tr.id for tr in outs[9].tracks] == [1]
+    assert [(tr.status, tr.misses) for tr in outs[10].tracks + outs[11].tracks] == [
+        ("coasting", 1), ("coasting", 2)
+    ]
+    assert len(outs[11].protected_xy) == 1
+    for k in (12, 13):  # misses 3, 4: hidden
+        assert outs[k].tracks == ()
+        assert len(outs[k].protected_xy) == 0
+    assert [(tr.id, tr.status) for tr in outs[14].tracks] == [(1, "confirmed")]
+    assert outs[24].tracks == ()
+    assert {tr.id for o in outs[25:] for tr in o.tracks} <= {2}  # retired: 1 never comes back
+    assert 1 not in {tr.id for o in outs[25:] for tr in o.tracks}
+
+
+def test_reacquire_gate_widens_the_cap_only_after_a_miss() -> None:
+    """A walker that reappears 1.5 m from the coasted prediction after two misses (a turn in
+    the gap) is re-acquired under reacquire_gate_m = 1.8 m, not under the plain 1.2 m cap."""
+    path = walker(8, x0=-2.0, vx=0.4)
+    x, y = path[-1]
+    # two misses at 0.25 s; the coasted prediction moves on by ~0.2 m; it reappears 1.5 m aside
+    frames = [[xy] for xy in path] + [[], [], [(x + 0.2, y + 1.5)], [(x + 0.3, y + 1.5)]]
+    loose = KalmanParams(gate_chi2=100.0, accel_sigma=6.0)
+    wide = TrackerParams(kind="kalman", kalman=loose.model_copy(update={"reacquire_gate_m": 1.8}))
+    plain = TrackerParams(kind="kalman", kalman=loose.model_copy(update={"reacquire_gate_m": 1.2}))
+    assert [(tr.id, tr.status) for tr in run(frames, wide)[10].tracks] == [(1, "confirmed")]
+    assert [tr.status for tr in run(frames, plain)[10].tracks] == []  # hidden coast, no match
+
+
+def test_merge_distance_retires_the_weaker_duplicate() -> None:
+    """Two confirmed tracks on one walker (a split echo confirmed twice) are merged into the
+    one with more hits once they come within merge_distance_m."""
+    a = walker(20, x0=-2.0, vx=1.0)
+    # a second echo 0.6 m aside, born 4 frames later, drifting onto the walker from frame 10
+    frames: list[list[tuple[float, float]]] = [[a[k]] for k in range(4)]
+    frames += [[a[k], (a[k][0], a[k][1] + max(0.6 - 0.1 * max(k - 9, 0), 0.05))] for k in range(4, 20)]
+    plain = run(frames, KALMAN)
+    assert {tr.id for tr in plain[-1].tracks} == {1, 2}
+    merged = TrackerParams(kind="kalman", kalman=KalmanParams(merge_distance_m=0.3))
+    outs = run(frames, merged)
+    assert {tr.id for tr in outs[10].tracks} == {1, 2}
+    assert {tr.id for tr in outs[-1].tracks} == {1}
