@@ -51,7 +51,9 @@ def _pipe(*args: str) -> list[str]:
     return [sys.executable, "-m", "pipeline", *args]
 
 
-def session_dataset(work: Path, scene: str, seed: int, seconds: float, log: Path) -> Path:
+def session_dataset(
+    work: Path, scene: str, seed: int, seconds: float, log: Path, params: str | None = None
+) -> Path:
     """Render, track and label one session; returns the labelled dataset CSV."""
     sess = work / "sessions" / f"{scene}_{seed}"
     trk = work / "tracks" / f"{scene}_{seed}"
@@ -65,7 +67,8 @@ def session_dataset(work: Path, scene: str, seed: int, seconds: float, log: Path
             log,
         )
     if not (trk / "tracks.csv").exists():
-        _run(_pipe("track", str(sess), "--out", str(trk), "--predictor", "none", "--no-progress"), log)
+        extra = ["--params", params] if params else []
+        _run(_pipe("track", str(sess), "--out", str(trk), *extra, "--predictor", "none", "--no-progress"), log)
     _run(
         _pipe("label-tracks", str(trk / "tracks.csv"), "--ground-truth",
               str(sess / "ground_truth.csv"), "--out", str(lab), "--id-prefix", f"{scene}{seed}-"),
@@ -120,6 +123,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--val-seeds", type=int, nargs="*", default=list(VAL_SEEDS))
     ap.add_argument("--heldout-seeds", type=int, nargs="*", default=list(HELDOUT_SEEDS))
     ap.add_argument("--scenes", nargs="*", default=list(SCENES))
+    ap.add_argument("--params", default=None,
+                    help="Params JSON for `track` (e.g. pipeline/profiles/sim_tuned.json)")
     ap.add_argument("--data-only", action="store_true", help="stop after building the data")
     ap.add_argument("--install", action="store_true", help="copy the best model to the package")
     args = ap.parse_args(argv)
@@ -141,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     for name, seeds in (("heldout", args.heldout_seeds), ("val", args.val_seeds), ("train", args.train_seeds)):
         for seed in seeds:
             for scene in args.scenes:
-                sets[name].append(session_dataset(work, scene, seed, args.seconds, log))
+                sets[name].append(session_dataset(work, scene, seed, args.seconds, log, args.params))
     for name, files in sets.items():
         concat_csvs(files, work / f"pipeline_{name}.csv")
     tuning = tune_kalman(work / "pipeline_train.csv")

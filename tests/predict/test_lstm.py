@@ -105,3 +105,17 @@ def test_self_targets_used_for_training_data_have_no_gap_labels() -> None:
     table = table_from_arrays(t, [1] * len(t), t, np.zeros_like(t))
     tg = self_targets(table, 1.0)
     assert np.flatnonzero(~np.isnan(tg[:, 0])).tolist() == [0, 5]
+
+
+def test_online_state_pool_grows_past_capacity(rng: np.random.Generator) -> None:
+    """More tracks than the initial pool (256 slots) still match the whole-sequence forward."""
+    pred = _random_lstm(3)
+    n_tr, n = 300, 3
+    table = curved_table(rng, n_tracks=n_tr, n=n, noise=0.03)
+    offline = pred.predict_table(table)
+    starts = [int(np.flatnonzero(table.code == c)[0]) for c in range(n_tr)]
+    for step in range(n):
+        hs = [History(t=table.t[a : a + step + 1], x=table.x[a : a + step + 1], y=table.y[a : a + step + 1])
+              for a in starts]
+        out = pred.predict(hs)
+        np.testing.assert_allclose(out, offline[[a + step for a in starts]], atol=1e-5)
