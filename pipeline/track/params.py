@@ -113,7 +113,7 @@ class KalmanParams(_Kind):
         "re-acquired or retired after max_misses",
     )
     reacquire_gate_m: float = Field(
-        default=1.8,
+        default=1.2,
         gt=0.0,
         le=10.0,
         description="hard metric gate cap for a track that missed the last frame (re-acquisition"

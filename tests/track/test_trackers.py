@@ -239,7 +239,7 @@ def test_kalman_default_hides_later_coasting_and_reacquires_the_same_id() -> Non
     reported, not protected) with its ID, re-acquisition after 4 misses keeps the ID, and the
     5th consecutive miss retires it."""
     k_ = KALMAN.kalman
-    assert (k_.max_misses, k_.report_max_misses, k_.reacquire_gate_m) == (4, 2, 1.8)
+    assert (k_.max_misses, k_.report_max_misses, k_.reacquire_gate_m) == (4, 2, 1.2)
     path = walker(60, x0=-3.0, vx=0.4)
     frames: list[list[tuple[float, float]]] = [[path[k]] for k in range(10)]
     frames += [[]] * 4  # frames 10-13: misses 1..4
