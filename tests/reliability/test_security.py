@@ -258,9 +258,11 @@ def test_viser_page_loads_under_the_csp_with_a_token(
             page.goto(f"{url}/viser/s/{sid}/")
             page.wait_for_selector("#root > *", timeout=60_000)
             deadline = time.monotonic() + 60
-            while len(frames_in) < 3 and time.monotonic() < deadline:
+            # The scene (GUI + the frame image) arrives in a few batched messages: wait for
+            # more than 20 kB, far above the handshake and an empty scene.
+            while sum(frames_in) < 20_000 and time.monotonic() < deadline:
                 page.wait_for_timeout(250)
-            assert len(frames_in) >= 3, "the viser client got no scene over its websocket"
+            assert sum(frames_in) >= 20_000, f"the viser client got no scene: {frames_in}"
             assert problems == [], problems
         finally:
             browser.close()
