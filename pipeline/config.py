@@ -97,7 +97,7 @@ class SensorConfig(BaseModel):
     @classmethod
     def load(cls, path: str | Path) -> SensorConfig:
         """Load a sensor profile from a JSON or YAML file (errors name the file)."""
-        return cls.model_validate(_load_mapping(Path(path)))
+        return cls.model_validate(load_mapping(Path(path)))
 
 
 class Params(BaseModel):
@@ -116,14 +116,15 @@ class Params(BaseModel):
     @classmethod
     def load(cls, path: str | Path) -> Params:
         """Load params from a JSON or YAML file (errors name the file)."""
-        return cls.model_validate(_load_mapping(Path(path)))
+        return cls.model_validate(load_mapping(Path(path)))
 
 
 class ConfigFileError(ValueError):
     """A profile or params file could not be read or parsed."""
 
 
-def _load_mapping(path: Path) -> dict[str, Any]:
+def load_mapping(path: Path) -> dict[str, Any]:
+    """The top-level mapping of a JSON or YAML file; errors name the file."""
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:

@@ -11,19 +11,18 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 from tqdm import tqdm
 
-from pipeline.config import ConfigFileError, Params, SensorConfig
+from pipeline.config import SensorConfig
 from pipeline.detect.params import DetectParams
+from pipeline.detect.profiles import load_params_file
 from pipeline.detect.step import Detector
 from pipeline.detect.types import DetectionResult
 from pipeline.frames import Frame, open_session
@@ -48,25 +47,7 @@ def load_detect_params(path: str | None) -> DetectParams:
     """DetectParams from a file holding either the root `Params` or just the detection part."""
     if path is None:
         return DetectParams()
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigFileError(f"{p}: cannot read ({exc.strerror})") from exc
-    try:
-        if p.suffix.lower() in (".yaml", ".yml"):
-            import yaml
-
-            data: Any = yaml.safe_load(text)
-        else:
-            data = json.loads(text)
-    except (ValueError, ImportError) as exc:
-        raise ConfigFileError(f"{p}: not valid {p.suffix.lstrip('.') or 'JSON'}: {exc}") from exc
-    if not isinstance(data, dict):
-        raise ConfigFileError(f"{p}: expected a mapping at the top level")
-    if data and set(data) <= {"detect", "tracker", "predictor"}:
-        return Params.model_validate(data).detect
-    return DetectParams.model_validate(data)
+    return load_params_file(path).detect
 
 
 def csv_rows(res: DetectionResult) -> list[list[str]]:

@@ -6,11 +6,9 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
-from typing import Any
 
-from pipeline.config import ConfigFileError, Params
+from pipeline.config import ConfigFileError, Params, load_mapping
 from pipeline.detect.params import DetectParams
 
 PROFILE_DIR = Path(__file__).resolve().parent.parent / "profiles"
@@ -23,22 +21,7 @@ def list_profiles() -> list[str]:
 
 def load_params_file(path: str | Path) -> Params:
     """Root `Params` from a JSON/YAML file holding the root model or only `DetectParams`."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigFileError(f"{p}: cannot read ({exc.strerror})") from exc
-    try:
-        if p.suffix.lower() in (".yaml", ".yml"):
-            import yaml
-
-            data: Any = yaml.safe_load(text)
-        else:
-            data = json.loads(text)
-    except (ValueError, ImportError) as exc:
-        raise ConfigFileError(f"{p}: not valid {p.suffix.lstrip('.') or 'JSON'}: {exc}") from exc
-    if not isinstance(data, dict):
-        raise ConfigFileError(f"{p}: expected a mapping at the top level")
+    data = load_mapping(Path(path))
     if data and set(data) <= {"detect", "tracker", "predictor"}:
         return Params.model_validate(data)
     return Params(detect=DetectParams.model_validate(data))
