@@ -69,6 +69,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     lab.add_argument("--out", required=True, help="trajectory dataset CSV to write")
     lab.add_argument("--radius", type=float, default=0.5, help="match radius (m)")
     lab.add_argument("--id-prefix", default="", help="prefix for ids (unique across sessions)")
+    lab.add_argument(
+        "--same-id-only", action="store_true",
+        help="label a row only when the track's row 1 s later is matched to the same pedestrian",
+    )
     lab.set_defaults(func=_label)
 
 
@@ -143,7 +147,7 @@ def _label(args: argparse.Namespace) -> int:
 
     rows = label_tracks_from_ground_truth(
         args.tracks, args.ground_truth, args.out, match_radius_m=args.radius,
-        id_prefix=args.id_prefix,
+        id_prefix=args.id_prefix, same_id_only=args.same_id_only,
     )
     lab = sum(1 for r in rows[1:] if r[-1] != "")
     print(f"{Path(args.out)}: {len(rows) - 1} confirmed rows, {lab} labelled (+1 s)", file=sys.stderr)

@@ -461,6 +461,7 @@ def label_tracks_from_ground_truth(
     match_radius_m: float = 0.5,
     tol_s: float = DEFAULT_TOL_S,
     id_prefix: str = "",
+    same_id_only: bool = False,
 ) -> list[list[str]]:
     """Label pipeline-extracted tracks with ground-truth futures (the sim-to-real fix).
 
@@ -475,6 +476,11 @@ def label_tracks_from_ground_truth(
     Returns the rows (header first) of a trajectory-dataset CSV
     ``t,id,x,y,vx,vy,x_025s,y_025s,x_1s,y_1s``, written to ``out_csv`` when given. ``id_prefix``
     keeps ids unique when several sessions are concatenated.
+
+    ``same_id_only`` (an evaluation rule, applied to every predictor alike): a row keeps its
+    labels only when the same track has a confirmed row 1 s later (within ``tol_s``) that is
+    matched to the *same* ground-truth pedestrian, i.e. rows whose track switches to another
+    pedestrian, or ends, within the horizon are left unlabelled.
     """
     p = str(tracks_csv)
     with open(tracks_csv, newline="", encoding="utf-8") as fh:
@@ -487,22 +493,28 @@ def label_tracks_from_ground_truth(
         trows = [r for r in reader if not has_status or r["status"].strip() == "confirmed"]
     gt = _read_ground_truth(ground_truth_csv)
     out: list[list[str]] = [list(DATASET_COLUMNS)]
-    r2 = match_radius_m**2
-    for r in trows:
-        f = int(float(r["frame"]))
+    matches = match_rows_to_ground_truth(trows, gt, match_radius_m)
+    later: dict[int, int | None] = {}
+    if same_id_only:
+        by_track: dict[str, list[int]] = {}
+        for i, r in enumerate(trows):
+            by_track.setdefault(r["id"], []).append(i)
+        for idx in by_track.values():
+            ts = np.array([float(trows[i]["t"]) for i in idx])
+            for a, i in enumerate(idx):
+                j = int(np.searchsorted(ts, ts[a] + 1.0))
+                best = [c for c in (j - 1, j) if 0 <= c < len(idx) and abs(ts[c] - ts[a] - 1.0) <= tol_s]
+                later[i] = matches[idx[best[0]]] if best else None
+    for i, r in enumerate(trows):
         t = float(r["t"])
         x = float(r["x"])
         y = float(r["y"])
         lab025: tuple[float, float] | None = None
         lab1: tuple[float, float] | None = None
-        vis = gt.frame_ids.get(f)
-        if vis is not None and vis[0].shape[0]:
-            d2 = (vis[0] - x) ** 2 + (vis[1] - y) ** 2
-            k = int(np.argmin(d2))
-            if d2[k] <= r2:
-                gid = int(vis[2][k])
-                lab1 = _gt_at(gt, gid, t + 1.0, tol_s)
-                lab025 = _gt_at(gt, gid, t + 0.25, tol_s)
+        gid = matches[i]
+        if gid is not None and (not same_id_only or later.get(i) == gid):
+            lab1 = _gt_at(gt, gid, t + 1.0, tol_s)
+            lab025 = _gt_at(gt, gid, t + 0.25, tol_s)
 
         def fmt(v: tuple[float, float] | None) -> list[str]:
             return ["", ""] if v is None else [f"{v[0]:.4f}", f"{v[1]:.4f}"]
@@ -521,6 +533,25 @@ def label_tracks_from_ground_truth(
         )
     if out_csv is not None:
         write_rows(out_csv, out)
+    return out
+
+
+def match_rows_to_ground_truth(
+    rows: Sequence[dict[str, str]], gt: _GT, match_radius_m: float = 0.5
+) -> list[int | None]:
+    """Per track row (dicts with frame, x, y) the id of the nearest ground-truth pedestrian
+    visible in that frame within ``match_radius_m`` (m), else None."""
+    out: list[int | None] = []
+    r2 = match_radius_m**2
+    for r in rows:
+        vis = gt.frame_ids.get(int(float(r["frame"])))
+        gid: int | None = None
+        if vis is not None and vis[0].shape[0]:
+            d2 = (vis[0] - float(r["x"])) ** 2 + (vis[1] - float(r["y"])) ** 2
+            k = int(np.argmin(d2))
+            if d2[k] <= r2:
+                gid = int(vis[2][k])
+        out.append(gid)
     return out
 
 

@@ -124,3 +124,56 @@ def test_time_order_is_per_id(tmp_path: Path) -> None:
     p.write_text("t,id,x,y\n1.0,1,0,0\n0.0,2,0,0\n1.25,1,0,0\n0.25,2,0,0\n")
     table = read_tracks_csv(p)
     assert table.ids == ("1", "1", "2", "2") and table.row.tolist() == [0, 2, 1, 3]
+
+
+def test_label_tracks_same_id_only_drops_switches_and_ends(tmp_path: Path) -> None:
+    gt = tmp_path / "gt.csv"
+    rows = ["frame,t,id,x,y,vx,vy,visible"]
+    for f in range(12):
+        t = 0.25 * f
+        rows.append(f"{f},{t},1,{t:.3f},1.0,1,0,1")  # A along y = 1
+        rows.append(f"{f},{t},2,{t:.3f},2.0,1,0,1")  # B along y = 2
+    gt.write_text("\n".join(rows) + "\n")
+    tr = tmp_path / "tracks.csv"
+    lines = ["t,frame,id,x,y,vx,vy,v,status,x_pred_1s,y_pred_1s"]
+    for f in range(8):  # track 5 follows A for frames 0-3, then jumps to B
+        t = 0.25 * f
+        lines.append(f"{t},{f},5,{t:.3f},{1.0 if f < 4 else 2.0},1,0,1,confirmed,,")
+    tr.write_text("\n".join(lines) + "\n")
+    every = label_tracks_from_ground_truth(tr, gt)
+    same = label_tracks_from_ground_truth(tr, gt, same_id_only=True)
+    assert [r[8] != "" for r in every[1:]] == [True] * 8
+    # frame 0's row 1 s later (frame 4) is on B: switch -> no label; frames 4-7 end within 1 s
+    assert [r[8] != "" for r in same[1:]] == [False] * 8
+    # the same track staying on A: labelled where its row 1 s later exists (frames 0-3)
+    tr.write_text("\n".join(lines[:1] + [ln.replace(",2.0,1,0,1,", ",1.0,1,0,1,") for ln in lines[1:]]) + "\n")
+    same = label_tracks_from_ground_truth(tr, gt, same_id_only=True)
+    assert [r[8] != "" for r in same[1:]] == [True] * 4 + [False] * 4
+    assert same[1][8:] == every[1][8:]
+
+
+def test_diagnose_splits_and_reference_forecasts(tmp_path: Path) -> None:
+    from pipeline.predict.cv import ConstantVelocityPredictor
+    from pipeline.predict.diagnose import diagnose
+
+    gt = tmp_path / "gt.csv"
+    rows = ["frame,t,id,x,y,vx,vy,visible"]
+    for f in range(12):
+        t = 0.25 * f
+        rows.append(f"{f},{t},1,{t:.3f},1.0,1,0,1")  # A walks along y = 1 at 1 m/s
+        rows.append(f"{f},{t},2,0.0,2.0,0,0,1")  # B stands at (0, 2)
+    gt.write_text("\n".join(rows) + "\n")
+    tr = tmp_path / "tracks.csv"
+    lines = ["t,frame,id,x,y,vx,vy,v,status,x_pred_1s,y_pred_1s"]
+    for f in range(8):
+        t = 0.25 * f
+        lines.append(f"{t},{f},5,{t:.3f},1.1,0.5,0,0.5,confirmed,,")  # A, 0.1 m off, half speed
+        lines.append(f"{t},{f},6,0.0,2.0,0,0,0,confirmed,,")  # B exactly
+    tr.write_text("\n".join(lines) + "\n")
+    rep = diagnose([(tr, gt)], {"cv": ConstantVelocityPredictor()})
+    assert rep["labelled"] == 16 and rep["splits"]["stationary"]["n"] == 8
+    mv = rep["splits"]["moving"]
+    np.testing.assert_allclose(mv["pos+true_disp"]["rmse_m"], 0.1, atol=1e-9)  # = position error
+    np.testing.assert_allclose(mv["pos+true_v"]["rmse_m"], 0.1, atol=1e-9)
+    np.testing.assert_allclose(mv["cv"]["rmse_m"], np.hypot(0.5, 0.1), atol=1e-9)
+    assert rep["splits"]["same"]["n"] == 8 and rep["splits"]["ends"]["n"] == 8
