@@ -14,6 +14,7 @@ import json
 import logging
 import math
 import os
+import queue
 import re
 import shutil
 import threading
@@ -167,6 +168,96 @@ class _LayerCursor:
         self.next_index = first_index
         self.last: Any = None
         self.lock = threading.Lock()
+
+
+class _RunWriter:
+    """Second stage of a batch run, on its own thread: prediction (`Pipeline.finish`, when the
+    pipeline splits), result dicts, JSON, and SQLite writes (one transaction per 100 frames or
+    0.5 s, with the run's progress and a ``run_progress`` event).
+
+    ``put`` hands over one frame's `detect_track` output (or a full `FrameResult` for
+    pipelines without the split) in frame order; it blocks when `QUEUE` items wait, and raises
+    the writer's error if it failed. ``close`` drains, flushes and joins (raising that error).
+    """
+
+    QUEUE = 6
+    FLUSH_FRAMES = 100
+    FLUSH_S = 0.5
+
+    def __init__(self, svc: Services, job: Job, sid: int, rid: int, total: int, pipe: Any):
+        self.svc, self.job, self.sid, self.rid, self.total, self.pipe = svc, job, sid, rid, total, pipe
+        self.split = callable(getattr(pipe, "detect_track", None)) and callable(getattr(pipe, "finish", None))
+        self.sums: dict[str, float] = {}
+        self.done = 0
+        self.cpu_s = 0.0
+        self.error: BaseException | None = None
+        self._q: queue.Queue[Any] = queue.Queue(maxsize=self.QUEUE)
+        self._closed = False
+        self._thread = threading.Thread(target=self._loop, name=f"echotrack-run-{rid}-writer", daemon=True)
+        self._thread.start()
+
+    def put(self, item: Any) -> None:
+        while True:
+            if self.error is not None:
+                raise self.error
+            try:
+                self._q.put(item, timeout=0.5)
+                return
+            except queue.Full:
+                continue
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            while self._thread.is_alive():
+                try:
+                    self._q.put(None, timeout=0.5)
+                    break
+                except queue.Full:
+                    continue
+            self._thread.join()
+        if self.error is not None:
+            raise self.error
+
+    def _loop(self) -> None:
+        svc, rid, total = self.svc, self.rid, self.total
+        batch: list[tuple[int, float, str]] = []
+        last_flush = time.perf_counter()
+        c0 = time.thread_time()
+        try:
+            while True:
+                item = self._q.get()
+                if item is None:
+                    break
+                if self.error is not None:
+                    continue  # drain after a failure
+                r = self.pipe.finish(item) if self.split else item
+                for k, v in r.timings_ms.items():
+                    self.sums[k] = self.sums.get(k, 0.0) + float(v)
+                d = R.frame_result_dict(r)
+                batch.append((d["index"], d["t"], json.dumps(d)))
+                self.done += 1
+                self.job.progress(self.done, total)
+                now = time.perf_counter()
+                if len(batch) >= self.FLUSH_FRAMES or now - last_flush > self.FLUSH_S:
+                    svc.store.add_run_frames(rid, batch, done=self.done)
+                    batch = []
+                    last_flush = now
+                    svc.bus.emit("run_progress", session_id=self.sid, run_id=rid, done=self.done, total=total)
+            if self.error is None:
+                if batch:
+                    svc.store.add_run_frames(rid, batch, done=self.done)
+                svc.bus.emit("run_progress", session_id=self.sid, run_id=rid, done=self.done, total=total)
+        except Exception as exc:  # noqa: BLE001 - re-raised on the job thread by put / close
+            self.error = exc
+            while True:  # unblock a producer waiting in put
+                try:
+                    if self._q.get_nowait() is None:
+                        break
+                except queue.Empty:
+                    break
+        finally:
+            self.cpu_s = time.thread_time() - c0
 
 
 class Services:
@@ -890,33 +981,26 @@ class Services:
             t_loaded = time.perf_counter()
             self.store.update_run(rid, total=total)
             pipe = self._pipeline_factory(sensor, params)
-            batch: list[tuple[int, float, str]] = []
-            sums: dict[str, float] = {}
-            last_flush = time.perf_counter()
-            done = 0
-            for fr in frames:
-                if job.cancelled:
-                    if batch:
-                        self.store.add_run_frames(rid, batch, done=done)
-                    self._stop_run(sid, rid, self._timing_summary(sums, done, t_wall, t_loaded))
-                    return
-                r = pipe.process(fr)
-                for k, v in r.timings_ms.items():
-                    sums[k] = sums.get(k, 0.0) + float(v)
-                d = R.frame_result_dict(r)
-                batch.append((d["index"], d["t"], json.dumps(d)))
-                done += 1
-                job.progress(done, total)
-                now = time.perf_counter()
-                if len(batch) >= 100 or now - last_flush > 0.5:
-                    self.store.add_run_frames(rid, batch, done=done)
-                    batch = []
-                    last_flush = now
-                    self.bus.emit("run_progress", session_id=sid, run_id=rid, done=done, total=total)
-            if batch:
-                self.store.add_run_frames(rid, batch, done=done)
-            self.bus.emit("run_progress", session_id=sid, run_id=rid, done=done, total=total)
-            self._finish_run(sid, rid, "done", None, self._timing_summary(sums, done, t_wall, t_loaded))
+            writer = _RunWriter(self, job, sid, rid, total, pipe)
+            split = writer.split
+            c0 = time.thread_time()
+            try:
+                for fr in frames:
+                    if job.cancelled:
+                        break
+                    # detection + tracking here; prediction, serialising and storing on the
+                    # writer thread, overlapping the next frame's detection (2 cores)
+                    writer.put(pipe.detect_track(fr) if split else pipe.process(fr))
+            finally:
+                front_cpu = time.thread_time() - c0
+                writer.close()
+            timings = self._timing_summary(writer.sums, writer.done, t_wall, t_loaded)
+            # CPU seconds of the two stages (threads): the longer one bounds the wall time
+            timings.update(cpu_s_front=front_cpu, cpu_s_writer=writer.cpu_s)
+            if job.cancelled and writer.done < total:
+                self._stop_run(sid, rid, timings)
+                return
+            self._finish_run(sid, rid, "done", None, timings)
         except Exception as exc:  # noqa: BLE001 - the run records why it failed
             log.exception("run %d failed", rid)
             self._finish_run(sid, rid, "failed", f"{type(exc).__name__}: {exc}", {})

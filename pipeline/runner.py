@@ -20,6 +20,7 @@ import numpy as np
 
 from pipeline.config import Params, SensorConfig
 from pipeline.detect.step import DetectState, detect_step, init_detect_state
+from pipeline.detect.types import DetectionResult
 from pipeline.frames import Frame, open_session
 from pipeline.predict.api import make_predictor
 from pipeline.predict.types import History, Predictor
@@ -35,6 +36,20 @@ class _TrackLog:
     y: list[float] = field(default_factory=list)
     vx: list[float] = field(default_factory=list)
     vy: list[float] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class PartialResult:
+    """One frame after detection and tracking, before prediction (`Pipeline.detect_track`).
+
+    detect_ms / track_ms: wall milliseconds of the two stages.
+    """
+
+    frame: Frame
+    detection: DetectionResult
+    tracks: tuple[Track, ...]
+    detect_ms: float
+    track_ms: float
 
 
 class Pipeline:
@@ -55,6 +70,15 @@ class Pipeline:
 
     def process(self, frame: Frame) -> FrameResult:
         """Run one frame through detection, tracking and prediction."""
+        return self.finish(self.detect_track(frame))
+
+    def detect_track(self, frame: Frame) -> PartialResult:
+        """Detection and tracking of one frame (the part the next frame depends on).
+
+        Call `finish` on the results in the same order to add the predictions; the two halves
+        may run on different threads (prediction never feeds back into detection), so frame
+        i's prediction can overlap frame i+1's detection. ``process`` = ``finish(detect_track)``.
+        """
         t0 = time.perf_counter()
         self.detect_state, det = detect_step(
             self.detect_state,
@@ -69,18 +93,26 @@ class Pipeline:
         self._protected = out.protected_xy
         self._protect_radius = out.protect_radius_m
         t2 = time.perf_counter()
-        predictions = self._predict(out.tracks)
+        return PartialResult(frame, det, out.tracks, (t1 - t0) * 1e3, (t2 - t1) * 1e3)
+
+    def finish(self, part: PartialResult) -> FrameResult:
+        """Prediction for a `detect_track` result (in frame order): the full `FrameResult`."""
+        t2 = time.perf_counter()
+        predictions = self._predict(part.tracks)
         t3 = time.perf_counter()
-        timings = dict(det.timings_ms)
+        timings = dict(part.detection.timings_ms)
+        predict_ms = (t3 - t2) * 1e3
         timings.update(
-            detect=(t1 - t0) * 1e3, track=(t2 - t1) * 1e3, predict=(t3 - t2) * 1e3, total=(t3 - t0) * 1e3
+            detect=part.detect_ms, track=part.track_ms, predict=predict_ms,
+            total=part.detect_ms + part.track_ms + predict_ms,
         )
+        frame = part.frame
         return FrameResult(
             index=frame.index,
             t=frame.t,
             name=frame.name,
-            detection=det,
-            tracks=out.tracks,
+            detection=part.detection,
+            tracks=part.tracks,
             predictions=predictions,
             timings_ms=timings,
         )

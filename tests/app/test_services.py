@@ -81,3 +81,41 @@ def test_user_runs_start_before_background_runs(settings: Settings, png_frames: 
         assert u.started_at is not None and b.started_at is not None and u.started_at < b.started_at
     finally:
         svc.close()
+
+
+def test_batch_run_two_stages_store_what_process_gives(settings: Settings, png_frames: list[bytes]) -> None:
+    """The batch run overlaps prediction + storing (writer thread) with the next frame's
+    detection (`Pipeline.detect_track` / `finish`); its stored results equal a plain
+    `Pipeline.process` loop, and a pipeline without the split (only ``process``) stores the same."""
+    from app.results import frame_result_dict
+    from app.schemas import FrameResultOut
+    from pipeline.config import Params
+    from pipeline.runner import Pipeline
+
+    class ProcessOnly:
+        def __init__(self, sensor: object, params: Params) -> None:
+            self.p = Pipeline(sensor, params)  # type: ignore[arg-type]
+
+        def process(self, frame: Frame) -> object:
+            return self.p.process(frame)
+
+    params = Params.model_validate({"detect": {"pats": {"red_min": 6}}})
+    stored = []
+    for factory in (None, ProcessOnly):
+        svc = Services.open(settings.model_copy(update={"data_dir": settings.data_dir / str(len(stored))}), pipeline_factory=factory)
+        svc.start()
+        try:
+            sid = svc.import_upload("s", [UploadFile(f"{i}.png", d) for i, d in enumerate(png_frames)]).session.id
+            run = svc.wait_run(svc.create_run(sid, params=params).id)
+            assert run.status == "done" and run.done == N_FRAMES
+            if factory is None:
+                assert run.timings["cpu_s_front"] > 0 and run.timings["cpu_s_writer"] > 0
+                ref = Pipeline(svc._sensor(sid), params)
+                want = [FrameResultOut.model_validate(frame_result_dict(ref.process(f))).model_dump(mode="json") for f in svc.session_frames(sid)]
+            got = [f.model_dump(mode="json") for f in svc.results(run.id).frames]
+            stored.append(got)
+        finally:
+            svc.close()
+    strip = [[{k: v for k, v in d.items() if k != "timings_ms"} for d in run_] for run_ in [*stored, want]]
+    assert strip[0] == strip[2] and strip[1] == strip[2]
+    assert any(d["tracks"] for d in strip[0])
