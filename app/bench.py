@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import tempfile
 import threading
@@ -102,6 +103,11 @@ def bench_rerun(svc: Services, sid: int) -> dict[str, Any]:
     out["rerun_pipeline_ms_per_frame"] = pipe_ms
     out["rerun_app_overhead_ms_per_frame"] = dt * 1e3 / max(1, r.total) - pipe_ms
     out["rerun_frames"] = r.total
+    # the two stages' CPU seconds (job thread: detect + track; writer thread: prediction, JSON,
+    # SQLite): on an idle 2-core machine the wall time is about the larger one
+    out["rerun_cpu_front_s"] = r.timings.get("cpu_s_front")
+    out["rerun_cpu_writer_s"] = r.timings.get("cpu_s_writer")
+    out["loadavg_1min"] = os.getloadavg()[0]
     return out
 
 
