@@ -1,19 +1,29 @@
 """Object boundary filter: drop blue pixels near red structure and inside red / occlusion boxes.
 
 The rim is a dilation of the red mask by OpenCV's elliptical structuring element of size
-(2 * rim + 1) squared (41 x 41 for 20 px). The dilation is computed on bit-packed rows
-(64 pixels per uint64 word): every row of the ellipse is a centred run, so the dilation is the
-OR over the ellipse's rows of row-shifted horizontal run dilations. It equals `cv2.dilate` with
-that element (tested) and costs a fraction of it on one core.
+(2 * rim + 1) squared (41 x 41 for 20 px). Every row of the ellipse is a centred run, so:
+
+* `dilate_ellipse` (the whole dilated mask) ORs row-shifted horizontal run dilations on
+  bit-packed rows (64 pixels per uint64 word); it equals `cv2.dilate` with that element (tested);
+* `candidate_mask` / `candidate_mask_boxes` only need the rim at the blue pixels that survive the
+  boxes and the exclusion mask, so they test those pixels alone (`rim_hits`): a pixel is in the
+  rim when the element around it holds a red pixel, i.e. when a zero-padded integral image of the
+  red mask gives a non-zero count (the square inside the
+  element decides most pixels with one rectangle sum, the square around it most others; the
+  rest are summed over the element's maximal centred rectangles, 13 for a 20 px rim).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from functools import lru_cache
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
+
+from pipeline.detect.dbscan import PaddedIntegral
+from pipeline.detect.types import PixelBox
 
 
 @lru_cache(maxsize=16)
@@ -101,6 +111,76 @@ def dilate_ellipse(mask: NDArray[np.bool_], rim_px: int) -> NDArray[np.bool_]:
     return _unpack(out, h, w)
 
 
+@lru_cache(maxsize=16)
+def _element_sums(rim_px: int) -> tuple[int, tuple[tuple[int, int, int], ...]]:
+    """The elliptical element of `ellipse_half_widths` as (inner, rects): ``inner`` the half
+    side of the largest centred square inside it; ``rects`` (dy0, dy1, half_width), for each
+    distinct half-width t the tallest centred rectangle of half-width t inside the element.
+    The rectangles overlap and their union is the element, so the element holds a red pixel
+    exactly when the sum of their red counts is non-zero."""
+    half = ellipse_half_widths(rim_px)
+    inner = max(a for a in range(rim_px + 1) if all(half[rim_px + d] >= a for d in range(-a, a + 1)))
+    rects = []
+    for t in sorted(set(half)):
+        a = max(abs(i - rim_px) for i, hw in enumerate(half) if hw >= t)
+        rects.append((-a, a, t))
+    return inner, tuple(rects)
+
+
+def rim_hits(
+    red: NDArray[np.bool_], ys: NDArray[np.int64], xs: NDArray[np.int64], rim_px: int
+) -> NDArray[np.bool_]:
+    """For the pixels (ys, xs) (int (N,) each): does the elliptical element of ``rim_px`` around
+    the pixel hold a red pixel, i.e. is the pixel in ``dilate_ellipse(red, rim_px)``; bool (N,)."""
+    n = ys.shape[0]
+    out = np.zeros(n, dtype=bool)
+    if n == 0:
+        return out
+    if rim_px <= 0:
+        out[:] = red[ys, xs]
+        return out
+    h, w = red.shape
+    # the red pixels that can reach the points: the points' bounding rectangle grown by the rim
+    y0, y1 = max(int(ys.min()) - rim_px, 0), min(int(ys.max()) + rim_px + 1, h)
+    x0, x1 = max(int(xs.min()) - rim_px, 0), min(int(xs.max()) + rim_px + 1, w)
+    sub = red[y0:y1, x0:x1]
+    bx, by, bw, bh = cv2.boundingRect(sub.view(np.uint8))
+    if bw == 0 or bh == 0:
+        return out
+    # only the points within the rim of the red pixels' bounding rectangle can be hit
+    ry0, ry1 = y0 + by, y0 + by + bh - 1
+    rx0, rx1 = x0 + bx, x0 + bx + bw - 1
+    near = (ys >= ry0 - rim_px) & (ys <= ry1 + rim_px) & (xs >= rx0 - rim_px) & (xs <= rx1 + rim_px)
+    idx = np.flatnonzero(near)
+    if idx.size == 0:
+        return out
+    cy0, cx0 = max(ry0 - rim_px, 0), max(rx0 - rim_px, 0)
+    crop = red[cy0 : min(ry1 + rim_px + 1, h), cx0 : min(rx1 + rim_px + 1, w)]
+    integ = PaddedIntegral(crop, rim_px)
+    base = integ.base(ys[idx] - cy0, xs[idx] - cx0)
+    inner, strips = _element_sums(rim_px)
+    hit = integ.rect(base, -inner, inner, -inner, inner) > 0
+    if inner < rim_px:
+        amb = np.flatnonzero(~hit)
+        if amb.size:
+            b = base[amb]
+            amb = amb[integ.rect(b, -rim_px, rim_px, -rim_px, rim_px) > 0]
+            if amb.size:
+                hit[amb] = integ.strip_sums(base[amb], strips) > 0
+    out[idx] = hit
+    return out
+
+
+def _drop_rim(keep: NDArray[np.bool_], red: NDArray[np.bool_], rim_px: int) -> None:
+    """Clear (in place) the pixels of ``keep`` inside the rim of ``red``."""
+    flat = np.flatnonzero(keep)
+    if flat.size == 0:
+        return
+    ys, xs = np.divmod(flat, keep.shape[1])
+    hit = rim_hits(red, ys, xs, max(rim_px, 0))
+    keep.ravel()[flat[hit]] = False
+
+
 def candidate_mask(
     blue: NDArray[np.bool_],
     red: NDArray[np.bool_],
@@ -109,20 +189,31 @@ def candidate_mask(
     exclusion: NDArray[np.bool_] | None,
 ) -> NDArray[np.bool_]:
     """Blue pixels outside the red rim, outside red / occlusion ``boxes`` and the exclusion mask."""
-    keep = blue.copy()
-    bx, by, bw, bh = cv2.boundingRect(blue.view(np.uint8))
-    if bw and bh:
-        # the rim only matters where there are blue pixels: dilate the red pixels that can
-        # reach the blue pixels' bounding rectangle, on that rectangle grown by the rim
-        h, w = blue.shape
-        r = max(rim_px, 0)
-        y0, y1 = max(by - r, 0), min(by + bh + r, h)
-        x0, x1 = max(bx - r, 0), min(bx + bw + r, w)
-        sub = np.ascontiguousarray(red[y0:y1, x0:x1])
-        rim = dilate_ellipse(sub, rim_px) if rim_px > 0 else sub
-        keep[y0:y1, x0:x1] &= ~rim
+    keep = np.ascontiguousarray(blue, dtype=bool).copy()
     if boxes is not None:
-        keep &= ~boxes
+        np.greater(keep, boxes, out=keep)  # keep and not boxes
     if exclusion is not None:
-        keep &= ~exclusion
+        np.greater(keep, exclusion, out=keep)
+    _drop_rim(keep, red, rim_px)
+    return keep
+
+
+def candidate_mask_boxes(
+    blue: NDArray[np.bool_],
+    red: NDArray[np.bool_],
+    rim_px: int,
+    boxes: Sequence[PixelBox],
+    exclusion: NDArray[np.bool_] | None,
+    also: NDArray[np.bool_] | None = None,
+) -> NDArray[np.bool_]:
+    """`candidate_mask` with the boxes given as `PixelBox` es (inclusive pixel indices) instead of
+    a mask; ``also`` (bool (H, W) or None): a mask the candidates must also be in."""
+    keep = np.ascontiguousarray(blue, dtype=bool).copy()
+    for b in boxes:
+        keep[b.row0 : b.row1 + 1, b.col0 : b.col1 + 1] = False
+    if exclusion is not None:
+        np.greater(keep, exclusion, out=keep)
+    if also is not None:
+        np.logical_and(keep, also, out=keep)
+    _drop_rim(keep, red, rim_px)
     return keep

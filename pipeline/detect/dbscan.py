@@ -112,7 +112,7 @@ class DbscanResult:
     n_clusters: int
 
 
-class _PaddedIntegral:
+class PaddedIntegral:
     """Integral image of a mask padded by ``pad`` zero pixels on every side, so that rectangle
     sums around any pixel within ``pad`` need no clipping."""
 
@@ -132,6 +132,24 @@ class _PaddedIntegral:
         top, bot = dy0 * s, (dy1 + 1) * s
         left, right = dx0, dx1 + 1
         return f[base + (bot + right)] - f[base + (top + right)] - f[base + (bot + left)] + f[base + (top + left)]
+
+    def strip_sums(
+        self, base: NDArray[np.int64], strips: tuple[tuple[int, int, int], ...]
+    ) -> NDArray[np.int64]:
+        """Sum over the row strips (dy0, dy1, half_width) (columns x-hw..x+hw of rows
+        y+dy0..y+dy1) around each base point, (N,): one gather of all corners."""
+        st = np.asarray(strips, dtype=np.int64).reshape(-1, 3)
+        top = st[:, 0] * self.stride
+        bot = (st[:, 1] + 1) * self.stride
+        left = -st[:, 2]
+        right = st[:, 2] + 1
+        offs = np.concatenate((bot + right, top + left, top + right, bot + left))
+        vals = self.flat[base[:, None] + offs[None, :]].astype(np.int64)
+        k = st.shape[0]
+        return vals[:, : 2 * k].sum(axis=1) - vals[:, 2 * k :].sum(axis=1)
+
+
+_PaddedIntegral = PaddedIntegral
 
 
 def neighbour_counts(

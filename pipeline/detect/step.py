@@ -242,15 +242,17 @@ def detect_step(
         occ_boxes = occlusion.occlusion_boxes(
             red_boxes, w, h, params.occlusion.area_factor, params.occlusion.straddle
         )
-    box_mask = occlusion.boxes_mask(red_boxes + occ_boxes, shape)
     lap("occlusion")
 
     # 6. candidates
-    cand_mask = boundary.candidate_mask(
-        blue_mask, red_mask, params.boundary.rim_px, box_mask, geo.exclusion
+    cand_mask = boundary.candidate_mask_boxes(
+        blue_mask,
+        red_mask,
+        params.boundary.rim_px,
+        red_boxes + occ_boxes,
+        geo.exclusion,
+        foreground if params.boundary.require_foreground else None,
     )
-    if params.boundary.require_foreground:
-        np.logical_and(cand_mask, foreground, out=cand_mask)
     lap("boundary")
     bp = params.blue
     blue_res = dbscan_mask(cand_mask, bp.eps_m, bp.min_samples, sensor.pixel_size, origin, bp.algorithm)
