@@ -15,23 +15,47 @@ from numpy.typing import NDArray
 from pipeline.detect.types import Cluster
 
 
+def hold_indices(
+    previous_red: Sequence[Cluster], foreground: NDArray[np.bool_], fraction: float
+) -> NDArray[np.int64] | None:
+    """Flat indices (row * W + col) of the pixels that must not be decremented this frame, or
+    None when there are none: all pixels of each red cluster of the previous frame with at
+    least ``fraction`` of its pixels in ``foreground`` (bool (H, W)) now."""
+    cls = [cl for cl in previous_red if cl.n_points > 0]
+    if not cls:
+        return None
+    w = foreground.shape[1]
+    if len(cls) == 1:
+        rows, cols = cls[0].rows, cls[0].cols
+    else:
+        rows = np.concatenate([cl.rows for cl in cls])
+        cols = np.concatenate([cl.cols for cl in cls])
+    flat = rows.astype(np.int64) * w + cols
+    on = np.ascontiguousarray(foreground).ravel()[flat].view(np.uint8)
+    n = np.array([cl.n_points for cl in cls], dtype=np.int64)
+    starts = np.zeros(len(cls), dtype=np.int64)
+    np.cumsum(n[:-1], out=starts[1:])
+    held = np.add.reduceat(on, starts, dtype=np.int64) >= fraction * n
+    if held.all():
+        return flat
+    if not held.any():
+        return None
+    return flat[np.repeat(held, n)]
+
+
 def hold_mask(
     previous_red: Sequence[Cluster], foreground: NDArray[np.bool_], fraction: float
 ) -> NDArray[np.bool_] | None:
     """Pixels that must not be decremented this frame, bool (H, W), or None when there are none.
 
     For each red cluster of the previous frame, if at least ``fraction`` of its pixels are
-    foreground now, all of its pixels are held.
+    foreground now, all of its pixels are held (see `hold_indices`).
     """
-    held: NDArray[np.bool_] | None = None
-    for cl in previous_red:
-        if cl.n_points == 0:
-            continue
-        on = foreground[cl.rows, cl.cols]
-        if np.count_nonzero(on) >= fraction * cl.n_points:
-            if held is None:
-                held = np.zeros(foreground.shape, dtype=bool)
-            held[cl.rows, cl.cols] = True
+    idx = hold_indices(previous_red, foreground, fraction)
+    if idx is None:
+        return None
+    held = np.zeros(foreground.shape, dtype=bool)
+    held.ravel()[idx] = True
     return held
 
 
@@ -42,11 +66,28 @@ def update_scores(
     score_max: int,
 ) -> NDArray[np.uint8]:
     """New scores (a new uint8 array): min(max, s+1) on foreground, max(0, s-1) elsewhere
-    except where ``held``."""
-    fg = foreground.view(np.uint8)
-    dec = fg ^ np.uint8(1) if held is None else (~(foreground | held)).view(np.uint8)
-    up = cv2.add(scores, fg)
-    out = cv2.min(cv2.subtract(up, dec), score_max)
+    except where ``held`` (bool (H, W) or None)."""
+    idx = None if held is None else np.flatnonzero(held)
+    return update_scores_idx(scores, foreground, idx, score_max)
+
+
+def update_scores_idx(
+    scores: NDArray[np.uint8],
+    foreground: NDArray[np.bool_],
+    held_idx: NDArray[np.int64] | None,
+    score_max: int,
+) -> NDArray[np.uint8]:
+    """`update_scores` with the held pixels given as flat indices (`hold_indices`) or None.
+
+    min(max, s + 1) on foreground, max(0, s - 1) elsewhere, min(max, s) on held pixels that are
+    not foreground; a new uint8 (H, W) array."""
+    fg = np.ascontiguousarray(foreground).view(np.uint8)
+    out = cv2.add(scores, fg)
+    cv2.subtract(out, fg ^ np.uint8(1), dst=out)
+    cv2.min(out, score_max, dst=out)
+    if held_idx is not None and held_idx.size:
+        sel = held_idx[fg.ravel()[held_idx] == 0]
+        out.ravel()[sel] = np.minimum(np.ascontiguousarray(scores).ravel()[sel], score_max)
     return np.asarray(out, dtype=np.uint8)
 
 

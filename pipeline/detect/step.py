@@ -26,6 +26,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -56,21 +57,47 @@ class DetectGeometry:
     keep_u8: NDArray[np.uint8] = field(repr=False)
 
 
+# the noise-map counters are kept as int32 totals plus uint8 counts of the frames since the
+# last fold (cheap to add to); they are folded into the totals before the uint8 counts can wrap
+_FOLD_FRAMES = 255
+
+
 @dataclass(frozen=True)
 class DetectState:
     """State carried between frames (never mutated by `detect_step`).
 
     scores: uint8 (H, W) PaTS scores; prev_red: red clusters of the previous frame;
-    prev_boxes: their occlusion boxes; frame_count: frames processed; fg_counts: uint32 (H, W)
-    frames in which each pixel was foreground (int32); geometry: cached constants.
+    prev_boxes: their occlusion boxes; frame_count: frames processed; fg_base: int32 (H, W) and
+    fg_recent: uint8 (H, W) foreground counts (folded / of the last ``fg_recent_frames`` frames,
+    < 256); ``fg_counts`` (property): int32 (H, W) frames in which each pixel was foreground;
+    geometry: cached constants.
     """
 
     scores: NDArray[np.uint8] = field(repr=False)
     prev_red: tuple[Cluster, ...]
     prev_boxes: tuple[PixelBox, ...]
     frame_count: int
-    fg_counts: NDArray[np.int32] = field(repr=False)
+    fg_base: NDArray[np.int32] = field(repr=False)
+    fg_recent: NDArray[np.uint8] = field(repr=False)
+    fg_recent_frames: int
     geometry: DetectGeometry = field(repr=False)
+
+    @property
+    def fg_counts(self) -> NDArray[np.int32]:
+        """Frames in which each pixel was foreground, int32 (H, W) (a new array)."""
+        return np.add(self.fg_base, self.fg_recent, dtype=np.int32)
+
+
+def _add_foreground(
+    state: DetectState, foreground: NDArray[np.bool_]
+) -> tuple[NDArray[np.int32], NDArray[np.uint8], int]:
+    """The noise counters after adding one frame's foreground (new arrays, state untouched)."""
+    base, recent, n = state.fg_base, state.fg_recent, state.fg_recent_frames
+    if n >= _FOLD_FRAMES:
+        base = np.add(base, recent, dtype=np.int32)
+        recent = np.zeros_like(recent)
+        n = 0
+    return base, np.asarray(cv2.add(recent, foreground.view(np.uint8)), dtype=np.uint8), n + 1
 
 
 def _geometry_key(sensor: SensorConfig, params: DetectParams) -> tuple[object, ...]:
@@ -105,7 +132,9 @@ def init_detect_state(sensor: SensorConfig, params: DetectParams) -> DetectState
         prev_red=(),
         prev_boxes=(),
         frame_count=0,
-        fg_counts=np.zeros(shape, dtype=np.int32),
+        fg_base=np.zeros(shape, dtype=np.int32),
+        fg_recent=np.zeros(shape, dtype=np.uint8),
+        fg_recent_frames=0,
         geometry=make_geometry(sensor, params),
     )
 
@@ -206,21 +235,23 @@ def detect_step(
     lap("blur")
     otsu_thr, otsu_mask = preprocess.otsu(blurred)
     foreground = np.bitwise_and(otsu_mask.view(np.uint8), geo.keep_u8).view(bool)
-    fg_counts = np.add(state.fg_counts, foreground.view(np.uint8), dtype=np.int32)
+    fg_base, fg_recent, fg_recent_frames = _add_foreground(state, foreground)
     lap("otsu")
 
     # 2-4. hold, occlusion masking of the update, PaTS, protection cap, bands
-    held = pats.hold_mask(state.prev_red, foreground, pp.hold_fraction)
+    held = pats.hold_indices(state.prev_red, foreground, pp.hold_fraction)
     score_fg = foreground
     if params.occlusion.enabled and params.occlusion.mask_scores and state.prev_boxes:
-        occ = np.zeros(shape, dtype=bool)
+        # foreground and not occluded: zero the occlusion boxes, then restore the red
+        # clusters' own bounding boxes (never occluded)
+        score_fg = foreground.copy()
         for b in state.prev_boxes:
-            occ[b.row0 : b.row1 + 1, b.col0 : b.col1 + 1] = True
+            score_fg[b.row0 : b.row1 + 1, b.col0 : b.col1 + 1] = False
         for c in state.prev_red:
             b = c.box_px
-            occ[b.row0 : b.row1 + 1, b.col0 : b.col1 + 1] = False
-        score_fg = np.greater(foreground, occ)  # foreground and not occluded
-    scores = pats.update_scores(state.scores, score_fg, held, pp.score_max)
+            sl = (slice(b.row0, b.row1 + 1), slice(b.col0, b.col1 + 1))
+            score_fg[sl] = foreground[sl]
+    scores = pats.update_scores_idx(state.scores, score_fg, held, pp.score_max)
     radius = pp.protect_radius_m if protect_radius_m is None else float(protect_radius_m)
     radius = max(radius, pp.protect_min_radius_m)
     if protected_xy is not None:
@@ -319,7 +350,9 @@ def detect_step(
         prev_red=tuple(red_clusters),
         prev_boxes=tuple(occ_boxes),
         frame_count=state.frame_count + 1,
-        fg_counts=fg_counts,
+        fg_base=fg_base,
+        fg_recent=fg_recent,
+        fg_recent_frames=fg_recent_frames,
         geometry=geo,
     )
     result = DetectionResult(
