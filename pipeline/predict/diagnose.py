@@ -178,11 +178,16 @@ def format_report(rep: Mapping[str, Any]) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m pipeline.predict.diagnose", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("pairs", nargs="+", help="TRACKS.csv GROUND_TRUTH.csv [TRACKS.csv GROUND_TRUTH.csv ...]")
+    ap.add_argument("pairs", nargs="*", help="TRACKS.csv GROUND_TRUTH.csv [TRACKS.csv GROUND_TRUTH.csv ...]")
     ap.add_argument("--model", action="append", default=[],
                     help="predictor to include (lstm | cv | kalman | checkpoint path); repeatable")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--sim-ceiling", action="store_true",
+                    help="instead: classify the rows of simulated validation (30 min, seed 2)")
     args = ap.parse_args(argv)
+    if args.sim_ceiling:
+        print(json.dumps(simulated_ceiling(), indent=1))
+        return 0
     if len(args.pairs) % 2:
         ap.error("give TRACKS.csv GROUND_TRUTH.csv pairs")
     from pipeline.predict.api import predictor_from_name
@@ -191,6 +196,54 @@ def main(argv: list[str] | None = None) -> int:
     rep = diagnose(list(zip(args.pairs[::2], args.pairs[1::2], strict=True)), preds)
     print(json.dumps(rep, indent=1) if args.json else format_report(rep))
     return 0
+
+
+
+
+def simulated_ceiling(minutes: float = 30.0, seed: int = 2) -> dict[str, Any]:
+    """Why constant velocity is (nearly) the best hit rate on simulated validation.
+
+    Re-runs the trajectory simulator exactly as ``simulate-trajectories --minutes M --seed S``
+    and classifies every labelled row by what happens in its next second: ``pause_onset`` (the
+    walker stops), ``restart`` (a pause ends), ``turn`` (a heading change > 12 deg between
+    steps, i.e. a sharp turn), ``paused``, ``walk``. Pauses and turns are drawn per step with
+    fixed probabilities (memoryless), so nothing in the history announces them; the cv forecast
+    (the simulator's own velocity) is the most likely future of every row.
+    """
+    from pipeline.sim.trajectories import TrajectoryParams, simulate
+
+    prm = TrajectoryParams()
+    k1 = int(round(prm.rate_hz))
+    trajs = simulate(prm, minutes * 60.0, np.random.default_rng(seed))
+    errs: list[float] = []
+    kinds: list[str] = []
+    thr = np.radians(12.0)
+    for tr in trajs:
+        v, p = tr.v, tr.paused
+        hd = np.arctan2(v[:, 1], v[:, 0])
+        for i in range(len(tr.xy) - k1):
+            e = float(np.hypot(*(tr.xy[i] + v[i] * k1 * prm.dt - tr.xy[i + k1])))
+            if p[i] and not p[i + 1 : i + k1].all():
+                kind = "restart"
+            elif not p[i] and p[i + 1 : i + k1].any():
+                kind = "pause_onset"
+            elif p[i]:
+                kind = "paused"
+            else:
+                dh = np.abs((np.diff(hd[i : i + k1]) + np.pi) % (2 * np.pi) - np.pi)
+                kind = "turn" if dh.max() > thr else "walk"
+            errs.append(e)
+            kinds.append(kind)
+    err = np.array(errs)
+    kk = np.array(kinds)
+    out: dict[str, Any] = {"minutes": minutes, "seed": seed, "cv": summarize(err), "by_kind": {}}
+    for k in ("walk", "paused", "turn", "pause_onset", "restart"):
+        m = kk == k
+        out["by_kind"][k] = {"n": int(m.sum()), "cv_misses": int(np.sum(err[m] > 0.30))}
+    n = err.shape[0]
+    ev = sum(out["by_kind"][k]["cv_misses"] for k in ("pause_onset", "restart"))
+    out["hit_rate_if_every_turn_and_walk_row_hit"] = 1.0 - ev / n
+    return out
 
 
 if __name__ == "__main__":

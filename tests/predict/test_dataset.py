@@ -177,3 +177,13 @@ def test_diagnose_splits_and_reference_forecasts(tmp_path: Path) -> None:
     np.testing.assert_allclose(mv["pos+true_v"]["rmse_m"], 0.1, atol=1e-9)
     np.testing.assert_allclose(mv["cv"]["rmse_m"], np.hypot(0.5, 0.1), atol=1e-9)
     assert rep["splits"]["same"]["n"] == 8 and rep["splits"]["ends"]["n"] == 8
+
+
+def test_simulated_ceiling_classifies_every_row() -> None:
+    from pipeline.predict.diagnose import simulated_ceiling
+
+    rep = simulated_ceiling(minutes=3.0, seed=2)
+    kinds = rep["by_kind"]
+    assert sum(k["n"] for k in kinds.values()) == rep["cv"]["n"] > 300
+    assert sum(k["cv_misses"] for k in kinds.values()) == rep["cv"]["n"] - rep["cv"]["hits"]
+    assert kinds["paused"]["cv_misses"] == 0 and kinds["walk"]["cv_misses"] <= 1
