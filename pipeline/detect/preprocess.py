@@ -46,6 +46,12 @@ def otsu(blurred: NDArray[np.uint8]) -> tuple[float, NDArray[np.bool_]]:
     return float(thr), out.view(bool)
 
 
+def above(blurred: NDArray[np.uint8], threshold: float) -> NDArray[np.bool_]:
+    """Mask of the pixels of a uint8 (H, W) image strictly above ``threshold`` (as `otsu`)."""
+    _, out = cv2.threshold(blurred, threshold, 1, cv2.THRESH_BINARY)
+    return out.view(bool)
+
+
 def near_field_mask(sensor: SensorConfig, near_field_m: float, mode: str) -> NDArray[np.bool_]:
     """Pixels to zero near the sensor, bool (H, W).
 

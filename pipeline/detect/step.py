@@ -36,7 +36,15 @@ from pipeline.detect.clusters import clusters_from_dbscan, extent_filter
 from pipeline.detect.consolidate import consolidate, consolidation_groups
 from pipeline.detect.dbscan import dbscan_mask
 from pipeline.detect.params import DetectParams
-from pipeline.detect.types import Cluster, Detection, DetectionResult, MetreBox, PixelBox, Removal
+from pipeline.detect.types import (
+    Cluster,
+    Detection,
+    DetectionResult,
+    LazyLayers,
+    MetreBox,
+    PixelBox,
+    Removal,
+)
 from pipeline.frames import Frame, FrameSizeError
 
 
@@ -181,6 +189,20 @@ def range_offset(x: float, y: float, offset_m: float) -> tuple[float, float]:
     return x * f, y * f
 
 
+def _foreground(otsu_mask: NDArray[np.bool_], keep_u8: NDArray[np.uint8]) -> NDArray[np.bool_]:
+    """Otsu mask with the near field zeroed (``keep_u8``: 1 outside it), bool (H, W)."""
+    return np.bitwise_and(otsu_mask.view(np.uint8), keep_u8).view(bool)
+
+
+def _pixels_mask(
+    rows: NDArray[np.int32], cols: NDArray[np.int32], shape: tuple[int, int]
+) -> NDArray[np.bool_]:
+    """Bool (H, W) mask of the pixels (rows, cols)."""
+    out = np.zeros(shape, dtype=bool)
+    out[rows, cols] = True
+    return out
+
+
 def detect_step(
     state: DetectState,
     frame: Frame,
@@ -234,7 +256,7 @@ def detect_step(
     blurred = preprocess.blur(image, pre.blur_sigma_px, pre.exact_cv2_blur)
     lap("blur")
     otsu_thr, otsu_mask = preprocess.otsu(blurred)
-    foreground = np.bitwise_and(otsu_mask.view(np.uint8), geo.keep_u8).view(bool)
+    foreground = _foreground(otsu_mask, geo.keep_u8)
     fg_base, fg_recent, fg_recent_frames = _add_foreground(state, foreground)
     lap("otsu")
 
@@ -355,17 +377,15 @@ def detect_step(
         fg_recent_frames=fg_recent_frames,
         geometry=geo,
     )
+    keep_u8 = geo.keep_u8
+    red_min, blue_min = pp.red_min, pp.blue_min
+    cand_rows, cand_cols = blue_res.rows, blue_res.cols
     result = DetectionResult(
         frame_index=frame.index,
         t=frame.t,
         blurred=blurred,
         otsu_threshold=otsu_thr,
-        otsu_mask=otsu_mask,
-        foreground=foreground,
         scores=scores,
-        red_mask=red_mask,
-        blue_mask=blue_mask,
-        candidate_mask=cand_mask,
         red_clusters=tuple(red_clusters),
         occlusion_boxes=tuple(occ_boxes),
         candidates=tuple(candidates),
@@ -373,6 +393,14 @@ def detect_step(
         detections=tuple(detections),
         warming_up=warming,
         timings_ms=timings,
+        # the masks are remade on access from what the result keeps anyway (same arrays)
+        layers=LazyLayers(
+            otsu_mask=lambda: preprocess.above(blurred, otsu_thr),
+            foreground=lambda: _foreground(preprocess.above(blurred, otsu_thr), keep_u8),
+            red_mask=lambda: pats.bands(scores, red_min, blue_min)[0],
+            blue_mask=lambda: pats.bands(scores, red_min, blue_min)[1],
+            candidate_mask=lambda: _pixels_mask(cand_rows, cand_cols, shape),
+        ),
     )
     return new_state, result
 

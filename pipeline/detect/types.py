@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -100,24 +101,52 @@ class Removal:
     reason: str
 
 
+class LazyLayers:
+    """Per-frame (H, W) layers made on first access and then kept.
+
+    Built from ``name=array`` (already made) or ``name=callable`` (made by calling it with no
+    arguments). Two threads asking at once may both make a layer; they get equal arrays.
+    """
+
+    __slots__ = ("_made", "_makers")
+
+    def __init__(self, **layers: NDArray[Any] | Callable[[], NDArray[Any]]) -> None:
+        self._made: dict[str, NDArray[Any]] = {}
+        self._makers: dict[str, Callable[[], NDArray[Any]]] = {}
+        for name, value in layers.items():
+            if callable(value):
+                self._makers[name] = value
+            else:
+                self._made[name] = value
+
+    def get(self, name: str) -> NDArray[Any]:
+        """The layer ``name`` (KeyError if it was never given)."""
+        out = self._made.get(name)
+        if out is None:
+            out = self._makers[name]()
+            self._made[name] = out
+        return out
+
+    def made(self, name: str) -> bool:
+        """Whether the layer has been made already (for tests)."""
+        return name in self._made
+
+
 @dataclass(frozen=True)
 class DetectionResult:
     """Every layer of one frame's detection, as the dashboard draws it.
 
     Arrays are (H, W): ``blurred`` uint8, ``otsu_mask``/``foreground``/``red_mask``/``blue_mask``/
-    ``candidate_mask`` bool, ``scores`` uint8 in [0, score_max].
+    ``candidate_mask`` bool, ``scores`` uint8 in [0, score_max]. The five bool masks are
+    properties made on first access from ``blurred``, ``scores`` and the candidate pixels
+    (`LazyLayers`), so a result that is kept but never drawn holds two (H, W) arrays, not seven.
     """
 
     frame_index: int
     t: float
     blurred: NDArray[np.uint8] = field(repr=False)
     otsu_threshold: float
-    otsu_mask: NDArray[np.bool_] = field(repr=False)
-    foreground: NDArray[np.bool_] = field(repr=False)
     scores: NDArray[np.uint8] = field(repr=False)
-    red_mask: NDArray[np.bool_] = field(repr=False)
-    blue_mask: NDArray[np.bool_] = field(repr=False)
-    candidate_mask: NDArray[np.bool_] = field(repr=False)
     red_clusters: tuple[Cluster, ...]
     occlusion_boxes: tuple[PixelBox, ...]
     candidates: tuple[Cluster, ...]
@@ -125,3 +154,29 @@ class DetectionResult:
     detections: tuple[Detection, ...]
     warming_up: bool
     timings_ms: dict[str, float] = field(default_factory=dict)
+    layers: LazyLayers = field(default_factory=LazyLayers, repr=False, compare=False)
+
+    @property
+    def otsu_mask(self) -> NDArray[np.bool_]:
+        """Pixels of ``blurred`` strictly above ``otsu_threshold``, bool (H, W)."""
+        return self.layers.get("otsu_mask")
+
+    @property
+    def foreground(self) -> NDArray[np.bool_]:
+        """``otsu_mask`` with the near field zeroed, bool (H, W)."""
+        return self.layers.get("foreground")
+
+    @property
+    def red_mask(self) -> NDArray[np.bool_]:
+        """Red band (s >= red_min), bool (H, W)."""
+        return self.layers.get("red_mask")
+
+    @property
+    def blue_mask(self) -> NDArray[np.bool_]:
+        """Blue band (blue_min <= s < red_min), bool (H, W)."""
+        return self.layers.get("blue_mask")
+
+    @property
+    def candidate_mask(self) -> NDArray[np.bool_]:
+        """Blue pixels left for candidate selection after the boundary filter, bool (H, W)."""
+        return self.layers.get("candidate_mask")
