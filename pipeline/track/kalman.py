@@ -45,8 +45,10 @@ class KalmanState:
 
     ids: (N,) 0 while tentative, else the confirmed ID. X: (N, 4) state [x, y, vx, vy]
     (m, m/s) at time ``t`` (s; every track is kept at the last frame's time). P: (N, 4, 4)
-    covariances. birth: (N, 2) first detection (m). streak: (N,) consecutive hits; hits: (N,)
-    total hits; misses: (N,) consecutive misses; age: (N,) frames since birth.
+    covariances. birth: (N, 2) first detection (m); birth_t: (N,) its time (s). streak: (N,)
+    consecutive hits; hits: (N,) total hits; misses: (N,) consecutive misses; age: (N,) frames
+    since birth. lost_ids: (L,) retired confirmed IDs still remembered for revival (``revive_s``),
+    lost_xy: (L, 2) their last positions (m), lost_t: (L,) their retirement times (s).
     next_id: the next ID to hand out; frames: frames seen.
     """
 
@@ -58,6 +60,10 @@ class KalmanState:
     hits: _I64 = field(default_factory=lambda: _ro(np.zeros(0, np.int64)), repr=False)
     misses: _I64 = field(default_factory=lambda: _ro(np.zeros(0, np.int64)), repr=False)
     age: _I64 = field(default_factory=lambda: _ro(np.zeros(0, np.int64)), repr=False)
+    birth_t: F64 = field(default_factory=lambda: _ro(np.zeros(0)), repr=False)
+    lost_ids: _I64 = field(default_factory=lambda: _ro(np.zeros(0, np.int64)), repr=False)
+    lost_xy: F64 = field(default_factory=lambda: _ro(np.zeros((0, 2))), repr=False)
+    lost_t: F64 = field(default_factory=lambda: _ro(np.zeros(0)), repr=False)
     next_id: int = 1
     frames: int = 0
     t: float | None = None
@@ -128,6 +134,55 @@ def _duplicates(
     return dup
 
 
+def _share_rows(
+    X: F64, det_xy: F64, ids: _I64, det_of: _I64, valid: NDArray[np.bool_], gate_m: float
+) -> _I64:
+    """For every track (T,), the detection it may share (-1 if none): unmatched confirmed
+    tracks only, among detections already assigned to a confirmed track, inside the track's
+    gate (``valid`` (T, D)) and within ``gate_m`` (m) of its prediction; the nearest wins."""
+    out = np.full(ids.shape[0], -1, dtype=np.int64)
+    owned = np.unique(det_of[(ids > 0) & (det_of >= 0)])
+    if owned.size == 0:
+        return out
+    for i in np.flatnonzero((ids > 0) & (det_of < 0)).tolist():
+        d = np.hypot(det_xy[owned, 0] - X[i, 0], det_xy[owned, 1] - X[i, 1])
+        ok = (d <= gate_m) & valid[i, owned]
+        if ok.any():
+            out[i] = owned[ok][int(np.argmin(d[ok]))]
+    return out
+
+
+def _revival(lost_xy: F64, lost_t: F64, birth_xy: F64, birth_t: float, p: KalmanParams) -> int:
+    """Index of the remembered retired track (L,) a new confirmation continues, or -1.
+
+    The gate is ``revive_gate_m + revive_speed * gap`` (gap = the time from the retirement to
+    the new track's birth, 0 if it was born before the old one retired); the nearest wins.
+    """
+    if p.revive_s <= 0.0 or lost_xy.shape[0] == 0:
+        return -1
+    d = np.hypot(lost_xy[:, 0] - birth_xy[0], lost_xy[:, 1] - birth_xy[1])
+    gap = np.maximum(birth_t - lost_t, 0.0)
+    ok = d <= p.revive_gate_m + p.revive_speed * gap
+    if not ok.any():
+        return -1
+    return int(np.flatnonzero(ok)[np.argmin(d[ok])])
+
+
+def _handover(X: F64, ids: _I64, busy: NDArray[np.bool_], birth_xy: F64, p: KalmanParams) -> int:
+    """Index of the slow confirmed track (T,) a new confirmation born at ``birth_xy`` takes the
+    ID of (``handover_m``, ``handover_speed``), or -1; ``busy`` tracks are skipped."""
+    if p.handover_m <= 0.0:
+        return -1
+    cand = (ids > 0) & ~busy & (np.hypot(X[:, 2], X[:, 3]) < p.handover_speed)
+    if not cand.any():
+        return -1
+    idx = np.flatnonzero(cand)
+    d = np.hypot(X[idx, 0] - birth_xy[0], X[idx, 1] - birth_xy[1])
+    if d.min() > p.handover_m:
+        return -1
+    return int(idx[np.argmin(d)])
+
+
 def kalman_step(
     state: KalmanState, detections: Sequence[Detection], t: float, p: KalmanParams
 ) -> tuple[KalmanState, TrackOutput]:
@@ -151,6 +206,7 @@ def kalman_step(
     # 2. gate and assign: confirmed tracks first, then tentative ones on what is left
     det_of = np.full(n, -1, dtype=np.int64)
     free = np.ones(n_det, dtype=bool)
+    valid = np.zeros((n, n_det), dtype=bool)
     if n and n_det:
         cost, valid = _gate_costs(X, P, det_xy, r2, p, (ids > 0) & (state.misses > 0))
         for group in (np.flatnonzero(ids > 0), np.flatnonzero(ids == 0)):
@@ -160,15 +216,24 @@ def kalman_step(
                 det_of[group[gi]] = j
                 free[j] = False
 
-    # 3. update matched tracks
+    # 2b. merged blobs: a confirmed track left over may share a confirmed track's detection
+    shared = np.zeros(n, dtype=bool)
+    if p.share_gate_m > 0.0 and n and n_det:
+        rows_sh = _share_rows(X, det_xy, ids, det_of, valid, p.share_gate_m)
+        shared = rows_sh >= 0
+        det_of = np.where(shared, rows_sh, det_of)
+
+    # 3. update matched tracks (shared detections with the wider share_sigma_m)
     m = det_of >= 0
     if m.any():
-        rows = np.flatnonzero(m)
-        Xu, Pu = km.update(X[rows], P[rows], det_xy[det_of[rows]], R)
         X = X.copy()
         P = P.copy()
-        X[rows] = _clip_speed(Xu, p.max_speed)
-        P[rows] = Pu
+        for sel, Rk in ((m & ~shared, R), (shared, np.eye(2) * p.share_sigma_m**2)):
+            rows = np.flatnonzero(sel)
+            if rows.size:
+                Xu, Pu = km.update(X[rows], P[rows], det_xy[det_of[rows]], Rk)
+                X[rows] = _clip_speed(Xu, p.max_speed)
+                P[rows] = Pu
 
     # 3b. coasting tracks slow down (pedestrians who vanish often stopped), if asked to
     if p.coast_speed_halflife_s > 0.0 and state.t is not None and (~m).any():
@@ -184,12 +249,34 @@ def kalman_step(
     tentative = ids == 0
     moved = np.hypot(X[:, 0] - state.birth[:, 0], X[:, 1] - state.birth[:, 1])
     promote = tentative & m & (streak >= p.confirm_hits) & (moved >= p.min_displacement_m)
-    k = int(promote.sum())
     next_id = state.next_id
-    ids[promote] = np.arange(next_id, next_id + k)
-    next_id += k
+    lost_ids, lost_xy, lost_t = state.lost_ids, state.lost_xy, state.lost_t
+    if p.revive_s > 0.0 and lost_ids.size:
+        alive = (t - lost_t) <= p.revive_s
+        lost_ids, lost_xy, lost_t = lost_ids[alive], lost_xy[alive], lost_t[alive]
+    handed = np.zeros(n, dtype=bool)
+    for i in np.flatnonzero(promote).tolist():
+        j = _revival(lost_xy, lost_t, state.birth[i], float(state.birth_t[i]), p)
+        h = _handover(X, ids, promote | handed, state.birth[i], p)
+        if h >= 0:
+            ids[i] = ids[h]
+            handed[h] = True
+        elif j >= 0:
+            ids[i] = lost_ids[j]
+            lost_ids = np.delete(lost_ids, j)
+            lost_xy = np.delete(lost_xy, j, axis=0)
+            lost_t = np.delete(lost_t, j)
+        else:
+            ids[i] = next_id
+            next_id += 1
     keep = np.where(ids > 0, misses <= p.max_misses, misses <= p.tentative_max_misses)
     keep &= ~((ids == 0) & (age >= p.tentative_max_age))
+    keep &= ~handed
+    if p.revive_s > 0.0:
+        gone = (ids > 0) & ~keep & ~handed
+        lost_ids = np.concatenate([lost_ids, ids[gone]])
+        lost_xy = np.concatenate([lost_xy, X[gone, :2]])
+        lost_t = np.concatenate([lost_t, np.full(int(gone.sum()), t)])
     if p.merge_distance_m > 0.0:
         keep &= ~_duplicates(X, ids, hits, keep, p.merge_distance_m)
 
@@ -218,6 +305,10 @@ def kalman_step(
         hits=_ro(np.concatenate([hits[keep], one])),
         misses=_ro(np.concatenate([misses[keep], 0 * one])),
         age=_ro(np.concatenate([age[keep], 0 * one])),
+        birth_t=_ro(np.concatenate([state.birth_t[keep], np.full(nb, t)])),
+        lost_ids=_ro(lost_ids),
+        lost_xy=_ro(lost_xy.reshape(-1, 2)),
+        lost_t=_ro(lost_t),
         next_id=next_id,
         frames=state.frames + 1,
         t=t,
@@ -228,6 +319,10 @@ def kalman_step(
     conf = conf[np.argsort(new.ids[conf], kind="stable")]
     shown = conf[new.misses[conf] <= p.report_max_misses]
     Xc = new.X[shown].tolist()
+    if p.report_position == "detection":
+        for k, i in enumerate(shown.tolist()):
+            if new.misses[i] == 0 and det_rows[i] >= 0:
+                Xc[k][0], Xc[k][1] = det_xy[det_rows[i]].tolist()
     out_tracks = tuple(
         Track(
             id=int(new.ids[i]),

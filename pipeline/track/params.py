@@ -135,6 +135,56 @@ class KalmanParams(_Kind):
     protect_radius_m: float = Field(
         default=0.7, ge=0.0, le=5.0, description="PaTS protection disc (m)"
     )
+    share_gate_m: float = Field(
+        default=0.0,
+        ge=0.0,
+        le=5.0,
+        description="a confirmed track left without a detection may share one already assigned "
+        "to another confirmed track if it lies within this distance (m) of its prediction (two "
+        "walkers merged into one blob); 0 = off",
+    )
+    share_sigma_m: float = Field(
+        default=0.3,
+        gt=0.0,
+        le=5.0,
+        description="measurement noise (m, per axis) of a shared detection's update",
+    )
+    revive_s: float = Field(
+        default=0.0,
+        ge=0.0,
+        le=600.0,
+        description="a retired confirmed track is remembered this long (s); a tentative confirmed "
+        "near its last position gets its ID back instead of a new one; 0 = off",
+    )
+    revive_gate_m: float = Field(
+        default=1.0,
+        ge=0.0,
+        le=10.0,
+        description="revival gate (m) between a retired track's last position and the new "
+        "track's birth point, widened by revive_speed times the time between them",
+    )
+    revive_speed: float = Field(
+        default=0.5,
+        ge=0.0,
+        le=10.0,
+        description="widening of the revival gate per second of gap (m/s)",
+    )
+    handover_m: float = Field(
+        default=0.0,
+        ge=0.0,
+        le=5.0,
+        description="a tentative born within this distance (m) of a confirmed track slower than "
+        "handover_speed takes that track's ID when it is confirmed, and the slow track is retired "
+        "(a track that stuck to a static echo while its walker walked off); 0 = off",
+    )
+    handover_speed: float = Field(
+        default=0.3, ge=0.0, le=10.0, description="speed (m/s) below which a track may hand over"
+    )
+    report_position: Literal["posterior", "detection"] = Field(
+        default="posterior",
+        description="position reported for a track hit this frame: the filter's posterior or the "
+        "detection it took (the filter state is the same either way)",
+    )
 
     @model_validator(mode="after")
     def _gates(self) -> KalmanParams:
