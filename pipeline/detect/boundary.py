@@ -171,14 +171,18 @@ def rim_hits(
     return out
 
 
-def _drop_rim(keep: NDArray[np.bool_], red: NDArray[np.bool_], rim_px: int) -> None:
-    """Clear (in place) the pixels of ``keep`` inside the rim of ``red``."""
+def _drop_rim(keep: NDArray[np.bool_], red: NDArray[np.bool_], rim_px: int) -> NDArray[np.int64]:
+    """Clear (in place) the pixels of ``keep`` inside the rim of ``red``; returns the flat
+    indices of the pixels left (ascending)."""
     flat = np.flatnonzero(keep)
     if flat.size == 0:
-        return
+        return flat
     ys, xs = np.divmod(flat, keep.shape[1])
     hit = rim_hits(red, ys, xs, max(rim_px, 0))
-    keep.ravel()[flat[hit]] = False
+    if hit.any():
+        keep.ravel()[flat[hit]] = False
+        flat = flat[~hit]
+    return flat
 
 
 def candidate_mask(
@@ -198,6 +202,28 @@ def candidate_mask(
     return keep
 
 
+def candidate_pixels(
+    blue: NDArray[np.bool_],
+    red: NDArray[np.bool_],
+    rim_px: int,
+    boxes: Sequence[PixelBox],
+    exclusion: NDArray[np.bool_] | None,
+    also: NDArray[np.bool_] | None = None,
+) -> tuple[NDArray[np.bool_], NDArray[np.int64]]:
+    """`candidate_mask` with the boxes given as `PixelBox` es (inclusive pixel indices) instead of
+    a mask; ``also`` (bool (H, W) or None): a mask the candidates must also be in. Returns the
+    mask and the flat indices of its pixels (ascending)."""
+    keep = np.ascontiguousarray(blue, dtype=bool).copy()
+    for b in boxes:
+        keep[b.row0 : b.row1 + 1, b.col0 : b.col1 + 1] = False
+    if exclusion is not None:
+        np.greater(keep, exclusion, out=keep)
+    if also is not None:
+        np.logical_and(keep, also, out=keep)
+    flat = _drop_rim(keep, red, rim_px)
+    return keep, flat
+
+
 def candidate_mask_boxes(
     blue: NDArray[np.bool_],
     red: NDArray[np.bool_],
@@ -206,14 +232,5 @@ def candidate_mask_boxes(
     exclusion: NDArray[np.bool_] | None,
     also: NDArray[np.bool_] | None = None,
 ) -> NDArray[np.bool_]:
-    """`candidate_mask` with the boxes given as `PixelBox` es (inclusive pixel indices) instead of
-    a mask; ``also`` (bool (H, W) or None): a mask the candidates must also be in."""
-    keep = np.ascontiguousarray(blue, dtype=bool).copy()
-    for b in boxes:
-        keep[b.row0 : b.row1 + 1, b.col0 : b.col1 + 1] = False
-    if exclusion is not None:
-        np.greater(keep, exclusion, out=keep)
-    if also is not None:
-        np.logical_and(keep, also, out=keep)
-    _drop_rim(keep, red, rim_px)
-    return keep
+    """The mask of `candidate_pixels`."""
+    return candidate_pixels(blue, red, rim_px, boxes, exclusion, also)[0]

@@ -316,10 +316,39 @@ def dbscan_grid(mask: NDArray[np.bool_], k: int, min_samples: int) -> DbscanResu
     return DbscanResult(res.rows + by, res.cols + bx, res.labels, res.core, res.n_clusters)
 
 
-def _dbscan_grid_dense(m: NDArray[np.bool_], k: int, min_samples: int) -> DbscanResult:
+def dbscan_grid_flat(flat: NDArray[np.int64], width: int, k: int, min_samples: int) -> DbscanResult:
+    """`dbscan_grid` of the pixels given by flat indices (row * width + col, ascending, i.e.
+    raster order) instead of a mask: same result as `dbscan_grid` of their mask."""
+    if flat.size == 0:
+        empty = np.zeros(0, dtype=np.int32)
+        return DbscanResult(empty, empty, empty, np.zeros(0, dtype=bool), 0)
+    ys, xs = np.divmod(flat, width)
+    by, y1 = int(ys[0]), int(ys[-1])
+    bx, x1 = int(xs.min()), int(xs.max())
+    ys -= by
+    xs -= bx
+    cw = x1 - bx + 1
+    m = np.zeros((y1 - by + 1, cw), dtype=bool)
+    cflat = ys * cw + xs
+    m.ravel()[cflat] = True
+    res = _dbscan_grid_dense(m, k, min_samples, cflat, ys, xs)
+    return DbscanResult(res.rows + by, res.cols + bx, res.labels, res.core, res.n_clusters)
+
+
+def _dbscan_grid_dense(
+    m: NDArray[np.bool_],
+    k: int,
+    min_samples: int,
+    flat: NDArray[np.int64] | None = None,
+    ys: NDArray[np.int64] | None = None,
+    xs: NDArray[np.int64] | None = None,
+) -> DbscanResult:
+    """Grid DBSCAN of the True pixels of ``m``; ``flat`` / ``ys`` / ``xs``: their flat indices
+    and coordinates in ``m`` when the caller has them (raster order)."""
     h, w = m.shape
-    flat = np.flatnonzero(m)
-    ys, xs = np.divmod(flat, w)
+    if flat is None or ys is None or xs is None:
+        flat = np.flatnonzero(m)
+        ys, xs = np.divmod(flat, w)
     n = ys.shape[0]
     labels = np.full(n, -1, dtype=np.int32)
     core = core_flags(m, ys, xs, k, min_samples)
@@ -447,5 +476,25 @@ def dbscan_mask(
     if algorithm == "grid":
         return dbscan_grid(mask, k, min_samples)
     if algorithm == "sklearn":
+        return dbscan_sklearn(mask, k, min_samples, pixel_size, origin)
+    raise ValueError(f"algorithm: unknown DBSCAN algorithm {algorithm!r}, expected grid or sklearn")
+
+
+def dbscan_flat(
+    flat: NDArray[np.int64],
+    shape: tuple[int, int],
+    eps_m: float,
+    min_samples: int,
+    pixel_size: float,
+    origin: tuple[float, float] = (0.0, 0.0),
+    algorithm: Algorithm = "grid",
+) -> DbscanResult:
+    """`dbscan_mask` of the pixels with flat indices ``flat`` (ascending) of an (H, W) image."""
+    k = eps_k(eps_m, pixel_size)
+    if algorithm == "grid":
+        return dbscan_grid_flat(flat, shape[1], k, min_samples)
+    if algorithm == "sklearn":
+        mask = np.zeros(shape, dtype=bool)
+        mask.ravel()[flat] = True
         return dbscan_sklearn(mask, k, min_samples, pixel_size, origin)
     raise ValueError(f"algorithm: unknown DBSCAN algorithm {algorithm!r}, expected grid or sklearn")

@@ -34,9 +34,10 @@ from pipeline.config import SensorConfig
 from pipeline.detect import boundary, calibration, occlusion, pats, preprocess
 from pipeline.detect.clusters import clusters_from_dbscan, extent_filter
 from pipeline.detect.consolidate import consolidate, consolidation_groups
-from pipeline.detect.dbscan import dbscan_mask
-from pipeline.detect.params import DetectParams
+from pipeline.detect.dbscan import dbscan_flat
+from pipeline.detect.params import ClusterParams, DetectParams
 from pipeline.detect.types import (
+    Band,
     Cluster,
     Detection,
     DetectionResult,
@@ -65,6 +66,20 @@ class DetectGeometry:
     keep_u8: NDArray[np.uint8] = field(repr=False)
 
 
+@dataclass(frozen=True)
+class ClusterCache:
+    """One band's clusters, reused by the next frame when its pixel set and the settings are the
+    same (grid algorithm only; DBSCAN is a function of the pixel set).
+
+    key: the settings; flat: int64 (N,) ascending flat pixel indices; clusters: the clusters
+    (before the extent test).
+    """
+
+    key: tuple[object, ...]
+    flat: NDArray[np.int64] = field(repr=False)
+    clusters: tuple[Cluster, ...]
+
+
 # the noise-map counters are kept as int32 totals plus uint8 counts of the frames since the
 # last fold (cheap to add to); they are folded into the totals before the uint8 counts can wrap
 _FOLD_FRAMES = 255
@@ -78,7 +93,7 @@ class DetectState:
     prev_boxes: their occlusion boxes; frame_count: frames processed; fg_base: int32 (H, W) and
     fg_recent: uint8 (H, W) foreground counts (folded / of the last ``fg_recent_frames`` frames,
     < 256); ``fg_counts`` (property): int32 (H, W) frames in which each pixel was foreground;
-    geometry: cached constants.
+    geometry: cached constants; red_cache / blue_cache: the last clusters of each band.
     """
 
     scores: NDArray[np.uint8] = field(repr=False)
@@ -89,6 +104,8 @@ class DetectState:
     fg_recent: NDArray[np.uint8] = field(repr=False)
     fg_recent_frames: int
     geometry: DetectGeometry = field(repr=False)
+    red_cache: ClusterCache | None = field(default=None, repr=False)
+    blue_cache: ClusterCache | None = field(default=None, repr=False)
 
     @property
     def fg_counts(self) -> NDArray[np.int32]:
@@ -189,17 +206,39 @@ def range_offset(x: float, y: float, offset_m: float) -> tuple[float, float]:
     return x * f, y * f
 
 
+def band_clusters(
+    flat: NDArray[np.int64],
+    shape: tuple[int, int],
+    bp: ClusterParams,
+    band: Band,
+    sensor: SensorConfig,
+    cache: ClusterCache | None,
+) -> tuple[list[Cluster], ClusterCache]:
+    """DBSCAN clusters (before the extent test) of the pixels ``flat`` (ascending flat indices
+    of an (H, W) image), reusing ``cache`` when it holds the same pixels and settings."""
+    origin = (sensor.fov_x[0], sensor.fov_y[0])
+    key = (bp.eps_m, bp.min_samples, bp.algorithm, sensor.pixel_size, origin, shape)
+    if (
+        bp.algorithm == "grid"
+        and cache is not None
+        and cache.key == key
+        and np.array_equal(cache.flat, flat)
+    ):
+        return list(cache.clusters), cache
+    res = dbscan_flat(flat, shape, bp.eps_m, bp.min_samples, sensor.pixel_size, origin, bp.algorithm)
+    clusters = clusters_from_dbscan(res, band, sensor)
+    return clusters, ClusterCache(key, flat, tuple(clusters))
+
+
 def _foreground(otsu_mask: NDArray[np.bool_], keep_u8: NDArray[np.uint8]) -> NDArray[np.bool_]:
     """Otsu mask with the near field zeroed (``keep_u8``: 1 outside it), bool (H, W)."""
     return np.bitwise_and(otsu_mask.view(np.uint8), keep_u8).view(bool)
 
 
-def _pixels_mask(
-    rows: NDArray[np.int32], cols: NDArray[np.int32], shape: tuple[int, int]
-) -> NDArray[np.bool_]:
-    """Bool (H, W) mask of the pixels (rows, cols)."""
+def _flat_mask(flat: NDArray[np.int64], shape: tuple[int, int]) -> NDArray[np.bool_]:
+    """Bool (H, W) mask of the pixels with flat indices ``flat``."""
     out = np.zeros(shape, dtype=bool)
-    out[rows, cols] = True
+    out.ravel()[flat] = True
     return out
 
 
@@ -283,10 +322,9 @@ def detect_step(
     lap("pats")
 
     # 5. red clusters and occlusion boxes
-    origin = (sensor.fov_x[0], sensor.fov_y[0])
     rp = params.red
-    red_res = dbscan_mask(red_mask, rp.eps_m, rp.min_samples, sensor.pixel_size, origin, rp.algorithm)
-    red_all = clusters_from_dbscan(red_res, "red", sensor)
+    red_flat = np.flatnonzero(red_mask)
+    red_all, red_cache = band_clusters(red_flat, shape, rp, "red", sensor, state.red_cache)
     red_clusters, removed = extent_filter(red_all, rp.min_extent_m, "red_extent")
     lap("red_dbscan")
     red_boxes = [c.box_px for c in red_clusters]
@@ -298,7 +336,7 @@ def detect_step(
     lap("occlusion")
 
     # 6. candidates
-    cand_mask = boundary.candidate_mask_boxes(
+    _, cand_flat = boundary.candidate_pixels(
         blue_mask,
         red_mask,
         params.boundary.rim_px,
@@ -308,8 +346,7 @@ def detect_step(
     )
     lap("boundary")
     bp = params.blue
-    blue_res = dbscan_mask(cand_mask, bp.eps_m, bp.min_samples, sensor.pixel_size, origin, bp.algorithm)
-    candidates = clusters_from_dbscan(blue_res, "blue", sensor)
+    candidates, blue_cache = band_clusters(cand_flat, shape, bp, "blue", sensor, state.blue_cache)
     lap("blue_dbscan")
 
     # 7. extent, consolidation, warm-up
@@ -376,10 +413,11 @@ def detect_step(
         fg_recent=fg_recent,
         fg_recent_frames=fg_recent_frames,
         geometry=geo,
+        red_cache=red_cache,
+        blue_cache=blue_cache,
     )
     keep_u8 = geo.keep_u8
     red_min, blue_min = pp.red_min, pp.blue_min
-    cand_rows, cand_cols = blue_res.rows, blue_res.cols
     result = DetectionResult(
         frame_index=frame.index,
         t=frame.t,
@@ -399,7 +437,7 @@ def detect_step(
             foreground=lambda: _foreground(preprocess.above(blurred, otsu_thr), keep_u8),
             red_mask=lambda: pats.bands(scores, red_min, blue_min)[0],
             blue_mask=lambda: pats.bands(scores, red_min, blue_min)[1],
-            candidate_mask=lambda: _pixels_mask(cand_rows, cand_cols, shape),
+            candidate_mask=lambda: _flat_mask(cand_flat, shape),
         ),
     )
     return new_state, result
