@@ -24,6 +24,7 @@ from app.events import EventBus
 from app.results import frame_result_dict
 from app.store import Store
 from pipeline.frames import Frame
+from pipeline.types import FrameResult
 
 log = logging.getLogger(__name__)
 
@@ -71,6 +72,7 @@ class LiveSession:
         bus: EventBus,
         max_queue: int,
         on_stop: Callable[[LiveSession], None] | None = None,
+        on_result: Callable[[int, Frame, FrameResult], None] | None = None,
     ):
         self.session_id = session_id
         self.run_id = run_id
@@ -83,6 +85,9 @@ class LiveSession:
         self.cpu_ms: list[float] = []  # CPU time of this thread per frame (process + store)
         self._queue: queue.Queue[Pending | None] = queue.Queue(maxsize=max_queue)
         self._on_stop = on_stop
+        # called with (run id, frame, full FrameResult incl. pixel layers) after each frame is published
+        # (the dashboard draws its image layers from it instead of recomputing them)
+        self._on_result = on_result
         self._thread = threading.Thread(
             target=self._loop, name=f"echotrack-live-{session_id}", daemon=True
         )
@@ -111,14 +116,14 @@ class LiveSession:
                 break
             batch = [item]
             t_end = time.perf_counter() + BATCH_S
-            done: list[tuple[Pending, EncodedResult, float]] = []
+            done: list[tuple[Pending, EncodedResult, float, FrameResult]] = []
             while batch:
                 it = batch.pop()
                 c0 = time.thread_time()
                 try:
                     r = self.pipeline.process(it.frame)
                     d = frame_result_dict(r)
-                    done.append((it, EncodedResult(d, json.dumps(d)), time.thread_time() - c0))
+                    done.append((it, EncodedResult(d, json.dumps(d)), time.thread_time() - c0, r))
                 except Exception as exc:  # noqa: BLE001 - record, tell viewers, keep streaming
                     log.exception("live processing failed on session %d", self.session_id)
                     it.error = f"{type(exc).__name__}: {exc}"
@@ -140,19 +145,19 @@ class LiveSession:
             if done:
                 self._commit(done)
 
-    def _commit(self, done: list[tuple[Pending, EncodedResult, float]]) -> None:
+    def _commit(self, done: list[tuple[Pending, EncodedResult, float, FrameResult]]) -> None:
         """Store the batch's results in one transaction, then publish them in order.
 
-        ``done`` holds (frame, result, CPU seconds spent processing it)."""
+        ``done`` holds (frame, result, CPU seconds spent processing it, the full result)."""
         c0 = time.thread_time()
         try:
             self.store.add_run_frames(
-                self.run_id, [(d["index"], d["t"], d.json) for _, d, _ in done],
+                self.run_id, [(d["index"], d["t"], d.json) for _, d, _, _ in done],
                 done=self.processed + len(done),
             )
         except Exception as exc:  # noqa: BLE001 - e.g. disk full: tell viewers, keep streaming
             log.exception("storing live results failed on session %d", self.session_id)
-            for it, _, _ in done:
+            for it, _, _, _ in done:
                 it.error = f"{type(exc).__name__}: {exc}"
                 self.bus.emit(
                     "frame_failed", session_id=self.session_id, run_id=self.run_id,
@@ -162,7 +167,7 @@ class LiveSession:
             return
         now = time.perf_counter()
         commit_cpu = (time.thread_time() - c0) / len(done)
-        for it, d, cpu in done:
+        for it, d, cpu, _ in done:
             self.processed += 1
             self.last_index = it.frame.index
             latency = (now - it.arrived) * 1e3
@@ -174,6 +179,12 @@ class LiveSession:
                 index=d["index"], t=d["t"], result=d, latency_ms=latency,
             )
             it.done.set()
+        if self._on_result is not None:
+            for it, _, _, full in done:
+                try:
+                    self._on_result(self.run_id, it.frame, full)
+                except Exception:  # noqa: BLE001 - a viewer's problem must not stop the stream
+                    log.exception("live result listener failed on session %d", self.session_id)
         if len(self.latencies_ms) > 10_000:
             del self.latencies_ms[:5_000]
             del self.cpu_ms[:5_000]

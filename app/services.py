@@ -282,6 +282,7 @@ class Services:
         self._pipeline_factory = pipeline_factory or _default_pipeline_factory
         self._live: dict[int, LiveSession] = {}
         self._live_lock = threading.Lock()
+        self._live_sinks: dict[int, list[Callable[[int, Frame, Any], None]]] = {}
         self._cursors: OrderedDict[int, _LayerCursor] = OrderedDict()
         self._cursors_lock = threading.Lock()
         self._closed = False
@@ -322,6 +323,16 @@ class Services:
                 )
         if self.settings.register_samples and self.settings.samples_dir is not None:
             self.register_samples(self.settings.samples_dir, run=self.settings.sample_default_runs)
+        if self._pipeline_factory is _default_pipeline_factory:
+            # the first pipeline imports torch and loads the predictor (~3 s): do it now, in the
+            # background, rather than on the first streamed frame (whose results would wait)
+            threading.Thread(target=self._warm_up, name="echotrack-warmup", daemon=True).start()
+
+    def _warm_up(self) -> None:
+        try:
+            self._pipeline_factory(default_sensor(), Params())
+        except Exception:  # noqa: BLE001 - the first real pipeline reports the problem
+            log.warning("pipeline warm-up failed", exc_info=True)
 
     def _resume_job(self, job: Job, sid: int, params: Params) -> None:
         self._run_job(job, sid, params)
@@ -861,10 +872,36 @@ class Services:
                 sid, "live", params.model_dump_json(), total=count, name="live", status="running"
             )
             self.store.update_run(rid, started_at=time.time())
-            live = LiveSession(sid, rid, pipe, self.store, self.bus, self.settings.live_queue_frames)
+            live = LiveSession(
+                sid, rid, pipe, self.store, self.bus, self.settings.live_queue_frames,
+                on_result=functools.partial(self._live_result, sid),
+            )
             self._live[sid] = live
         self.bus.emit("run_created", session_id=sid, run_id=rid, run=self.get_run(rid).model_dump(mode="json"))
         return live
+
+    def _live_result(self, sid: int, rid: int, frame: Frame, result: Any) -> None:
+        with self._live_lock:
+            sinks = list(self._live_sinks.get(sid, ()))
+        for fn in sinks:
+            fn(rid, frame, result)
+
+    def subscribe_live_results(self, sid: int, fn: Callable[[int, Frame, Any], None]) -> Callable[[], None]:
+        """Call ``fn(run_id, Frame, FrameResult)`` (decoded image; pixel layers) for each frame the session's
+        live pipeline processes in this process, on the live worker's thread after the frame's
+        ``frame_processed`` event: keep it short (queue it). Returns the unsubscribe function."""
+        with self._live_lock:
+            self._live_sinks.setdefault(sid, []).append(fn)
+
+        def unsubscribe() -> None:
+            with self._live_lock:
+                sinks = self._live_sinks.get(sid, [])
+                if fn in sinks:
+                    sinks.remove(fn)
+                if not sinks:
+                    self._live_sinks.pop(sid, None)
+
+        return unsubscribe
 
     def live_params(self, sid: int) -> Params:
         """Params of the session's live pipeline (defaults until set)."""

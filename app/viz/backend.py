@@ -7,6 +7,7 @@ it over ``app.services`` (the backend's in-process facade). Dicts are the backen
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, Protocol
 
 from app.events import EventBus
@@ -54,3 +55,5 @@ class VizBackend(Protocol):
     def save_preset(self, name: str, params: dict[str, Any]) -> None: ...
 
     def mask_dir(self, sid: int) -> str: ...
+
+    def subscribe_live_results(self, sid: int, fn: Callable[[int, Any, Any], None]) -> Callable[[], None]: ...

@@ -12,6 +12,7 @@ vector layers slightly above them (see `Z_*`).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -549,6 +550,47 @@ def compose_image(
     (translucent yellow) -> PaTS bands (red persistent, blue transient, as in Fig. 6) -> exclusion
     preview (translucent violet). Row 0 is nearest the sensor; flip with `to_texture` for display.
     """
+    if (
+        raw is not None and layers is not None and "raw" in visible
+        and (noise is None or "noise_map" not in visible)
+        and (exclusion is None or "exclusion" not in visible)
+    ):
+        # the common case (raw frame + Otsu / PaTS layers): one table look-up per pixel, the
+        # table made by the float blend below, so the result is the same to the bit
+        lut = _layer_lut("otsu" in visible, "pats" in visible)
+        code = np.asarray(layers.otsu_mask, bool).view(np.uint8).astype(np.uint16)
+        code |= np.asarray(layers.blue_mask, bool).view(np.uint8).astype(np.uint16) << 1
+        code |= np.asarray(layers.red_mask, bool).view(np.uint8).astype(np.uint16) << 2
+        code <<= 8
+        code |= raw
+        return np.take(lut, code, axis=0)
+    return _compose_float(raw, layers, visible, noise, exclusion, shape)
+
+
+@functools.lru_cache(maxsize=8)
+def _layer_lut(otsu: bool, pats: bool) -> NDArray[np.uint8]:
+    """(8 * 256, 3) RGB for (code << 8 | gray), code = otsu | blue << 1 | red << 2."""
+    code = np.arange(8, dtype=np.uint8)[:, None]
+    raw = np.tile(np.arange(256, dtype=np.uint8), (8, 1))
+    grid = LayerImages(
+        otsu_mask=np.broadcast_to((code & 1) > 0, raw.shape),
+        red_mask=np.broadcast_to((code & 4) > 0, raw.shape),
+        blue_mask=np.broadcast_to((code & 2) > 0, raw.shape),
+    )
+    vis = {"raw"} | ({"otsu"} if otsu else set()) | ({"pats"} if pats else set())
+    lut = _compose_float(raw, grid, vis, None, None, None).reshape(8 * 256, 3)
+    lut.setflags(write=False)
+    return lut
+
+
+def _compose_float(
+    raw: NDArray[np.uint8] | None,
+    layers: LayerImages | None,
+    visible: frozenset[str] | set[str],
+    noise: NDArray[np.floating] | None,
+    exclusion: NDArray[np.bool_] | None,
+    shape: tuple[int, int] | None,
+) -> NDArray[np.uint8]:
     if raw is not None:
         h, w = raw.shape
     elif layers is not None:

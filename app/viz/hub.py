@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import threading
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -104,6 +105,9 @@ class ServicesBackend:
 
     def mask_dir(self, sid: int) -> str:
         return str(Path(self.services.settings.data_dir) / "masks" / f"session-{sid}")
+
+    def subscribe_live_results(self, sid: int, fn: Callable[[int, Any, Any], None]) -> Callable[[], None]:
+        return self.services.subscribe_live_results(sid, fn)  # type: ignore[no-any-return]
 
 
 class VizHub:

@@ -84,6 +84,9 @@ def fit_camera(
     return (cx, cy, d), (cx, cy, 0.0)
 
 
+_UNSET = object()
+
+
 class SceneLayers:
     """The map scene of one session: static decorations plus per-frame layer handles."""
 
@@ -101,6 +104,9 @@ class SceneLayers:
         self._pt_n: dict[str, int] = {}
         self._arrows: viser.ArrowsHandle | None = None
         self._arrow_n = 0
+        # last value written per (handle id, property): unchanged values are not sent again
+        # (every browser of the session would get the message, through the proxy)
+        self._sent: dict[tuple[int, str], Any] = {}
         self._build_static()
 
     # -- static content --------------------------------------------------------------------
@@ -139,6 +145,23 @@ class SceneLayers:
         ]
 
     # -- per frame --------------------------------------------------------------------------
+    def _set(self, handle: Any, prop: str, value: Any) -> None:
+        """``handle.prop = value`` unless that is the value last written."""
+        key = (id(handle), prop)
+        last = self._sent.get(key, _UNSET)
+        if last is not _UNSET:
+            if isinstance(value, np.ndarray):
+                if isinstance(last, np.ndarray) and last.shape == value.shape and last.dtype == value.dtype and np.array_equal(last, value):
+                    return
+            elif not isinstance(last, np.ndarray) and last == value:
+                return
+        setattr(handle, prop, value)
+        self._sent[key] = value.copy() if isinstance(value, np.ndarray) else value
+
+    def _forget(self, handle: Any) -> None:
+        for key in [k for k in self._sent if k[0] == id(handle)]:
+            del self._sent[key]
+
     def set_image(self, texture: NDArray[np.uint8]) -> None:
         """Set the map image (already flipped by `draw.to_texture`)."""
         self.image.image = texture
@@ -161,7 +184,7 @@ class SceneLayers:
         if seg.n == 0:
             self._seg_n[key] = 0
             if handle is not None:
-                handle.visible = False
+                self._set(handle, "visible", False)
             return
         if handle is None:
             self._segments[key] = self.scene.add_line_segments(
@@ -172,9 +195,9 @@ class SceneLayers:
                 visible=layer_on,
             )
         else:
-            handle.points = seg.points
-            handle.colors = seg.colors
-            handle.visible = layer_on
+            self._set(handle, "points", seg.points)
+            self._set(handle, "colors", seg.colors)
+            self._set(handle, "visible", layer_on)
         self._seg_n[key] = seg.n
 
     def _set_points(self, key: str, pts: Points) -> None:
@@ -183,7 +206,7 @@ class SceneLayers:
         if pts.n == 0:
             self._pt_n[key] = 0
             if handle is not None:
-                handle.visible = False
+                self._set(handle, "visible", False)
             return
         if handle is None:
             self._points[key] = self.scene.add_point_cloud(
@@ -197,9 +220,9 @@ class SceneLayers:
                 visible=layer_on,
             )
         else:
-            handle.points = pts.points
-            handle.colors = pts.colors
-            handle.visible = layer_on
+            self._set(handle, "points", pts.points)
+            self._set(handle, "colors", pts.colors)
+            self._set(handle, "visible", layer_on)
         self._pt_n[key] = pts.n
 
     def _set_arrows(self, arrows: Segments, colors: NDArray[np.uint8]) -> None:
@@ -207,15 +230,16 @@ class SceneLayers:
         self._arrow_n = arrows.n
         if arrows.n == 0:
             if self._arrows is not None:
-                self._arrows.visible = False
+                self._set(self._arrows, "visible", False)
             return
         if self._arrows is not None:
             # Arrow geometry is instanced per arrow; re-create when the count changes.
             if self._arrows.points.shape[0] == arrows.n:
-                self._arrows.points = arrows.points
-                self._arrows.colors = colors
-                self._arrows.visible = layer_on
+                self._set(self._arrows, "points", arrows.points)
+                self._set(self._arrows, "colors", colors)
+                self._set(self._arrows, "visible", layer_on)
                 return
+            self._forget(self._arrows)
             self._arrows.remove()
         self._arrows = self.scene.add_arrows(
             "/map/layers/velocity",
@@ -244,14 +268,14 @@ class SceneLayers:
                     visible=layer_on,
                 )
             else:
-                if handle.text != lab.text:
-                    handle.text = lab.text
-                handle.position = pos
-                if handle.font_screen_scale != self.font_scale:
-                    handle.font_screen_scale = self.font_scale
-                handle.visible = layer_on
+                self._set(handle, "text", lab.text)
+                self._set(handle, "position", pos)
+                self._set(handle, "font_screen_scale", self.font_scale)
+                self._set(handle, "visible", layer_on)
         for key in [k for k in self._labels if k not in seen]:
-            self._labels.pop(key).remove()
+            gone = self._labels.pop(key)
+            self._forget(gone)
+            gone.remove()
 
     # -- toggles ----------------------------------------------------------------------------
     def set_visible(self, visible: Iterable[str]) -> None:
@@ -259,18 +283,18 @@ class SceneLayers:
         self.visible = {v for v in visible if v in ALL_LAYERS}
         with self.server.atomic():
             for key, handle in self._segments.items():
-                handle.visible = SEGMENT_LAYER.get(key, key) in self.visible and self._seg_n.get(key, 0) > 0
+                self._set(handle, "visible", SEGMENT_LAYER.get(key, key) in self.visible and self._seg_n.get(key, 0) > 0)
             for key, ph in self._points.items():
-                ph.visible = POINT_LAYER.get(key, key) in self.visible and self._pt_n.get(key, 0) > 0
+                self._set(ph, "visible", POINT_LAYER.get(key, key) in self.visible and self._pt_n.get(key, 0) > 0)
             if self._arrows is not None:
-                self._arrows.visible = "velocity" in self.visible and self._arrow_n > 0
+                self._set(self._arrows, "visible", "velocity" in self.visible and self._arrow_n > 0)
             for lh in self._labels.values():
-                lh.visible = "ids" in self.visible
+                self._set(lh, "visible", "ids" in self.visible)
 
     def set_font_scale(self, scale: float) -> None:
         self.font_scale = scale
         with self.server.atomic():
             for lh in self._labels.values():
-                lh.font_screen_scale = scale
+                self._set(lh, "font_screen_scale", scale)
             for th in self.ticks:
                 th.font_screen_scale = 0.8 * scale

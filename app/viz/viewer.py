@@ -29,17 +29,33 @@ from app.events import Event, Subscription
 from app.viz import draw, params_ui, tables
 from app.viz.adapt import view_from_json
 from app.viz.backend import VizBackend
-from app.viz.layers import LayerCache
+from app.viz.layers import LayerCache, lower_thread_priority
 from app.viz.scene import SceneLayers, set_top_down_camera
 from pipeline.config import SensorConfig
 from pipeline.frames import decode_png
 
 log = logging.getLogger(__name__)
 
+# Drawing: at most one redraw per MIN_RENDER_INTERVAL_S per session (all browsers of a session
+# share the scene, so this is also the per-viewer rate); requests in between coalesce and the
+# redraw shows the newest state (latest wins, no queue of draws).
+MIN_RENDER_INTERVAL_S = 0.2
+# a streamed frame whose image layers are late is drawn without them after this long
+LIVE_LAYER_WAIT_S = 0.5
+RAW_CACHE_FRAMES = 16
 SPEEDS = ("0.25x", "0.5x", "1x", "2x", "4x", "8x")
 NONE_OPT = "—"
 # Params naming server files are not accepted over the API (masks travel as polygons).
 SERVER_PATH_PARAMS = frozenset({"detect.exclusion.mask_path", "predictor.model_path"})
+
+
+# per-frame result fields only the drawing needs (kept in the frame's `draw.FrameView`); the
+# viewer's copy of the results drops them (a long live session keeps one entry per frame)
+VIEW_ONLY_FIELDS = frozenset({"candidates", "red_clusters", "occlusion_boxes", "removed", "timings_ms"})
+
+
+def _slim(result: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in result.items() if k not in VIEW_ONLY_FIELDS}
 
 
 class SessionViewer:
@@ -55,7 +71,8 @@ class SessionViewer:
         self.port = self.server.get_port()
         self._lock = threading.RLock()
         self._render_cv = threading.Condition()
-        self._render_pending = False
+        self._render_due: float | None = None  # time.monotonic() by which to draw again
+        self._last_render = 0.0
         self._closed = False
 
         # State.
@@ -77,6 +94,7 @@ class SessionViewer:
         self.metrics: dict[int, dict[str, Any]] = {}
         self.params: dict[str, Any] = backend.session_params(sid) or backend.default_params()
         self.layer_cache: LayerCache | None = None
+        self._layer_run_id: int | None = None
         self.exclusion_threshold = 0.5
         self.presenter = False
         self._raw_cache: OrderedDict[int, NDArray[np.uint8]] = OrderedDict()
@@ -105,6 +123,8 @@ class SessionViewer:
         self._event_thread = threading.Thread(target=self._event_loop, name=f"viz-events-{sid}", daemon=True)
         self._event_thread.start()
         self._sub: Subscription = backend.bus.subscribe(self._on_event, session_id=sid)
+        # the live pipeline's full results (pixel layers): image layers without recomputation
+        self._unsub_live = backend.subscribe_live_results(sid, self._on_live_result)
         self._render_thread = threading.Thread(target=self._render_loop, name=f"viz-render-{sid}", daemon=True)
         self._render_thread.start()
         self._play_thread = threading.Thread(target=self._play_loop, name=f"viz-play-{sid}", daemon=True)
@@ -151,36 +171,47 @@ class SessionViewer:
             return None
         with self._lock:
             self._raw_cache[index] = img
-            while len(self._raw_cache) > 64:
+            while len(self._raw_cache) > RAW_CACHE_FRAMES:
                 self._raw_cache.popitem(last=False)
         return img
 
     def show_run(self, rid: int) -> None:
-        """Load a run's stored results and show them (keeps the current frame position)."""
+        """Load a run's stored results and show them (keeps the current frame position).
+
+        A live run's image layers come from the live pipeline (`_on_live_result`); the cache is
+        made before the results are read so that no frame processed meanwhile is missed."""
         run = self.backend.run(rid)
+        live = run.get("kind") == "live"
+        params = run.get("params") or self.params
+        cache = LayerCache(
+            self.sensor,
+            params,
+            frame_png=lambda i: self.backend.frame_png(self.sid, i),
+            frame_count=lambda: len(self.times),
+            frame_time=lambda i: self.times[i],
+            on_progress=self._on_layer_progress,
+            live=live,
+        )
+        with self._lock:
+            old, self.layer_cache, self._layer_run_id = self.layer_cache, cache, rid
+        if old is not None:
+            old.stop()
         results = self.backend.results(rid)
         labels = self.backend.labels(rid)
+        if live:
+            first = int(results[0]["index"]) if results else 0
+            cache.set_backfill(first, int(results[-1]["index"]) + 1 if results else first)
         with self._lock:
             if self.run_id is not None and self.run_id != rid:
                 self.prev_run_id = self.run_id
             self.run_id = rid
             self.run = run
-            self.results = results
             self.views = [self._view(r) for r in results]
+            self.results = [_slim(r) for r in results]
             self.labels = labels
             self.rows = tables.track_rows(results, labels)
-            self.params = run.get("params") or self.params
+            self.params = params
             self.times = self.backend.frame_times(self.sid)
-            if self.layer_cache is not None:
-                self.layer_cache.stop()
-            self.layer_cache = LayerCache(
-                self.sensor,
-                self.params,
-                frame_png=lambda i: self.backend.frame_png(self.sid, i),
-                frame_count=lambda: len(self.times),
-                frame_time=lambda i: self.times[i],
-                on_progress=self._on_layer_progress,
-            )
         self._load_metrics(rid, results)
         self._refresh_panels()
         self.request_render()
@@ -207,12 +238,28 @@ class SessionViewer:
         return view_from_json(result, self.sensor, gt=self._gt_by_frame.get(idx))
 
     # ------------------------------------------------------------------ events
+    def _on_live_result(self, rid: int, frame: Any, result: Any) -> None:
+        """Live worker's thread: keep the decoded frame for drawing (no re-read from disk) and
+        hand the full result to the layer cache of that run."""
+        if self._closed:
+            return
+        img = getattr(frame, "image", None)
+        if isinstance(img, np.ndarray) and img.shape == (self.sensor.height, self.sensor.width):
+            with self._lock:
+                self._raw_cache[int(frame.index)] = img
+                while len(self._raw_cache) > RAW_CACHE_FRAMES:
+                    self._raw_cache.popitem(last=False)
+        cache = self.layer_cache
+        if cache is not None and cache.live and self._layer_run_id == rid:
+            cache.feed(result)
+
     def _on_event(self, ev: Event) -> None:
         """Bus callback (publisher's thread): queue the event for the viewer's event thread."""
         if not self._closed:
             self._events.put(ev)
 
     def _event_loop(self) -> None:
+        lower_thread_priority()
         while not self._closed:
             try:
                 ev = self._events.get(timeout=1.0)
@@ -251,10 +298,10 @@ class SessionViewer:
                     return
                 idx = int(res["index"])
                 if idx == len(self.results):
-                    self.results.append(dict(res))
+                    self.results.append(_slim(res))
                     self.views.append(self._view(res))
                 elif idx < len(self.results):
-                    self.results[idx] = dict(res)
+                    self.results[idx] = _slim(res)
                     self.views[idx] = self._view(res)
                 else:
                     return
@@ -262,7 +309,11 @@ class SessionViewer:
                     self.index = idx
             self._update_frame_slider()
             if self.follow_live:
-                self.request_render()
+                cache = self.layer_cache
+                fed = cache is not None and cache.live and cache.error is None
+                # with fed layers, the layer cache asks for the redraw once the frame's layers
+                # are in; this is the fallback if they are late
+                self.request_render(LIVE_LAYER_WAIT_S if fed else 0.0)
         elif kind in ("run_progress", "run_started") and ev.run_id == self.pending_run_id:
             done = int(ev.payload.get("done", 0))
             total = max(1, int(ev.payload.get("total", 1)))
@@ -301,28 +352,41 @@ class SessionViewer:
     def _on_layer_progress(self, done: int, total: int) -> None:
         if self._closed:
             return
-        self.gui_layer_status.content = f"Image layers: {done}/{total} frames"
-        if done == total or done % 100 == 0:
+        if done % 20 == 0 or done == total:
+            self.gui_layer_status.content = f"Image layers: {done}/{total} frames"
+        if done == total or done % 100 == 0 or done - 1 == self.index:
             self.request_render()
 
     # ------------------------------------------------------------------ rendering
-    def request_render(self) -> None:
+    def request_render(self, within_s: float = 0.0) -> None:
+        """Ask for a redraw of the current state within ``within_s`` seconds (requests
+        coalesce; at most one redraw per `MIN_RENDER_INTERVAL_S`)."""
+        due = time.monotonic() + within_s
         with self._render_cv:
-            self._render_pending = True
-            self._render_cv.notify()
+            if self._render_due is None or due < self._render_due:
+                self._render_due = due
+                self._render_cv.notify()
 
     def _render_loop(self) -> None:
+        lower_thread_priority()  # drawing never delays the live pipeline
         while not self._closed:
             with self._render_cv:
-                while not self._render_pending and not self._closed:
-                    self._render_cv.wait(timeout=1.0)
-                self._render_pending = False
+                while not self._closed:
+                    if self._render_due is None:
+                        self._render_cv.wait(timeout=1.0)
+                        continue
+                    wait = max(self._render_due, self._last_render + MIN_RENDER_INTERVAL_S) - time.monotonic()
+                    if wait <= 0:
+                        break
+                    self._render_cv.wait(timeout=wait)
+                self._render_due = None
             if self._closed:
                 return
             try:
                 self.render()
             except Exception:  # noqa: BLE001 - keep drawing subsequent frames
                 log.exception("render failed")
+            self._last_render = time.monotonic()
 
     def frame_images(self, index: int) -> tuple[draw.LayerImages | None, NDArray[np.float32] | None]:
         cache = self.layer_cache
@@ -333,8 +397,11 @@ class SessionViewer:
     def compose(self, index: int) -> NDArray[np.uint8]:
         """The map image of frame ``index`` with the visible image layers (sensor orientation)."""
         raw = self.raw_frame(index) if 0 <= index < len(self.times) else None
-        layers, noise = self.frame_images(index)
         vis = self.scene.visible
+        cache = self.layer_cache
+        layers = cache.get(index) if cache is not None else None
+        # the noise map (a division over the whole image) only when a layer shows it
+        noise = cache.noise_map() if cache is not None and ("noise_map" in vis or "exclusion" in vis) else None
         excl = draw.exclusion_mask(noise, self.exclusion_threshold) if (noise is not None and "exclusion" in vis) else None
         return draw.compose_image(raw, layers, vis, noise=noise, exclusion=excl, shape=(self.sensor.height, self.sensor.width))
 
@@ -948,6 +1015,7 @@ class SessionViewer:
         self._closed = True
         self.playing = False
         self._sub.close()
+        self._unsub_live()
         if self.layer_cache is not None:
             self.layer_cache.stop()
         with self._render_cv:

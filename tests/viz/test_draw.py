@@ -101,6 +101,20 @@ def test_compose_image_layers_and_colours() -> None:
     assert hm[0, 4].sum() > 0 and hm[3, 0].sum() == 0
 
 
+def test_compose_image_table_path_matches_the_float_blend() -> None:
+    """The per-pixel table used for raw + Otsu / PaTS gives the float blend's bytes exactly."""
+    rng = np.random.default_rng(5)
+    raw = rng.integers(0, 256, (30, 40), dtype=np.uint8)
+    layers = LayerImages(
+        otsu_mask=rng.random((30, 40)) < 0.5, red_mask=rng.random((30, 40)) < 0.3, blue_mask=rng.random((30, 40)) < 0.3
+    )
+    for vis in ({"raw"}, {"raw", "otsu"}, {"raw", "pats"}, {"raw", "otsu", "pats", "ids"}):
+        fast = draw.compose_image(raw, layers, vis)
+        slow = draw._compose_float(raw, layers, vis, None, None, None)
+        assert fast.dtype == np.uint8 and fast.shape == (30, 40, 3)
+        assert np.array_equal(fast, slow), vis
+
+
 def test_noise_map_and_exclusion_mask() -> None:
     masks = np.zeros((4, 2, 2), bool)
     masks[:, 0, 0] = True
