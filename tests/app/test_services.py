@@ -100,7 +100,7 @@ def test_batch_run_two_stages_store_what_process_gives(settings: Settings, png_f
             return self.p.process(frame)
 
     params = Params.model_validate({"detect": {"pats": {"red_min": 6}}})
-    stored = []
+    stored: list[list[dict[str, object]]] = []
     for factory in (None, ProcessOnly):
         svc = Services.open(settings.model_copy(update={"data_dir": settings.data_dir / str(len(stored))}), pipeline_factory=factory)
         svc.start()
@@ -119,3 +119,26 @@ def test_batch_run_two_stages_store_what_process_gives(settings: Settings, png_f
     strip = [[{k: v for k, v in d.items() if k != "timings_ms"} for d in run_] for run_ in [*stored, want]]
     assert strip[0] == strip[2] and strip[1] == strip[2]
     assert any(d["tracks"] for d in strip[0])
+
+
+def test_live_result_listeners_get_the_full_results(settings: Settings, png_frames: list[bytes]) -> None:
+    """`subscribe_live_results`: each live frame's decoded image and full `FrameResult` (pixel
+    layers) reach the listener, on the live worker, after the frame is stored and published."""
+    svc = Services.open(settings)
+    svc.start()
+    try:
+        sid = svc.create_session("live").id
+        got: list[tuple[int, int, tuple[int, ...], tuple[int, ...]]] = []
+        unsubscribe = svc.subscribe_live_results(
+            sid, lambda rid, frame, res: got.append((rid, res.index, frame.image.shape, res.detection.red_mask.shape))
+        )
+        for i in range(3):
+            out = svc.add_frame(sid, png_frames[i], t=0.25 * i, wait=True)
+            assert out.result is not None and out.result.index == i
+        rid = svc.live_run_id(sid)
+        assert got == [(rid, i, (350, 600), (350, 600)) for i in range(3)]
+        unsubscribe()
+        svc.add_frame(sid, png_frames[3], t=0.75, wait=True)
+        assert len(got) == 3
+    finally:
+        svc.close()
