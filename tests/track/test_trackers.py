@@ -288,3 +288,70 @@ def test_merge_distance_retires_the_weaker_duplicate() -> None:
     outs = run(frames, merged)
     assert {tr.id for tr in outs[10].tracks} == {1, 2}
     assert {tr.id for tr in outs[-1].tracks} == {1}
+
+
+def test_shared_detection_keeps_both_walkers_of_a_merged_blob() -> None:
+    """Two walkers 0.4 m apart side by side; for 4 frames the detector sees one blob between
+    them. With share_gate_m 0.5 the track left without a detection shares the blob's detection
+    and stays reported as hit (no coasting, both IDs); without it one track coasts."""
+    a = walker(16, x0=-2.0, y0=1.8, vx=0.6)
+    b = walker(16, x0=-2.0, y0=2.2, vx=0.6)
+    frames = [[a[k], b[k]] if not 8 <= k < 12 else [(a[k][0], 2.0)] for k in range(16)]
+    base = KalmanParams(max_misses=6, min_displacement_m=0.3)
+    plain = run(frames, TrackerParams(kalman=base))
+    share = run(frames, TrackerParams(kalman=base.model_copy(update={"share_gate_m": 0.5})))
+    assert [tr.status for tr in plain[9].tracks] == ["confirmed", "coasting"]
+    assert len(plain[11].tracks) == 1  # the other one is hidden after its 3rd miss
+    for k in range(8, 12):
+        assert [(tr.status, tr.detection_index) for tr in share[k].tracks] == [
+            ("confirmed", 0), ("confirmed", 0)
+        ]
+    ys = {tr.id: tr.y for tr in share[15].tracks}
+    assert sorted(ys) == [1, 2] and abs(ys[1] - ys[2]) > 0.2  # they separate again, IDs kept
+
+
+def test_revival_gives_a_retired_id_back_to_the_walker_who_returns() -> None:
+    """A walker vanishes for 10 frames (2.5 s, longer than max_misses) and reappears 0.9 m on:
+    without revival it is a new ID 2; with revive_s 4 the new confirmation gets ID 1 back. A
+    walker appearing 3 m away gets a new ID either way."""
+    path = walker(40, x0=-2.5, vx=0.3)
+    frames: list[list[tuple[float, float]]] = [[path[k]] for k in range(12)]
+    frames += [[] for _ in range(10)]
+    frames += [[path[k]] for k in range(22, 32)]
+    frames += [[path[k], (path[k][0] + 3.0, 1.0 + 0.3 * (k - 32))] for k in range(32, 40)]
+    base = KalmanParams(max_misses=4, min_displacement_m=0.3)
+    plain = run(frames, TrackerParams(kalman=base))
+    rev = run(frames, TrackerParams(kalman=base.model_copy(update={"revive_s": 4.0})))
+    assert {tr.id for o in plain[22:32] for tr in o.tracks} == {2}
+    assert {tr.id for o in rev[22:32] for tr in o.tracks} == {1}
+    assert {tr.id for tr in rev[-1].tracks} == {1, 2}  # the far newcomer is a new ID
+    short = run(frames, TrackerParams(kalman=base.model_copy(update={"revive_s": 1.0})))
+    assert {tr.id for o in short[22:32] for tr in o.tracks} == {2}  # remembered too briefly
+
+
+def test_handover_moves_the_id_from_a_stuck_track_to_the_walker() -> None:
+    """A track stuck on a static echo at (0, 3) while a walker walks off from next to it: with
+    handover_m 0.8 the walker's new track takes ID 1 and the stuck one is retired."""
+    stuck = [(0.0, 3.0)] * 30
+    frames: list[list[tuple[float, float]]] = [
+        [(-1.5 + 0.25 * k, 3.0)] for k in range(6)
+    ]  # a walker arrives at the echo (its track: ID 1) ...
+    frames += [[stuck[k]] for k in range(6, 14)]  # ... the track sits on the echo ...
+    off = walker(12, x0=0.3, y0=3.0, vx=0.0, vy=-1.0)
+    frames += [[stuck[k], off[k - 14]] for k in range(14, 26)]  # ... the walker walks off
+    base = KalmanParams(max_misses=4, min_displacement_m=0.3)
+    plain = run(frames, TrackerParams(kalman=base))
+    ho = run(frames, TrackerParams(kalman=base.model_copy(update={"handover_m": 0.8})))
+    assert {tr.id: round(tr.x, 1) for tr in plain[-1].tracks} == {1: 0.0, 2: 0.3}
+    last = ho[-1].tracks
+    assert [tr.id for tr in last] == [1] and last[0].y < 1.0
+
+
+def test_report_position_detection_reports_the_detection_when_hit() -> None:
+    frames = [[(x, 2.0 + (0.1 if k % 2 else -0.1))] for k, (x, _) in enumerate(walker(12))]
+    post = run(frames, TrackerParams(kalman=KalmanParams(min_displacement_m=0.3)))
+    dets = run(frames, TrackerParams(kalman=KalmanParams(min_displacement_m=0.3,
+                                                         report_position="detection")))
+    assert [round(tr.y, 6) for tr in dets[-1].tracks] == [2.1]
+    assert abs(post[-1].tracks[0].y - 2.0) < 0.1  # the posterior smooths the zig-zag
+    assert [tr.x for tr in dets[-1].tracks] == [frames[-1][0][0]]
