@@ -159,10 +159,7 @@ def neighbour_counts(
     disc = _disc(k)
     integ = _PaddedIntegral(mask, disc.r)
     base = integ.base(ys, xs)
-    total = np.zeros(ys.shape[0], dtype=np.int64)
-    for dy0, dy1, hw in disc.strips:
-        total += integ.rect(base, dy0, dy1, -hw, hw)
-    return total
+    return integ.strip_sums(base, disc.strips)
 
 
 def core_flags(
@@ -183,11 +180,7 @@ def core_flags(
             b = base[idx]
             idx = idx[integ.rect(b, -r, r, -r, r) >= min_samples]
             if idx.size:
-                b = base[idx]
-                total = np.zeros(idx.size, dtype=np.int64)
-                for dy0, dy1, hw in disc.strips:
-                    total += integ.rect(b, dy0, dy1, -hw, hw)
-                core[idx] = total >= min_samples
+                core[idx] = integ.strip_sums(base[idx], disc.strips) >= min_samples
     return core
 
 
@@ -283,16 +276,12 @@ def _block_fragments(
     number of fragments, each core pixel's fragment and the fragments' pixel boxes (x, y, w, h)."""
     h, w = core_img.shape
     hb, wb = -(-h // f), -(-w // f)
-    img = core_img
-    if hb * f != h or wb * f != w:
-        img = np.asarray(cv2.copyMakeBorder(core_img, 0, hb * f - h, 0, wb * f - w, cv2.BORDER_CONSTANT, value=0), dtype=np.uint8)
-    if f <= 15:
-        small = cv2.resize(img * np.uint8(255), (wb, hb), interpolation=cv2.INTER_AREA)
-        blocks = (small > 0).view(np.uint8)
-    else:
-        blocks = np.asarray(img.reshape(hb, f, wb, f).max(axis=(1, 3)), dtype=np.uint8)
+    # block of each core pixel; a block holds a core pixel when some core pixel maps to it
+    bidx = (cy // f) * wb + cx // f
+    blocks = np.zeros((hb, wb), dtype=np.uint8)
+    blocks.ravel()[bidx] = 1
     n, lab, stats, _ = cv2.connectedComponentsWithStatsWithAlgorithm(blocks, 8, cv2.CV_32S, cv2.CCL_GRANA)
-    frag = lab.ravel()[(cy // f) * wb + cx // f].astype(np.int64) - 1
+    frag = lab.ravel()[bidx].astype(np.int64) - 1
     boxes = stats[1:, :4].astype(np.int64) * f
     return n - 1, frag, boxes
 
