@@ -2,12 +2,14 @@
 
 The dashboard draws from `FrameView` (vector layers) and `LayerImages` (bit masks); these
 functions are the only place that knows the pipeline's and the backend's result shapes.
-Image layers are kept compactly per frame as one PNG-encoded uint8 "layer code" image
+Image layers are kept compactly per frame as one zlib-compressed uint8 "layer code" image
 (bit 0 Otsu, bit 1 red band, bit 2 blue band, bit 3 foreground).
 """
 
 from __future__ import annotations
 
+import struct
+import zlib
 from collections.abc import Mapping
 from typing import Any
 
@@ -23,6 +25,7 @@ BIT_OTSU = 1
 BIT_RED = 2
 BIT_BLUE = 4
 BIT_FOREGROUND = 8
+CODE_MAGIC = b"ETZ1"
 
 
 def view_from_result(res: FrameResult, sensor: SensorConfig, gt: NDArray[np.float64] | None = None) -> FrameView:
@@ -61,19 +64,29 @@ def layers_from_result(res: FrameResult) -> LayerImages:
     return LayerImages(otsu_mask=det.otsu_mask, red_mask=det.red_mask, blue_mask=det.blue_mask)
 
 
-def encode_layers(res: FrameResult) -> bytes:
-    """The frame's image layers as one small PNG of bit codes (see module doc)."""
+def layer_code(res: FrameResult) -> NDArray[np.uint8]:
+    """The frame's image layers as one (H, W) uint8 array of bit codes (see module doc)."""
     det = res.detection
-    code = (
+    return (
         det.otsu_mask.astype(np.uint8) * BIT_OTSU
         | det.red_mask.astype(np.uint8) * BIT_RED
         | det.blue_mask.astype(np.uint8) * BIT_BLUE
         | det.foreground.astype(np.uint8) * BIT_FOREGROUND
     )
-    ok, buf = cv2.imencode(".png", code, [cv2.IMWRITE_PNG_COMPRESSION, 1])
-    if not ok:
-        raise ValueError("could not encode layer image")
-    return buf.tobytes()
+
+
+def encode_code(code: NDArray[np.uint8]) -> bytes:
+    """A layer-code array, compressed: ``ETZ1``, height and width (uint32 LE), zlib level 1 of
+    the bytes (a few kB per frame; ~5x faster to make than a PNG, and smaller)."""
+    c = np.ascontiguousarray(code, dtype=np.uint8)
+    if c.ndim != 2:
+        raise ValueError(f"layer code must be 2-D, got shape {c.shape}")
+    return CODE_MAGIC + struct.pack("<II", *c.shape) + zlib.compress(c.tobytes(), 1)
+
+
+def encode_layers(res: FrameResult) -> bytes:
+    """The frame's image layers as one small compressed bit-code image (see module doc)."""
+    return encode_code(layer_code(res))
 
 
 def decode_layers(data: bytes) -> LayerImages:
@@ -86,6 +99,16 @@ def decode_layers(data: bytes) -> LayerImages:
 
 
 def decode_code(data: bytes) -> NDArray[np.uint8]:
+    """The (H, W) uint8 layer code of `encode_code` (or of a PNG of one)."""
+    if data[:4] == CODE_MAGIC:
+        h, w = struct.unpack("<II", data[4:12])
+        try:
+            raw = zlib.decompress(data[12:])
+        except zlib.error as exc:
+            raise ValueError(f"could not decode layer image: {exc}") from exc
+        if len(raw) != h * w:
+            raise ValueError("could not decode layer image: wrong size")
+        return np.frombuffer(raw, np.uint8).reshape(h, w)
     img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
     if img is None:
         raise ValueError("could not decode layer image")

@@ -550,32 +550,48 @@ def compose_image(
     (translucent yellow) -> PaTS bands (red persistent, blue transient, as in Fig. 6) -> exclusion
     preview (translucent violet). Row 0 is nearest the sensor; flip with `to_texture` for display.
     """
-    if (
-        raw is not None and layers is not None and "raw" in visible
-        and (noise is None or "noise_map" not in visible)
-        and (exclusion is None or "exclusion" not in visible)
-    ):
+    if raw is not None and layers is not None and table_path(visible, noise, exclusion):
         # the common case (raw frame + Otsu / PaTS layers): one table look-up per pixel, the
         # table made by the float blend below, so the result is the same to the bit
-        lut = _layer_lut("otsu" in visible, "pats" in visible)
-        code = np.asarray(layers.otsu_mask, bool).view(np.uint8).astype(np.uint16)
-        code |= np.asarray(layers.blue_mask, bool).view(np.uint8).astype(np.uint16) << 1
-        code |= np.asarray(layers.red_mask, bool).view(np.uint8).astype(np.uint16) << 2
-        code <<= 8
-        code |= raw
-        return np.take(lut, code, axis=0)
+        code = np.asarray(layers.otsu_mask, bool).view(np.uint8) * np.uint8(CODE_OTSU)
+        code |= np.asarray(layers.red_mask, bool).view(np.uint8) * np.uint8(CODE_RED)
+        code |= np.asarray(layers.blue_mask, bool).view(np.uint8) * np.uint8(CODE_BLUE)
+        return compose_code(raw, code, visible)
     return _compose_float(raw, layers, visible, noise, exclusion, shape)
+
+
+# bits of a layer code (the same as `app.viz.adapt`'s BIT_OTSU / BIT_RED / BIT_BLUE)
+CODE_OTSU, CODE_RED, CODE_BLUE = 1, 2, 4
+
+
+def table_path(
+    visible: frozenset[str] | set[str], noise: NDArray[np.floating] | None = None, exclusion: NDArray[np.bool_] | None = None
+) -> bool:
+    """Whether `compose_code` gives `compose_image`'s result (raw shown, no noise / exclusion)."""
+    return "raw" in visible and (noise is None or "noise_map" not in visible) and (
+        exclusion is None or "exclusion" not in visible
+    )
+
+
+def compose_code(raw: NDArray[np.uint8], code: NDArray[np.uint8], visible: frozenset[str] | set[str]) -> NDArray[np.uint8]:
+    """`compose_image` for the raw frame with the Otsu / PaTS layers given as one layer code
+    (H, W) uint8 (bits `CODE_OTSU`, `CODE_RED`, `CODE_BLUE`; others ignored): (H, W, 3) RGB."""
+    lut = _layer_lut("otsu" in visible, "pats" in visible)
+    idx = np.bitwise_and(code, 7, dtype=np.uint16)
+    idx <<= 8
+    idx |= raw
+    return np.take(lut, idx, axis=0)
 
 
 @functools.lru_cache(maxsize=8)
 def _layer_lut(otsu: bool, pats: bool) -> NDArray[np.uint8]:
-    """(8 * 256, 3) RGB for (code << 8 | gray), code = otsu | blue << 1 | red << 2."""
+    """(8 * 256, 3) RGB for (code << 8 | gray)."""
     code = np.arange(8, dtype=np.uint8)[:, None]
     raw = np.tile(np.arange(256, dtype=np.uint8), (8, 1))
     grid = LayerImages(
-        otsu_mask=np.broadcast_to((code & 1) > 0, raw.shape),
-        red_mask=np.broadcast_to((code & 4) > 0, raw.shape),
-        blue_mask=np.broadcast_to((code & 2) > 0, raw.shape),
+        otsu_mask=np.broadcast_to((code & CODE_OTSU) > 0, raw.shape),
+        red_mask=np.broadcast_to((code & CODE_RED) > 0, raw.shape),
+        blue_mask=np.broadcast_to((code & CODE_BLUE) > 0, raw.shape),
     )
     vis = {"raw"} | ({"otsu"} if otsu else set()) | ({"pats"} if pats else set())
     lut = _compose_float(raw, grid, vis, None, None, None).reshape(8 * 256, 3)

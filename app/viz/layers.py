@@ -2,7 +2,7 @@
 
 The backend stores vector results only; the Otsu mask and the PaTS bands of each frame are
 recomputed here with the run's own params over the session's frames (the front-end runs at
-well over 100 fps) and kept as small PNG bit-code images (`app.viz.adapt.encode_layers`). A
+well over 100 fps) and kept as small compressed bit-code images (`app.viz.adapt.encode_layers`). A
 `LayerCache` is filled by a background thread: batch runs from frame 0 to the end, live
 sessions keep the pipeline and extend as frames arrive. The noise map (Fig. 11) is the running
 share of frames in which each pixel was foreground.
@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from app.viz.adapt import decode_layers, encode_layers
+from app.viz.adapt import decode_code, decode_layers, encode_code, layer_code
 from app.viz.draw import LayerImages
 from pipeline.config import Params, SensorConfig
 from pipeline.frames import Frame, decode_png
@@ -80,6 +80,7 @@ class LayerCache:
         self._frame_time = frame_time
         self._on_progress = on_progress
         self._codes: dict[int, bytes] = {}
+        self._last: tuple[int, NDArray[np.uint8]] | None = None
         self._fg_sum: NDArray[np.int32] = np.zeros((sensor.height, sensor.width), np.int32)
         self._n = 0
         self._frames_seen = 0
@@ -132,9 +133,20 @@ class LayerCache:
         self._stop.set()
         self._wake.set()
 
-    def _store(self, k: int, res: FrameResult) -> None:
-        code = encode_layers(res)
+    def get_code(self, index: int) -> NDArray[np.uint8] | None:
+        """Frame ``index``'s layer code (H, W) uint8 (`app.viz.adapt` bits), None if not ready."""
         with self._lock:
+            last = self._last
+            if last is not None and last[0] == index:
+                return last[1]
+            data = self._codes.get(index)
+        return decode_code(data) if data is not None else None
+
+    def _store(self, k: int, res: FrameResult) -> None:
+        arr = layer_code(res)
+        code = encode_code(arr)
+        with self._lock:
+            self._last = (k, arr)  # the newest frame, uncompressed: what a live viewer draws
             self._codes[k] = code
             self._fg_sum += res.detection.foreground
             self._frames_seen += 1

@@ -399,6 +399,10 @@ class SessionViewer:
         raw = self.raw_frame(index) if 0 <= index < len(self.times) else None
         vis = self.scene.visible
         cache = self.layer_cache
+        if raw is not None and cache is not None and "raw" in vis and not vis & {"noise_map", "exclusion"}:
+            code = cache.get_code(index)
+            if code is not None:
+                return draw.compose_code(raw, code, vis)
         layers = cache.get(index) if cache is not None else None
         # the noise map (a division over the whole image) only when a layer shows it
         noise = cache.noise_map() if cache is not None and ("noise_map" in vis or "exclusion" in vis) else None
