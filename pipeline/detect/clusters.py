@@ -68,15 +68,27 @@ def clusters_from_dbscan(res: DbscanResult, band: Band, sensor: SensorConfig) ->
     nc = res.n_clusters
     if nc == 0:
         return []
-    keep = res.labels >= 0
-    labels = res.labels[keep]
-    # stable sort by label keeps raster order inside each cluster (radix sort for int16 keys)
-    key = labels.astype(np.int16) if nc < 32767 else labels
-    order = np.argsort(key, kind="stable")
-    lab = labels[order]
-    rows = res.rows[keep][order]
-    cols = res.cols[keep][order]
-    bounds = np.searchsorted(lab, np.arange(nc + 1))
+    labels = res.labels
+    rows, cols = res.rows, res.cols
+    if int(labels.min()) < 0:  # drop noise
+        keep = labels >= 0
+        labels, rows, cols = labels[keep], rows[keep], cols[keep]
+    if nc > 1:
+        # stable sort by label keeps raster order inside each cluster (radix sort, int16 keys)
+        key = labels.astype(np.int16) if nc < 32767 else labels
+        order = np.argsort(key, kind="stable")
+        lab = labels[order]
+        rows = rows[order]
+        cols = cols[order]
+        bounds = np.searchsorted(lab, np.arange(nc + 1))
+    else:
+        lab = labels  # all 0, already in raster order
+        bounds = np.array([0, labels.shape[0]])
+
+    def per_point(v: NDArray[np.float64]) -> NDArray[np.float64] | np.float64:
+        """Each point's value of the per-cluster ``v`` (the one value when nc == 1)."""
+        return v[lab] if nc > 1 else v[0]
+
     starts = bounds[:-1]
     counts = np.diff(bounds).astype(np.float64)
     px = sensor.pixel_size
@@ -84,13 +96,13 @@ def clusters_from_dbscan(res: DbscanResult, band: Band, sensor: SensorConfig) ->
     y = sensor.fov_y[0] + (rows + 0.5) * px
     mx = np.add.reduceat(x, starts) / counts
     my = np.add.reduceat(y, starts) / counts
-    dx = x - mx[lab]
-    dy = y - my[lab]
+    dx = x - per_point(mx)
+    dy = y - per_point(my)
     sxx = np.add.reduceat(dx * dx, starts)
     syy = np.add.reduceat(dy * dy, starts)
     sxy = np.add.reduceat(dx * dy, starts)
     theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
-    proj = dx * np.cos(theta)[lab] + dy * np.sin(theta)[lab]
+    proj = dx * per_point(np.cos(theta)) + dy * per_point(np.sin(theta))
     extent = np.maximum.reduceat(proj, starts) - np.minimum.reduceat(proj, starts)
     extent[counts < 2] = 0.0
     r0 = np.minimum.reduceat(rows, starts)
