@@ -3,18 +3,22 @@
 Steps (each skipped when its output already exists in ``--workdir``, so a run can resume):
 
 1. ``simulate-trajectories``: 90 min training / 30 min validation (the dissertation's recipe).
-2. ``simulate-session`` + ``track`` + ``label-tracks`` for every scene x seed of the training
-   seeds and of the held-out seeds: pipeline-extracted tracks labelled with ground-truth futures.
-3. ``train`` two models: ``lstm_sim`` (simulated trajectories only, the dissertation's recipe)
-   and ``lstm_pipeline`` (pipeline-extracted tracks only, x-mirror augmentation, up to 60
-   epochs; early stopping on the validation sessions, which are separate renders).
+2. ``simulate-session`` + ``track`` (with ``--params``, default the tuned tracking profile) +
+   ``label-tracks`` for every scene x seed of the training, validation and held-out seeds:
+   pipeline-extracted tracks labelled with ground-truth futures (held-out rows are also
+   labelled with ``--same-id-only`` for the secondary evaluation rule).
+3. ``train`` two models: ``lstm_sim`` (simulated trajectories only, the dissertation's recipe,
+   up to 30 epochs with early stopping) and ``lstm_pipeline`` (pipeline-extracted tracks of the
+   training seeds, x-mirror augmentation, up to 60 epochs; early stopping on the validation
+   seeds' sessions, which are separate renders).
 4. ``evaluate-prediction`` of both beside cv and kalman on the held-out pipeline tracks and on
    the simulated validation set; ``report.json`` holds every figure.
-5. With ``--install``, copy the model that is best on held-out pipeline tracks to
-   ``pipeline/predict/default_lstm.pt`` (the README/docs say which predictor is the default).
+5. The default is the model with the lower RMSE on the *validation* pipeline tracks (the
+   held-out seeds are only reported, never used to choose); ``--install`` copies it to
+   ``pipeline/predict/default_lstm.pt``.
 
-Everything is seeded; the same code and seeds give the same data and models (CPU, same thread
-count).
+Everything is seeded; the same code and seeds give the same data and models (CPU, one thread),
+so ``--install`` reproduces the shipped model.
 """
 
 from __future__ import annotations
@@ -29,9 +33,10 @@ from pathlib import Path
 from typing import Any
 
 SCENES = ("lab", "corridor", "crowd", "stop_and_go")
-TRAIN_SEEDS = (201,)
-VAL_SEEDS = (902,)
+TRAIN_SEEDS = (211, 212, 213, 214, 215, 216)
+VAL_SEEDS = (201,)
 HELDOUT_SEEDS = (901,)
+DEFAULT_PARAMS = "pipeline/profiles/tracking_tuned.json"
 SESSION_SECONDS = 60.0
 
 
@@ -52,12 +57,13 @@ def _pipe(*args: str) -> list[str]:
 
 
 def session_dataset(
-    work: Path, scene: str, seed: int, seconds: float, log: Path, params: str | None = None
+    work: Path, scene: str, seed: int, seconds: float, log: Path, params: str | None = None,
+    same_id_only: bool = False,
 ) -> Path:
     """Render, track and label one session; returns the labelled dataset CSV."""
     sess = work / "sessions" / f"{scene}_{seed}"
     trk = work / "tracks" / f"{scene}_{seed}"
-    lab = work / "labelled" / f"{scene}_{seed}.csv"
+    lab = work / ("labelled_same_id" if same_id_only else "labelled") / f"{scene}_{seed}.csv"
     if lab.exists():
         return lab
     if not (sess / "ground_truth.csv").exists():
@@ -67,11 +73,12 @@ def session_dataset(
             log,
         )
     if not (trk / "tracks.csv").exists():
-        extra = ["--params", params] if params else []
+        extra = ["--params", params] if params else []  # '' = package defaults
         _run(_pipe("track", str(sess), "--out", str(trk), *extra, "--predictor", "none", "--no-progress"), log)
     _run(
         _pipe("label-tracks", str(trk / "tracks.csv"), "--ground-truth",
-              str(sess / "ground_truth.csv"), "--out", str(lab), "--id-prefix", f"{scene}{seed}-"),
+              str(sess / "ground_truth.csv"), "--out", str(lab), "--id-prefix", f"{scene}{seed}-",
+              *(["--same-id-only"] if same_id_only else [])),
         log,
     )
     return lab
@@ -123,8 +130,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--val-seeds", type=int, nargs="*", default=list(VAL_SEEDS))
     ap.add_argument("--heldout-seeds", type=int, nargs="*", default=list(HELDOUT_SEEDS))
     ap.add_argument("--scenes", nargs="*", default=list(SCENES))
-    ap.add_argument("--params", default=None,
-                    help="Params JSON for `track` (e.g. pipeline/profiles/sim_tuned.json)")
+    ap.add_argument("--params", default=DEFAULT_PARAMS,
+                    help=f"Params JSON for `track` (default {DEFAULT_PARAMS}; '' = package defaults)")
     ap.add_argument("--data-only", action="store_true", help="stop after building the data")
     ap.add_argument("--install", action="store_true", help="copy the best model to the package")
     args = ap.parse_args(argv)
@@ -149,6 +156,11 @@ def main(argv: list[str] | None = None) -> int:
                 sets[name].append(session_dataset(work, scene, seed, args.seconds, log, args.params))
     for name, files in sets.items():
         concat_csvs(files, work / f"pipeline_{name}.csv")
+    concat_csvs(
+        [session_dataset(work, sc, seed, args.seconds, log, args.params, same_id_only=True)
+         for seed in args.heldout_seeds for sc in args.scenes],
+        work / "pipeline_heldout_same_id.csv",
+    )
     tuning = tune_kalman(work / "pipeline_train.csv")
     (work / "kalman_tuning.json").write_text(json.dumps(tuning, indent=1))
     print(f"kalman tuned on pipeline_train.csv: {tuning['best']}", file=sys.stderr)
@@ -162,7 +174,7 @@ def main(argv: list[str] | None = None) -> int:
     if not m_sim.exists():
         _run(
             _pipe("train", "--train", str(sim_train), "--val", str(sim_val), "--out", str(m_sim),
-                  "--epochs", "5", "--threads", "1", *common),
+                  "--epochs", "30", "--threads", "1", *common),
             log,
         )
     if not m_pipe.exists():
@@ -172,19 +184,26 @@ def main(argv: list[str] | None = None) -> int:
                   "--epochs", "60", "--threads", "1", *common),
             log,
         )
-    report: dict[str, Any] = {"models": {}, "heldout_files": [str(p) for p in sets["heldout"]]}
+    report: dict[str, Any] = {
+        "models": {}, "heldout_files": [str(p) for p in sets["heldout"]],
+        "params": args.params, "train_seeds": args.train_seeds, "val_seeds": args.val_seeds,
+        "heldout_seeds": args.heldout_seeds,
+    }
     for name, path in (("lstm_sim", m_sim), ("lstm_pipeline", m_pipe)):
         report["models"][name] = {
+            "pipeline_val": _eval(path, work / "pipeline_val.csv", log),
             "pipeline_heldout": _eval(path, work / "pipeline_heldout.csv", log),
+            "pipeline_heldout_same_id": _eval(path, work / "pipeline_heldout_same_id.csv", log),
             "sim_val": _eval(path, sim_val, log),
         }
-    (work / "report.json").write_text(json.dumps(report, indent=1, sort_keys=True))
     best = min(
         report["models"],
-        key=lambda k: report["models"][k]["pipeline_heldout"]["results"]["lstm"]["rmse_m"],
+        key=lambda k: report["models"][k]["pipeline_val"]["results"]["lstm"]["rmse_m"],
     )
+    report["default"] = best
+    (work / "report.json").write_text(json.dumps(report, indent=1, sort_keys=True))
     print(json.dumps({k: {s: v[s]["results"] for s in v} for k, v in report["models"].items()}, indent=1))
-    print(f"best on held-out pipeline tracks: {best}")
+    print(f"best on validation pipeline tracks: {best}")
     if args.install:
         from pipeline.predict.lstm import DEFAULT_MODEL_PATH
 
