@@ -925,6 +925,13 @@ class Services:
             self.store.update_run(live.run_id, status="done", finished_at=time.time())
             self.bus.emit("run_done", session_id=sid, run_id=live.run_id, run=self.get_run(live.run_id).model_dump(mode="json"))
 
+    def live_backlog(self) -> int:
+        """Streamed frames waiting for the live pipelines (all sessions; the dashboard's drawing
+        waits while there are any)."""
+        with self._live_lock:
+            lives = list(self._live.values())
+        return sum(live.backlog for live in lives)
+
     def live_cpu_ms(self, sid: int) -> list[float]:
         """CPU time (ms) the live worker spent per frame (pipeline + result row) in this process."""
         with self._live_lock:

@@ -109,6 +109,9 @@ class ServicesBackend:
     def subscribe_live_results(self, sid: int, fn: Callable[[int, Any, Any], None]) -> Callable[[], None]:
         return self.services.subscribe_live_results(sid, fn)  # type: ignore[no-any-return]
 
+    def live_backlog(self) -> int:
+        return int(self.services.live_backlog())
+
 
 class VizHub:
     """Lazily created `SessionViewer`s keyed by session id (thread-safe)."""

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -46,6 +47,19 @@ def lower_thread_priority(niceness: int = 10) -> None:
         pass
 
 
+MAX_YIELD_S = 1.0  # the longest drawing / layer work waits for the live pipelines
+
+
+def yield_while(busy: Callable[[], bool] | None, stop: threading.Event, max_s: float = MAX_YIELD_S) -> None:
+    """Wait (at most ``max_s``) while ``busy()``: the dashboard's work gives way to streamed
+    frames waiting for the live pipeline (same process, same GIL, same cores)."""
+    if busy is None:
+        return
+    deadline = time.monotonic() + max_s
+    while busy() and not stop.is_set() and time.monotonic() < deadline:
+        stop.wait(0.01)
+
+
 class LayerCache:
     """Per-frame image layers of one run (thread-safe).
 
@@ -70,6 +84,7 @@ class LayerCache:
         on_progress: Callable[[int, int], None] | None = None,
         live: bool = False,
         first_index: int = 0,
+        busy: Callable[[], bool] | None = None,
     ):
         self.sensor = sensor
         self.params = params
@@ -79,6 +94,7 @@ class LayerCache:
         self._frame_count = frame_count
         self._frame_time = frame_time
         self._on_progress = on_progress
+        self._busy = busy
         self._codes: dict[int, bytes] = {}
         self._last: tuple[int, NDArray[np.uint8]] | None = None
         self._fg_sum: NDArray[np.int32] = np.zeros((sensor.height, sensor.width), np.int32)
@@ -179,6 +195,7 @@ class LayerCache:
                 self._wake.wait(timeout=1.0)
                 self._wake.clear()
                 continue
+            yield_while(self._busy, self._stop)
             try:
                 if res is None:
                     if pipe is None:

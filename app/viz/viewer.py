@@ -29,7 +29,7 @@ from app.events import Event, Subscription
 from app.viz import draw, params_ui, tables
 from app.viz.adapt import view_from_json
 from app.viz.backend import VizBackend
-from app.viz.layers import LayerCache, lower_thread_priority
+from app.viz.layers import LayerCache, lower_thread_priority, yield_while
 from app.viz.scene import SceneLayers, set_top_down_camera
 from pipeline.config import SensorConfig
 from pipeline.frames import decode_png
@@ -74,6 +74,7 @@ class SessionViewer:
         self._render_due: float | None = None  # time.monotonic() by which to draw again
         self._last_render = 0.0
         self._closed = False
+        self._closing = threading.Event()
 
         # State.
         self.times: list[float] = backend.frame_times(sid)
@@ -191,6 +192,7 @@ class SessionViewer:
             frame_time=lambda i: self.times[i],
             on_progress=self._on_layer_progress,
             live=live,
+            busy=self._live_busy,
         )
         with self._lock:
             old, self.layer_cache, self._layer_run_id = self.layer_cache, cache, rid
@@ -358,6 +360,12 @@ class SessionViewer:
             self.request_render()
 
     # ------------------------------------------------------------------ rendering
+    def _live_busy(self) -> bool:
+        try:
+            return self.backend.live_backlog() > 0
+        except Exception:  # noqa: BLE001 - never let this stop the drawing
+            return False
+
     def request_render(self, within_s: float = 0.0) -> None:
         """Ask for a redraw of the current state within ``within_s`` seconds (requests
         coalesce; at most one redraw per `MIN_RENDER_INTERVAL_S`)."""
@@ -382,6 +390,7 @@ class SessionViewer:
                 self._render_due = None
             if self._closed:
                 return
+            yield_while(self._live_busy, self._closing)  # streamed frames first
             try:
                 self.render()
             except Exception:  # noqa: BLE001 - keep drawing subsequent frames
@@ -1017,6 +1026,7 @@ class SessionViewer:
     # ------------------------------------------------------------------ life cycle
     def close(self) -> None:
         self._closed = True
+        self._closing.set()
         self.playing = False
         self._sub.close()
         self._unsub_live()
