@@ -47,7 +47,8 @@ class KalmanState:
     (m, m/s) at time ``t`` (s; every track is kept at the last frame's time). P: (N, 4, 4)
     covariances. birth: (N, 2) first detection (m); birth_t: (N,) its time (s). streak: (N,)
     consecutive hits; hits: (N,) total hits; misses: (N,) consecutive misses; age: (N,) frames
-    since birth. lost_ids: (L,) retired confirmed IDs still remembered for revival (``revive_s``),
+    since birth. pts: (N,) running mean (weight 0.3 per hit) of the n_points of the detections
+    taken. lost_ids: (L,) retired confirmed IDs still remembered for revival (``revive_s``),
     lost_xy: (L, 2) their last positions (m), lost_t: (L,) their retirement times (s).
     next_id: the next ID to hand out; frames: frames seen.
     """
@@ -61,6 +62,7 @@ class KalmanState:
     misses: _I64 = field(default_factory=lambda: _ro(np.zeros(0, np.int64)), repr=False)
     age: _I64 = field(default_factory=lambda: _ro(np.zeros(0, np.int64)), repr=False)
     birth_t: F64 = field(default_factory=lambda: _ro(np.zeros(0)), repr=False)
+    pts: F64 = field(default_factory=lambda: _ro(np.zeros(0)), repr=False)
     lost_ids: _I64 = field(default_factory=lambda: _ro(np.zeros(0, np.int64)), repr=False)
     lost_xy: F64 = field(default_factory=lambda: _ro(np.zeros((0, 2))), repr=False)
     lost_t: F64 = field(default_factory=lambda: _ro(np.zeros(0)), repr=False)
@@ -193,6 +195,7 @@ def kalman_step(
     R = np.eye(2) * r2
     n_det = len(detections)
     det_xy = np.array([(d.x, d.y) for d in detections], dtype=np.float64).reshape(-1, 2)
+    det_pts = np.array([d.n_points for d in detections], dtype=np.float64)
     n = state.n
     ids = state.ids
 
@@ -272,6 +275,10 @@ def kalman_step(
     keep = np.where(ids > 0, misses <= p.max_misses, misses <= p.tentative_max_misses)
     keep &= ~((ids == 0) & (age >= p.tentative_max_age))
     keep &= ~handed
+    pts = np.where(m, 0.7 * state.pts + 0.3 * det_pts[np.maximum(det_of, 0)] if n_det else 0.0, state.pts)
+    if p.static_min_points > 0:
+        slow = np.hypot(X[:, 2], X[:, 3]) < p.static_speed
+        keep &= ~((ids > 0) & slow & (pts < p.static_min_points))
     if p.revive_s > 0.0:
         gone = (ids > 0) & ~keep & ~handed
         lost_ids = np.concatenate([lost_ids, ids[gone]])
@@ -306,6 +313,7 @@ def kalman_step(
         misses=_ro(np.concatenate([misses[keep], 0 * one])),
         age=_ro(np.concatenate([age[keep], 0 * one])),
         birth_t=_ro(np.concatenate([state.birth_t[keep], np.full(nb, t)])),
+        pts=_ro(np.concatenate([pts[keep], det_pts[born]])),
         lost_ids=_ro(lost_ids),
         lost_xy=_ro(lost_xy.reshape(-1, 2)),
         lost_t=_ro(lost_t),

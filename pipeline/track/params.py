@@ -180,6 +180,17 @@ class KalmanParams(_Kind):
     handover_speed: float = Field(
         default=0.3, ge=0.0, le=10.0, description="speed (m/s) below which a track may hand over"
     )
+    static_min_points: int = Field(
+        default=0,
+        ge=0,
+        le=1_000_000,
+        description="a confirmed track slower than static_speed whose detections average fewer "
+        "pixels than this (running mean, n_points) is retired: a sliver of a static echo kept "
+        "blue by the track's own protection disc, not a standing walker; 0 = off",
+    )
+    static_speed: float = Field(
+        default=0.2, ge=0.0, le=10.0, description="speed (m/s) below which static_min_points applies"
+    )
     report_position: Literal["posterior", "detection"] = Field(
         default="posterior",
         description="position reported for a track hit this frame: the filter's posterior or the "

@@ -355,3 +355,31 @@ def test_report_position_detection_reports_the_detection_when_hit() -> None:
     assert [round(tr.y, 6) for tr in dets[-1].tracks] == [2.1]
     assert abs(post[-1].tracks[0].y - 2.0) < 0.1  # the posterior smooths the zig-zag
     assert [tr.x for tr in dets[-1].tracks] == [frames[-1][0][0]]
+
+
+def test_static_min_points_retires_a_slow_track_on_small_detections() -> None:
+    """A walker (1500-pixel detections) stops; a second track sits still on 300-pixel
+    detections (a protected sliver of a static echo). With static_min_points 500 the still
+    small one is retired once it is slow; the standing walker keeps its ID."""
+    from pipeline.detect.types import Detection, MetreBox
+
+    def d(x: float, y: float, n: int) -> Detection:
+        return Detection(x=x, y=y, n_points=n, extent_m=0.3,
+                         box_m=MetreBox(x - 0.15, y - 0.15, x + 0.15, y + 0.15))
+
+    walk = [(-2.0 + 0.25 * k, 1.5) for k in range(8)] + [(-0.25, 1.5)] * 16
+    sliver = [(1.0 - 0.25 * k, 3.0) for k in range(4)] + [(0.0, 3.0)] * 20
+    params = {v: TrackerParams(kalman=KalmanParams(min_displacement_m=0.3, static_min_points=v))
+              for v in (0, 500)}
+    res: dict[int, list[set[int]]] = {}
+    for v, prm in params.items():
+        state = init_track_state(prm)
+        res[v] = []
+        for k in range(24):
+            state, out = track_step(
+                state, [d(*walk[k], 1500), d(*sliver[k], 300)], 0.25 * k, prm
+            )
+            res[v].append({tr.id for tr in out.tracks})
+    assert res[0][-1] == {1, 2}  # without the rule both survive
+    assert res[500][-1] == {1}  # the walker (ID 1, confirmed first) stays, the sliver is gone
+    assert 2 in set().union(*res[500][:8])  # the sliver was a track while it moved
