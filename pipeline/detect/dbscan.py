@@ -225,16 +225,22 @@ def _assign_borders(
     labels: NDArray[np.int32],
     tree_idx: NDArray[np.int64],
     k: int,
+    n_clusters: int = 0,
 ) -> None:
     """Give each non-core point the label of its nearest core point within d2 <= k (ties: the
     smallest label); ``tree_idx`` are indices of core points that include every possible nearest
-    core point. Updates ``labels`` in place."""
+    core point. Updates ``labels`` in place. With ``n_clusters`` 1 every core point has label 0,
+    so only whether some core point is within eps matters (one neighbour per query)."""
     border = np.flatnonzero(~core)
     if border.size == 0 or tree_idx.size == 0:
         return
     pts = np.column_stack((ys[tree_idx], xs[tree_idx])).astype(np.float64)
     tree = cKDTree(pts)
     q = np.column_stack((ys[border], xs[border])).astype(np.float64)
+    if n_clusters == 1:
+        dist, _ = tree.query(q, k=1, distance_upper_bound=math.sqrt(k + 0.5))
+        labels[border[np.isfinite(dist)]] = 0
+        return
     kk = min(_disc(k).max_ties, tree_idx.size)
     dist, nn = tree.query(q, k=kk, distance_upper_bound=math.sqrt(k + 0.5))
     if kk == 1:
@@ -417,7 +423,7 @@ def _dbscan_grid_dense(
             frag = roots[frag]
     core_labels, n_clusters = _number_by_first_core(frag)
     labels[core_idx] = core_labels
-    _assign_borders(ys, xs, core, labels, core_idx[rim_core], k)
+    _assign_borders(ys, xs, core, labels, core_idx[rim_core], k, n_clusters)
     return DbscanResult(ys.astype(np.int32), xs.astype(np.int32), labels, core, n_clusters)
 
 
