@@ -40,10 +40,13 @@ def serve(argv: Sequence[str]) -> int:
     import uvicorn
 
     from app.main import create_app
+    from app.memory import MallocTrimmer, tune_malloc
     from app.security import InsecureBind, TokenError, data_dir_problem
     from app.settings import load_settings
 
     args = _serve_parser().parse_args(argv)
+    tune_malloc()  # before any thread starts: fewer malloc arenas, less resident memory kept
+    trimmer = MallocTrimmer()
     settings = load_settings(
         host=args.host, port=args.port, data_dir=args.data_dir, token_file=args.token_file
     )
@@ -74,7 +77,10 @@ def serve(argv: Sequence[str]) -> int:
                 print("access token required: open the page once with ?token=<token>", flush=True)
 
     threading.Thread(target=announce, daemon=True).start()
-    server.run()
+    try:
+        server.run()
+    finally:
+        trimmer.stop()
     return 0
 
 
