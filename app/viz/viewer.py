@@ -55,7 +55,10 @@ VIEW_ONLY_FIELDS = frozenset({"candidates", "red_clusters", "occlusion_boxes", "
 
 
 def _slim(result: dict[str, Any]) -> dict[str, Any]:
-    return {k: v for k, v in result.items() if k not in VIEW_ONLY_FIELDS}
+    out = {k: v for k, v in result.items() if k not in VIEW_ONLY_FIELDS}
+    # the tables only count the detections (their positions are in the FrameView)
+    out["detections"] = (None,) * len(result.get("detections") or ())
+    return out
 
 
 class SessionViewer:
