@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import functools
 import io
+import itertools
 import json
 import logging
 import math
@@ -23,9 +24,9 @@ import uuid
 import warnings
 import zipfile
 import zlib
-from collections import OrderedDict
-from collections.abc import Callable, Iterable, Mapping, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from collections import OrderedDict, deque
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 from pathlib import Path, PurePosixPath
@@ -260,12 +261,39 @@ class _RunWriter:
             self.cpu_s = time.thread_time() - c0
 
 
+def _prefetch(
+    frames: Sequence[Frame],
+    fn: Callable[[Frame], NDArray[np.uint8]] | None,
+    pool: ThreadPoolExecutor | None,
+    ahead: int,
+) -> Iterator[tuple[Frame, NDArray[np.uint8] | None]]:
+    """``(frame, fn(frame))`` in frame order, ``fn`` running up to ``ahead`` frames ahead on
+    ``pool``; ``(frame, None)`` for every frame when there is no ``fn`` or ``pool``."""
+    if fn is None or pool is None:
+        for fr in frames:
+            yield fr, None
+        return
+    it = iter(frames)
+    queued: deque[tuple[Frame, Future[NDArray[np.uint8]]]] = deque(
+        (fr, pool.submit(fn, fr)) for fr in itertools.islice(it, max(1, ahead))
+    )
+    while queued:
+        fr, fut = queued.popleft()
+        nxt = next(it, None)
+        if nxt is not None:
+            queued.append((nxt, pool.submit(fn, nxt)))
+        yield fr, fut.result()
+
+
 class Services:
     """Facade over the store, the frame cache, background jobs, live streams and the bus.
 
     Build with `Services.open(settings)`; call `start()` once (registers sample sessions,
     marks runs left unfinished by a previous process as failed) and `close()` at the end.
     """
+
+    #: frames whose blur a batch run computes ahead, on its own thread
+    BLUR_AHEAD = 4
 
     def __init__(
         self,
@@ -324,15 +352,23 @@ class Services:
         if self.settings.register_samples and self.settings.samples_dir is not None:
             self.register_samples(self.settings.samples_dir, run=self.settings.sample_default_runs)
         if self._pipeline_factory is _default_pipeline_factory:
-            # the first pipeline imports torch and loads the predictor (~3 s): do it now, in the
-            # background, rather than on the first streamed frame (whose results would wait)
-            threading.Thread(target=self._warm_up, name="echotrack-warmup", daemon=True).start()
+            # the first pipeline imports torch and loads the predictor, and the first frame pays
+            # for lazy imports and first calls (~2-3 s in all): do it before the server accepts
+            # anything. In the background, the first streamed frames of a fresh server waited
+            # ~1.1 s for it (the only frames over 100 ms in a 4 x 4 Hz soak).
+            self._warm_up()
 
     def _warm_up(self) -> None:
+        t0 = time.perf_counter()
         try:
-            self._pipeline_factory(default_sensor(), Params())
+            sensor = default_sensor()
+            pipe = self._pipeline_factory(sensor, Params())
+            blank = np.zeros((sensor.height, sensor.width), dtype=np.uint8)
+            for i in range(2):
+                pipe.process(Frame(i, 0.25 * i, blank, "warm-up"))
         except Exception:  # noqa: BLE001 - the first real pipeline reports the problem
             log.warning("pipeline warm-up failed", exc_info=True)
+        log.info("pipeline warm-up %.2f s", time.perf_counter() - t0)
 
     def _resume_job(self, job: Job, sid: int, params: Params) -> None:
         self._run_job(job, sid, params)
@@ -1028,15 +1064,25 @@ class Services:
             writer = _RunWriter(self, job, sid, rid, total, pipe)
             split = writer.split
             c0 = time.thread_time()
+            blur = getattr(pipe, "blur", None) if split else None
+            pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix=f"run{rid}-blur") if blur else None
             try:
-                for fr in frames:
+                # the blur (stateless; OpenCV releases the GIL) runs BLUR_AHEAD frames ahead on
+                # a third thread; detection's stateful stages + tracking run here; prediction,
+                # serialising and storing on the writer thread, overlapping the next frame
+                for fr, blurred in _prefetch(frames, blur, pool, self.BLUR_AHEAD):
                     if job.cancelled:
                         break
-                    # detection + tracking here; prediction, serialising and storing on the
-                    # writer thread, overlapping the next frame's detection (2 cores)
-                    writer.put(pipe.detect_track(fr) if split else pipe.process(fr))
+                    if not split:
+                        writer.put(pipe.process(fr))
+                    elif blurred is None:
+                        writer.put(pipe.detect_track(fr))
+                    else:
+                        writer.put(pipe.detect_track(fr, blurred))
             finally:
                 front_cpu = time.thread_time() - c0
+                if pool is not None:
+                    pool.shutdown(wait=True, cancel_futures=True)
                 writer.close()
             timings = self._timing_summary(writer.sums, writer.done, t_wall, t_loaded)
             # CPU seconds of the two stages (threads): the longer one bounds the wall time

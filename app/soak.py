@@ -75,6 +75,7 @@ class StreamStats:
     errors: list[str] = field(default_factory=list)
     send_times: dict[int, float] = field(default_factory=dict)
     server_ms: list[float] = field(default_factory=list)
+    slow: list[tuple[float, int, float]] = field(default_factory=list)  # (ms, index, s into run)
     client_ms: list[float] = field(default_factory=list)
     last_sent_at: float = 0.0
     last_processed_at: float = 0.0
@@ -283,6 +284,8 @@ def run_soak(
                                     s.processed_indices.add(idx)
                                     s.processed += 1
                                     s.server_ms.append(float(m["latency_ms"]))
+                                    if float(m["latency_ms"]) > cfg.p99_target_ms:
+                                        s.slow.append((float(m["latency_ms"]), idx, now - start_at))
                                     s.client_ms.append((now - s.send_times[idx]) * 1e3)
                                     s.last_processed_at = now
                             else:
@@ -384,6 +387,12 @@ def run_soak(
         "rest_missing_results": rest_missing_results,
         "latency_server_ms": percentiles([x for s in streams for x in s.server_ms]),
         "latency_client_ms": percentiles([x for s in streams for x in s.client_ms]),
+        # frames over the p99 target: how many, and the 10 slowest (stream, index, ms, s into run)
+        "frames_over_target": sum(len(s.slow) for s in streams),
+        "slowest": sorted(
+            ([i, idx, round(ms, 1), round(at, 1)] for i, s in enumerate(streams) for ms, idx, at in s.slow),
+            key=lambda r: -r[2],
+        )[:10],
         "backlog_drain_s": round(max(0.0, drain), 3) if drain == drain else None,
         "backpressure_refusals": sum(s.backpressure for s in streams),
         "client_window_wait_s": round(sum(s.window_wait_s for s in streams), 2),

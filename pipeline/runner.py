@@ -17,9 +17,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import NDArray
 
 from pipeline.config import Params, SensorConfig
-from pipeline.detect.step import DetectState, detect_step, init_detect_state
+from pipeline.detect.step import DetectState, blur_image, detect_step, init_detect_state
 from pipeline.detect.types import DetectionResult
 from pipeline.frames import Frame, open_session
 from pipeline.predict.api import make_predictor
@@ -72,12 +73,17 @@ class Pipeline:
         """Run one frame through detection, tracking and prediction."""
         return self.finish(self.detect_track(frame))
 
-    def detect_track(self, frame: Frame) -> PartialResult:
+    def blur(self, frame: Frame) -> NDArray[np.uint8]:
+        """The frame's blurred image (stateless; may run on another thread, ahead)."""
+        return blur_image(frame.image, self.params.detect)
+
+    def detect_track(self, frame: Frame, blurred: NDArray[np.uint8] | None = None) -> PartialResult:
         """Detection and tracking of one frame (the part the next frame depends on).
 
         Call `finish` on the results in the same order to add the predictions; the two halves
         may run on different threads (prediction never feeds back into detection), so frame
         i's prediction can overlap frame i+1's detection. ``process`` = ``finish(detect_track)``.
+        ``blurred``: this frame's `blur` computed beforehand (e.g. on a prefetch thread).
         """
         t0 = time.perf_counter()
         self.detect_state, det = detect_step(
@@ -87,6 +93,7 @@ class Pipeline:
             self.sensor,
             self._protected,
             self._protect_radius,
+            blurred=blurred,
         )
         t1 = time.perf_counter()
         self.track_state, out = track_step(self.track_state, det.detections, frame.t, self.params.tracker)

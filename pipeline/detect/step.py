@@ -242,6 +242,16 @@ def _flat_mask(flat: NDArray[np.int64], shape: tuple[int, int]) -> NDArray[np.bo
     return out
 
 
+def blur_image(image: NDArray[np.uint8], params: DetectParams) -> NDArray[np.uint8]:
+    """The first stage alone: the blurred uint8 (H, W) image `detect_step` starts from.
+
+    Pure and stateless (no GIL-holding Python work: OpenCV releases the GIL), so it may run on
+    another thread ahead of the frame's `detect_step`, which then takes it as ``blurred``.
+    """
+    pre = params.preprocess
+    return preprocess.blur(np.asarray(image), pre.blur_sigma_px, pre.exact_cv2_blur)
+
+
 def detect_step(
     state: DetectState,
     frame: Frame,
@@ -249,6 +259,8 @@ def detect_step(
     sensor: SensorConfig,
     protected_xy: NDArray[np.float64] | None = None,
     protect_radius_m: float | None = None,
+    *,
+    blurred: NDArray[np.uint8] | None = None,
 ) -> tuple[DetectState, DetectionResult]:
     """Process one frame: returns the new state and every layer of the frame's detection.
 
@@ -260,6 +272,9 @@ def detect_step(
     sensor : sensor configuration (pixel size, field of view)
     protected_xy : (P, 2) metres, positions of confirmed tracks (ID protection); None = none
     protect_radius_m : protection disc radius (m); None = ``params.pats.protect_radius_m``
+    blurred : uint8 (H, W), optional: this frame's `blur_image` computed beforehand (the blur
+        is the only stage that depends on nothing but the frame, so a batch run can compute it
+        on another thread, ahead of the stateful stages); None = blur here
     """
     timings: dict[str, float] = {}
     t_prev = time.perf_counter()
@@ -292,7 +307,13 @@ def detect_step(
     h, w = shape
 
     # 1. blur, Otsu, near field, noise counters
-    blurred = preprocess.blur(image, pre.blur_sigma_px, pre.exact_cv2_blur)
+    if blurred is None:
+        blurred = preprocess.blur(image, pre.blur_sigma_px, pre.exact_cv2_blur)
+    elif blurred.shape != shape or blurred.dtype != np.uint8:
+        raise ValueError(
+            f"{frame.name or f'frame {frame.index}'}: precomputed blur is {blurred.dtype} "
+            f"{blurred.shape}, expected uint8 {shape}"
+        )
     lap("blur")
     otsu_thr, otsu_mask = preprocess.otsu(blurred)
     foreground = _foreground(otsu_mask, geo.keep_u8)

@@ -6,13 +6,20 @@ from dataclasses import replace
 
 import cv2
 import numpy as np
+import pytest
 
 from pipeline.config import SensorConfig
 from pipeline.detect import boundary, pats
 from pipeline.detect.bench import synthetic_session
 from pipeline.detect.dbscan import dbscan_grid, dbscan_grid_flat
 from pipeline.detect.params import DetectParams
-from pipeline.detect.step import _add_foreground, band_clusters, detect_step, init_detect_state
+from pipeline.detect.step import (
+    _add_foreground,
+    band_clusters,
+    blur_image,
+    detect_step,
+    init_detect_state,
+)
 from pipeline.frames import Frame
 from pipeline.geometry import pixel_grid_m
 
@@ -103,3 +110,21 @@ def test_lazy_layers_and_cluster_reuse(sensor: SensorConfig) -> None:
         ]
         hits += state.red_cache is prev_cache
     assert hits >= 3  # the static scene's red pixels stop changing once the scores saturate
+
+
+def test_precomputed_blur_gives_the_same_frames(sensor: SensorConfig) -> None:
+    """A blur computed ahead (`blur_image`, as a batch run's prefetch thread does) gives
+    exactly the frames `detect_step` gives when it blurs itself; a wrong-sized one is refused."""
+    params = DetectParams()
+    frames = synthetic_session(8, sensor, np.random.default_rng(5))
+    a = b = init_detect_state(sensor, params)
+    protect = np.array([[0.5, 2.0]])
+    for f in frames:
+        a, ra = detect_step(a, f, params, sensor, protect)
+        b, rb = detect_step(b, f, params, sensor, protect, blurred=blur_image(f.image, params))
+        assert np.array_equal(ra.blurred, rb.blurred)
+        assert np.array_equal(ra.scores, rb.scores)
+        assert [(d.x, d.y, d.n_points) for d in ra.detections] == [(d.x, d.y, d.n_points) for d in rb.detections]
+    assert np.array_equal(a.scores, b.scores)
+    with pytest.raises(ValueError, match="precomputed blur"):
+        detect_step(a, frames[0], params, sensor, None, blurred=np.zeros((10, 10), np.uint8))
