@@ -5,7 +5,7 @@ The rim is a dilation of the red mask by OpenCV's elliptical structuring element
 
 * `dilate_ellipse` (the whole dilated mask) ORs row-shifted horizontal run dilations on
   bit-packed rows (64 pixels per uint64 word); it equals `cv2.dilate` with that element (tested);
-* `candidate_mask` / `candidate_mask_boxes` only need the rim at the blue pixels that survive the
+* `candidate_mask` / `candidate_pixels` only need the rim at the blue pixels that survive the
   boxes and the exclusion mask, so they test those pixels alone (`rim_hits`): a pixel is in the
   rim when the element around it holds a red pixel, i.e. when a zero-padded integral image of the
   red mask gives a non-zero count (the square inside the
@@ -222,15 +222,3 @@ def candidate_pixels(
         np.logical_and(keep, also, out=keep)
     flat = _drop_rim(keep, red, rim_px)
     return keep, flat
-
-
-def candidate_mask_boxes(
-    blue: NDArray[np.bool_],
-    red: NDArray[np.bool_],
-    rim_px: int,
-    boxes: Sequence[PixelBox],
-    exclusion: NDArray[np.bool_] | None,
-    also: NDArray[np.bool_] | None = None,
-) -> NDArray[np.bool_]:
-    """The mask of `candidate_pixels`."""
-    return candidate_pixels(blue, red, rim_px, boxes, exclusion, also)[0]

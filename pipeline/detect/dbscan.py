@@ -466,13 +466,11 @@ def dbscan_mask(
     origin: tuple[float, float] = (0.0, 0.0),
     algorithm: Algorithm = "grid",
 ) -> DbscanResult:
-    """DBSCAN of a mask's True pixels with eps in metres; ``algorithm`` picks grid or sklearn."""
-    k = eps_k(eps_m, pixel_size)
-    if algorithm == "grid":
-        return dbscan_grid(mask, k, min_samples)
-    if algorithm == "sklearn":
-        return dbscan_sklearn(mask, k, min_samples, pixel_size, origin)
-    raise ValueError(f"algorithm: unknown DBSCAN algorithm {algorithm!r}, expected grid or sklearn")
+    """DBSCAN of a mask's True pixels with eps in metres; ``algorithm`` picks grid or sklearn.
+
+    The same code path as the pipeline's (`dbscan_flat` of the mask's flat indices)."""
+    m = np.asarray(mask, dtype=bool)
+    return dbscan_flat(np.flatnonzero(m), (m.shape[0], m.shape[1]), eps_m, min_samples, pixel_size, origin, algorithm)
 
 
 def dbscan_flat(
