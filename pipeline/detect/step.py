@@ -303,12 +303,12 @@ def detect_step(
     geo = state.geometry
     if geo.key != _geometry_key(sensor, params):
         geo = make_geometry(sensor, params)
-    pre, pp = params.preprocess, params.pats
+    pp = params.pats
     h, w = shape
 
     # 1. blur, Otsu, near field, noise counters
     if blurred is None:
-        blurred = preprocess.blur(image, pre.blur_sigma_px, pre.exact_cv2_blur)
+        blurred = blur_image(image, params)
     elif blurred.shape != shape or blurred.dtype != np.uint8:
         raise ValueError(
             f"{frame.name or f'frame {frame.index}'}: precomputed blur is {blurred.dtype} "
