@@ -11,6 +11,10 @@ import numpy as np
 
 from pipeline.predict.params import PredictorParams
 
+# the training module imports torch; these names are repeated here so the parser stays light
+LOSSES = ("mse", "distance", "softhit", "mdn")
+SELECT = ("loss", "hit")
+
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
@@ -34,6 +38,21 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     )
     p.add_argument(
         "--mirror", action="store_true", help="augment with every sequence mirrored in x"
+    )
+    p.add_argument(
+        "--loss", choices=LOSSES, default="mse",
+        help="training loss: mse (Table III, forecasts the mean future), distance (Euclidean "
+        "error: the geometric median), softhit (smooth miss count within 0.30 m), mdn "
+        "(mixture negative log-likelihood, needs --mixture K)",
+    )
+    p.add_argument(
+        "--mixture", type=int, default=0,
+        help="K > 0: Gaussian-mixture head of K components (use with --loss mdn)",
+    )
+    p.add_argument("--mse-weight", type=float, default=0.0, help="add this much MSE to --loss")
+    p.add_argument(
+        "--select", choices=SELECT, default="loss",
+        help="best epoch / early stopping by validation loss or by validation hit rate",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)
@@ -78,16 +97,19 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 def _train(args: argparse.Namespace) -> int:
     from pipeline.predict.evaluate import format_table, train_and_save
+    from pipeline.predict.lstm import Arch
     from pipeline.predict.train import TrainConfig
 
     cfg = TrainConfig(
         epochs=args.epochs, lr=args.lr, seed=args.seed, threads=args.threads,
-        time_budget_s=args.time_budget, mirror=args.mirror,
+        time_budget_s=args.time_budget, mirror=args.mirror, loss=args.loss,
+        mse_weight=args.mse_weight, select=args.select,
     )
     meta = train_and_save(
         args.train, args.val, args.out, cfg, init_path=args.init,
         progress=not args.no_progress, label=args.label,
         extra_meta={"command": "python -m pipeline " + " ".join(sys.argv[1:])},
+        arch=Arch(mixture=args.mixture),
     )
     tr = meta["training"]
     print(

@@ -95,6 +95,7 @@ def train_and_save(
     progress: bool = True,
     label: str = "auto",
     extra_meta: Mapping[str, Any] | None = None,
+    arch: Arch | None = None,
 ) -> dict[str, Any]:
     """Train on ``train_path``, early-stop on ``val_path``, save the checkpoint with metadata.
 
@@ -105,7 +106,7 @@ def train_and_save(
     val_seqs = build_sequences(read_tracks_csv(val_path, confirmed_only=True), label=label)
     init = None
     norm = Norm()
-    arch = Arch()
+    arch = arch or Arch()
     if init_path is not None:
         init, norm, _ = load_checkpoint(init_path)
         arch = init.arch
@@ -121,7 +122,13 @@ def train_and_save(
         "architecture": {
             "type": "LSTM + Linear head, whole sequence, output at every step",
             "inputs": "backward-difference velocity (dx/dt, dy/dt) and source velocity (vx, vy), / v_scale",
-            "output": "+1 s displacement from the current row / (v_scale * horizon)",
+            "output": "+1 s displacement from the current row / (v_scale * horizon)"
+            + (
+                f"; {arch.mixture}-component Gaussian mixture, forecast = mean of the "
+                "component with the highest density peak"
+                if arch.mixture
+                else ""
+            ),
             "parameters": count_parameters(model),
         },
         "data": {

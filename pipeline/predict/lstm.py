@@ -41,6 +41,8 @@ from pipeline.predict.types import History
 
 CHECKPOINT_FORMAT = "echotrack-lstm-displacement/1"
 DEFAULT_MODEL_PATH = Path(__file__).with_name("default_lstm.pt")
+LOG_SIGMA_MIN = -5.0  # sigma >= 0.7 % of v_scale * horizon (1.7 cm at 2.5 m)
+LOG_SIGMA_MAX = 2.0
 
 
 @dataclass(frozen=True)
@@ -53,6 +55,7 @@ class Arch:
     dropout: float = 0.1
     n_out: int = 2
     residual: bool = True
+    mixture: int = 0
 
 
 @dataclass(frozen=True)
@@ -76,6 +79,12 @@ class DisplacementLSTM(nn.Module):
     velocity input (features 2:4, normalised so that it equals v * horizon / disp_scale) plus
     the learned correction; the head starts small, so an untrained model is close to the cv
     forecast.
+
+    With ``arch.mixture`` = K > 0 the head outputs an isotropic 2-D Gaussian mixture of K
+    components (per component: displacement mean (2, residual as above), log sigma, logit;
+    see :meth:`mixture_params`), trained by its negative log-likelihood; the forecast
+    (:meth:`readout`) is the mean of the component with the highest density peak
+    (argmax of logit - 2 log sigma), i.e. the most likely future rather than the mean one.
     """
 
     def __init__(self, arch: Arch) -> None:
@@ -88,14 +97,31 @@ class DisplacementLSTM(nn.Module):
             dropout=arch.dropout if arch.layers > 1 else 0.0,
             batch_first=True,
         )
-        self.head = nn.Linear(arch.hidden, arch.n_out)
+        self.head = nn.Linear(arch.hidden, 4 * arch.mixture if arch.mixture else arch.n_out)
         if arch.residual:
             with torch.no_grad():
                 self.head.weight.mul_(0.1)
                 self.head.bias.zero_()
 
+    def mixture_params(
+        self, y: torch.Tensor, x: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Mixture head: y (..., H), x (..., F) -> means (..., K, 2) (normalised displacement),
+        log sigma (..., K) (clamped to [LOG_SIGMA_MIN, LOG_SIGMA_MAX]) and logits (..., K)."""
+        k = self.arch.mixture
+        raw = self.head(y).reshape(*y.shape[:-1], k, 4)
+        mu = raw[..., :2]
+        if self.arch.residual:
+            mu = mu + x[..., None, 2:4]
+        log_sig = raw[..., 2].clamp(LOG_SIGMA_MIN, LOG_SIGMA_MAX)
+        return mu, log_sig, raw[..., 3]
+
     def readout(self, y: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
         """LSTM top-layer output y (..., H) and inputs x (..., F) -> (..., 2) displacement."""
+        if self.arch.mixture:
+            mu, log_sig, logit = self.mixture_params(y, x)
+            best = (logit - 2.0 * log_sig).argmax(-1, keepdim=True)
+            return torch.gather(mu, -2, best[..., None].expand(*best.shape, 2)).squeeze(-2)
         out = self.head(y)
         if self.arch.residual:
             out = out + x[..., 2:4]

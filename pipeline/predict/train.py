@@ -5,6 +5,13 @@ loss, early stopping with patience 5 (the best epoch's weights are kept), batch 
 sequences (grouped by length to limit padding; sequences longer than ``max_len`` are cut into
 chunks), masked MSE in normalised units: sum of dx^2 + dy^2 over labelled steps / their count.
 Seeded: the same data, seed and thread count give the same model.
+
+``TrainConfig.loss`` (CLI ``--loss``) replaces the masked MSE for the pipeline recipe: the MSE
+makes the model forecast the *conditional mean* of the futures (a shortened forecast between
+continuing, stopping and turning back) that is rarely within the 0.30 m hit radius of any one
+of them; ``distance`` (the Euclidean error, not squared: its minimiser is the geometric median)
+and ``softhit`` (a smooth count of misses) target the most likely future instead.
+``mse_weight`` adds that much of the MSE to the chosen loss (keeps the RMSE in check).
 """
 
 from __future__ import annotations
@@ -48,6 +55,15 @@ class TrainConfig:
     threads: int = 1
     time_budget_s: float | None = None
     mirror: bool = False
+    loss: str = "mse"
+    mse_weight: float = 0.0
+    select: str = "loss"
+
+
+LOSSES = ("mse", "distance", "softhit", "mdn")
+SELECT = ("loss", "hit")
+DISTANCE_EPS_M = 0.01
+SOFTHIT_SIGMA_M = 0.15
 
 
 @dataclass
@@ -121,12 +137,73 @@ def masked_mse(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> 
     return (se * m).sum() / m.sum().clamp_min(1.0)
 
 
+def row_loss(
+    se: torch.Tensor, loss: str = "mse", mse_weight: float = 0.0, disp_scale: float = 2.5
+) -> torch.Tensor:
+    """Per-row loss of squared Euclidean errors ``se`` (any shape, normalised units).
+
+    - ``mse``: se (dx^2 + dy^2).
+    - ``distance``: sqrt(se + eps^2), the Euclidean error (eps = 1 cm keeps the gradient
+      finite at 0); its minimiser over the possible futures is their geometric median.
+    - ``softhit``: 1 - exp(-se / (2 sigma^2)), sigma = 0.15 m (the 0.30 m hit radius is 2 sigma):
+      a smooth miss count, ~0 inside the radius, ~1 far outside (no pull from far futures).
+
+    Plus ``mse_weight`` * se for the non-MSE losses. ``disp_scale``: metres per normalised unit.
+    """
+    if loss == "mse":
+        return se
+    if loss == "distance":
+        eps = DISTANCE_EPS_M / disp_scale
+        out = torch.sqrt(se + eps * eps)
+    elif loss == "softhit":
+        sig = SOFTHIT_SIGMA_M / disp_scale
+        out = 1.0 - torch.exp(-se / (2.0 * sig * sig))
+    else:
+        raise ValueError(f"unknown loss {loss!r} (one of mse, distance, softhit)")
+    return out + mse_weight * se if mse_weight else out
+
+
+def mixture_nll(
+    mu: torch.Tensor, log_sig: torch.Tensor, logit: torch.Tensor, target: torch.Tensor
+) -> torch.Tensor:
+    """Per-row negative log-likelihood of ``target`` (..., 2) under the isotropic 2-D Gaussian
+    mixture (means (..., K, 2), log sigma (..., K), logits (..., K)), normalised units."""
+    se = ((target[..., None, :] - mu) ** 2).sum(-1)
+    logp = (
+        torch.log_softmax(logit, -1)
+        - 2.0 * log_sig
+        - 0.5 * se * torch.exp(-2.0 * log_sig)
+        - float(np.log(2.0 * np.pi))
+    )
+    return -torch.logsumexp(logp, -1)
+
+
+def masked_loss(
+    pred: torch.Tensor,
+    target: torch.Tensor,
+    mask: torch.Tensor,
+    loss: str = "mse",
+    mse_weight: float = 0.0,
+    disp_scale: float = 2.5,
+) -> torch.Tensor:
+    """Mean of :func:`row_loss` over the masked steps (``loss="mse"`` = :func:`masked_mse`)."""
+    se = ((pred - target) ** 2).sum(-1)
+    m = mask.to(se.dtype)
+    return (row_loss(se, loss, mse_weight, disp_scale) * m).sum() / m.sum().clamp_min(1.0)
+
+
 def evaluate_loss(
-    model: DisplacementLSTM, seqs: Sequence[TrackSequence], norm: Norm
+    model: DisplacementLSTM,
+    seqs: Sequence[TrackSequence],
+    norm: Norm,
+    loss: str = "mse",
+    mse_weight: float = 0.0,
 ) -> dict[str, float]:
-    """Masked MSE (normalised), RMSE (m) and hit rate (<= 0.30 m) of whole-sequence forecasts."""
+    """Training loss (``loss``, normalised; default masked MSE), RMSE (m) and hit rate
+    (<= 0.30 m) of whole-sequence forecasts."""
     feats = [sequence_to_features(s, norm) for s in seqs]
     outs = run_sequences(model, feats)
+    nll = _mixture_val_nll(model, seqs, feats, norm) if loss == "mdn" else float("nan")
     se_all = []
     for s, o in zip(seqs, outs, strict=True):
         d, m = sequence_to_targets(s, norm)
@@ -135,12 +212,42 @@ def evaluate_loss(
     if se.shape[0] == 0:
         return {"loss": float("nan"), "rmse_m": float("nan"), "hit_rate": float("nan"), "n": 0}
     err_m = np.sqrt(se) * norm.disp_scale
+    if loss == "mse":
+        lval = float(se.mean())
+    elif loss == "mdn":
+        lval = nll
+    else:
+        lval = float(row_loss(torch.from_numpy(se.astype(np.float64)), loss, mse_weight, norm.disp_scale).mean())
     return {
-        "loss": float(se.mean()),
+        "loss": lval,
         "rmse_m": float(np.sqrt(np.mean(err_m**2))),
         "hit_rate": float(np.mean(err_m <= 0.30)),
         "n": int(se.shape[0]),
     }
+
+
+def _mixture_val_nll(
+    model: DisplacementLSTM,
+    seqs: Sequence[TrackSequence],
+    feats: Sequence[NDArray[np.float32]],
+    norm: Norm,
+) -> float:
+    """Mean mixture NLL over the labelled rows (one sequence at a time, no padding)."""
+    tot = 0.0
+    cnt = 0
+    model.eval()
+    with torch.no_grad():
+        for s, f in zip(seqs, feats, strict=True):
+            d, m = sequence_to_targets(s, norm)
+            if not m.any():
+                continue
+            x = torch.from_numpy(f)[None]
+            y, _ = model.lstm(x)
+            mu, ls, lg = model.mixture_params(y, x)
+            v = mixture_nll(mu, ls, lg, torch.from_numpy(d)[None])[0][torch.from_numpy(m)]
+            tot += float(v.sum())
+            cnt += int(m.sum())
+    return tot / max(cnt, 1)
 
 
 def train_model(
@@ -159,8 +266,14 @@ def train_model(
     train_seqs / val_seqs: labelled sequences (rows without a +1 s target carry no loss).
     """
     cfg = cfg or TrainConfig()
+    if cfg.loss not in LOSSES:
+        raise ValueError(f"unknown loss {cfg.loss!r} (one of {', '.join(LOSSES)})")
+    if cfg.select not in SELECT:
+        raise ValueError(f"unknown select {cfg.select!r} (one of {', '.join(SELECT)})")
     norm = norm or Norm()
     arch = arch or Arch()
+    if (cfg.loss == "mdn") != bool((init.arch if init is not None else arch).mixture):
+        raise ValueError("loss 'mdn' needs a mixture head (Arch.mixture > 0) and vice versa")
     emit = log if log is not None else (lambda s: print(s, file=sys.stderr))
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
@@ -177,8 +290,15 @@ def train_model(
     )
     res = TrainResult(model=model)
     best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
-    v0 = evaluate_loss(model, val_seqs, norm)
+    def val_metrics() -> dict[str, float]:
+        return evaluate_loss(model, val_seqs, norm, cfg.loss, cfg.mse_weight)
+
+    def score(v: dict[str, float]) -> float:  # lower is better
+        return -v["hit_rate"] if cfg.select == "hit" else v["loss"]
+
+    v0 = val_metrics()
     res.best_val_loss = v0["loss"]
+    best_score = score(v0)
     emit(f"epoch 0: val loss {v0['loss']:.5f} rmse {v0['rmse_m']:.3f} m hit {v0['hit_rate']:.3f}")
     bad = 0
     t0 = time.perf_counter()
@@ -191,8 +311,14 @@ def train_model(
         bar = tqdm(batches, desc=f"epoch {epoch}/{cfg.epochs}", disable=not progress, leave=False)
         for xb, yb, mb in bar:
             opt.zero_grad()
-            pred, _ = model(xb)
-            loss = masked_mse(pred, yb, mb)
+            if cfg.loss == "mdn":
+                yl, _ = model.lstm(xb)
+                nl = mixture_nll(*model.mixture_params(yl, xb), yb)
+                mf = mb.to(nl.dtype)
+                loss = (nl * mf).sum() / mf.sum().clamp_min(1.0)
+            else:
+                pred, _ = model(xb)
+                loss = masked_loss(pred, yb, mb, cfg.loss, cfg.mse_weight, norm.disp_scale)
             loss.backward()
             torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
             opt.step()
@@ -201,7 +327,7 @@ def train_model(
             cnt += k
             bar.set_postfix(loss=f"{tot / max(cnt, 1.0):.5f}")
         bar.close()
-        v = evaluate_loss(model, val_seqs, norm)
+        v = val_metrics()
         sched.step(v["loss"])
         rec = {
             "epoch": epoch,
@@ -213,13 +339,14 @@ def train_model(
             "elapsed_s": time.perf_counter() - t0,
         }
         res.history.append(rec)
-        improved = v["loss"] < res.best_val_loss
+        improved = score(v) < best_score
         emit(
             f"epoch {epoch}: train loss {rec['train_loss']:.5f}  val loss {v['loss']:.5f}  "
             f"val rmse {v['rmse_m']:.3f} m  hit {v['hit_rate']:.3f}  lr {rec['lr']:.1e}  "
             f"{rec['elapsed_s']:.0f} s{'  *' if improved else ''}"
         )
         if improved:
+            best_score = score(v)
             res.best_val_loss = v["loss"]
             res.best_epoch = epoch
             best_state = {k: t.detach().clone() for k, t in model.state_dict().items()}
