@@ -97,6 +97,40 @@ class BoundaryParams(_Stage):
     )
 
 
+class SplitParams(_Stage):
+    """Density-peak splitting of merged blue candidate clusters (off in the dissertation's
+    pipeline; the fix its related work names for Fig. 5c, see `pipeline.detect.split`)."""
+
+    enabled: bool = Field(default=False, description="split candidates at blurred-image peaks")
+    peak_radius_m: float = Field(
+        default=0.15, gt=0.0, le=2.0,
+        description="a peak is the maximum of its (2r+1)^2 window (m)",
+    )
+    min_separation_m: float = Field(
+        default=0.4, gt=0.0, le=5.0, description="peaks closer than this are one person (m)"
+    )
+    saddle_ratio: float = Field(
+        default=0.7, gt=0.0, le=1.0,
+        description="two peaks are two people when the image between them dips below this "
+        "share of the weaker peak",
+    )
+    min_peak_fraction: float = Field(
+        default=0.3, ge=0.0, le=1.0, description="peaks below this share of the cluster's maximum are ignored"
+    )
+    min_part_points: int = Field(
+        default=150, ge=1, le=100000, description="a part must keep at least this many pixels"
+    )
+
+    @model_validator(mode="after")
+    def _radius(self) -> SplitParams:
+        if self.peak_radius_m > self.min_separation_m:
+            raise ValueError(
+                f"split.peak_radius_m ({self.peak_radius_m}) must be <= split.min_separation_m "
+                f"({self.min_separation_m})"
+            )
+        return self
+
+
 class ConsolidateParams(_Stage):
     """In-frame consolidation of candidates whose centroids lie within a radius."""
 
@@ -147,6 +181,7 @@ class DetectParams(_Stage):
     occlusion: OcclusionParams = Field(default_factory=OcclusionParams)
     boundary: BoundaryParams = Field(default_factory=BoundaryParams)
     blue: ClusterParams = Field(default_factory=lambda: ClusterParams(min_extent_m=0.2))
+    split: SplitParams = Field(default_factory=SplitParams)
     consolidate: ConsolidateParams = Field(default_factory=ConsolidateParams)
     position: PositionParams = Field(default_factory=PositionParams)
     exclusion: ExclusionParams = Field(default_factory=ExclusionParams)

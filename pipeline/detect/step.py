@@ -36,6 +36,7 @@ from pipeline.detect.clusters import clusters_from_dbscan, extent_filter
 from pipeline.detect.consolidate import consolidate, consolidation_groups
 from pipeline.detect.dbscan import dbscan_flat
 from pipeline.detect.params import ClusterParams, DetectParams
+from pipeline.detect.split import split_clusters
 from pipeline.detect.types import (
     Band,
     Cluster,
@@ -369,6 +370,9 @@ def detect_step(
     bp = params.blue
     candidates, blue_cache = band_clusters(cand_flat, shape, bp, "blue", sensor, state.blue_cache)
     lap("blue_dbscan")
+    if params.split.enabled:
+        candidates = split_clusters(candidates, blurred, sensor, params.split)
+        lap("split")
 
     # 7. extent, consolidation, warm-up
     ok_pos = []
