@@ -158,6 +158,14 @@ class Scene(BaseModel):
     boxes: list[Box] = Field(default_factory=list)
     reflectors: list[Reflector] = Field(default_factory=list)
     walkers: list[Walker] = Field(default_factory=list)
+    min_separation_m: float = Field(
+        default=0.0,
+        ge=0.0,
+        le=2.0,
+        description="walkers keep at least this distance between their centres (m): they "
+        "sidestep (keeping right) and push each other aside instead of walking through one "
+        "another; 0 = independent paths (walkers may overlap)",
+    )
     physics: PhysicsParams = Field(default_factory=PhysicsParams)
 
 
@@ -280,5 +288,135 @@ def build_path(wid: int, spec: Walker, end_s: float, rng: np.random.Generator) -
 
 
 def build_paths(scene: Scene, end_s: float, rng: np.random.Generator) -> list[WalkerPath]:
-    """Paths of all walkers of the scene, ids 1.. in scene order."""
-    return [build_path(i + 1, w, end_s, rng) for i, w in enumerate(scene.walkers)]
+    """Paths of all walkers of the scene, ids 1.. in scene order (kept apart by
+    `separate_paths` when the scene's ``min_separation_m`` is set)."""
+    paths = [build_path(i + 1, w, end_s, rng) for i, w in enumerate(scene.walkers)]
+    if scene.min_separation_m > 0.0:
+        paths = separate_paths(paths, scene.min_separation_m, end_s)
+    return paths
+
+
+def separate_paths(
+    paths: list[WalkerPath],
+    min_sep_m: float,
+    end_s: float,
+    dt: float = 0.05,
+    horizon_s: float = 1.5,
+    catch_up: float = 1.2,
+) -> list[WalkerPath]:
+    """The walkers' paths re-simulated every ``dt`` s so that no two come closer than
+    ``min_sep_m`` (m, centre to centre). Deterministic (no randomness).
+
+    Each walker wants to be at its own scheduled position (the input path at the same time)
+    and heads for it at up to ``catch_up`` x its speed, so a detour is made up and the
+    schedule (waypoints, pauses) is kept. Every step, in id order, it picks from its wanted
+    velocity turned by up to +-90 degrees and slowed down to a stop the one closest to the
+    wanted velocity that keeps ``min_sep_m`` from every other walker over the next
+    ``horizon_s`` seconds (the others moving on at their last velocity; walkers that already
+    moved this step at their new one); with none free, the one that keeps the largest
+    clearance. Turning right is tried before left (people keep to one side). Any overlap left
+    is pushed apart along the line between the two, a standing walker yielding a quarter as
+    much as a moving one. Output paths have a keyframe every ``dt`` over each walker's own
+    active interval (same start and end times).
+    """
+    if not paths:
+        return paths
+    t0 = min(float(p.t[0]) for p in paths)
+    t1 = min(end_s, max(float(p.t[-1]) for p in paths))
+    n_steps = int(np.floor((t1 - t0) / dt + 1e-9)) + 1
+    times = t0 + dt * np.arange(n_steps)
+    n = len(paths)
+    starts = np.array([float(p.t[0]) for p in paths])
+    ends = np.array([float(p.t[-1]) for p in paths])
+    vmax = np.array([catch_up * p.spec.speed * (1.0 + p.spec.speed_jitter) for p in paths])
+    want = np.stack(
+        [np.stack([np.interp(times, p.t, p.xy[:, 0]), np.interp(times, p.t, p.xy[:, 1])], axis=1) for p in paths]
+    )  # (n, K, 2) scheduled positions
+    q = np.zeros((n, n_steps, 2))
+    q[:, 0] = want[:, 0]
+    vel = np.zeros((n, 2))
+    # candidate turns (right first: negative angles turn clockwise) and speed factors
+    angles = np.deg2rad([0, -15, 15, -30, 30, -45, 45, -60, 60, -90, 90])
+    scales = np.array([1.0, 0.75, 0.5, 0.25])
+    cand_a = np.repeat(angles, scales.size)
+    cand_s = np.tile(scales, angles.size)
+    ca, sa = np.cos(cand_a), np.sin(cand_a)
+    n_h = max(1, int(round(horizon_s / dt / 5)))
+    tau = np.linspace(horizon_s / n_h, horizon_s, n_h)  # look-ahead times (H,)
+    # deviation cost: how far the candidate is from the wanted velocity, per unit speed
+    dev_cost = (1.0 - cand_s * ca) ** 2 + (cand_s * sa) ** 2
+    for k in range(1, n_steps):
+        act = (starts <= times[k] + 1e-9) & (ends >= times[k] - 1e-9)
+        prev = q[:, k - 1]
+        first = act & (starts > times[k - 1] + 1e-9)
+        v = (want[:, k] - prev) / dt
+        sp = np.hypot(v[:, 0], v[:, 1])
+        over = sp > vmax
+        v[over] *= (vmax[over] / sp[over])[:, None]
+        sched_v = (want[:, k] - want[:, k - 1]) / dt
+        moving = np.hypot(sched_v[:, 0], sched_v[:, 1]) > 0.05
+        cur = prev.copy()
+        new_vel = np.zeros((n, 2))
+        idx = np.flatnonzero(act & ~first)
+        done = np.zeros(n, dtype=bool)
+        for i in idx.tolist():
+            others = idx[idx != i]
+            vi = v[i]
+            if others.size:
+                # others' positions over the horizon: moved ones at their new velocity from
+                # their new position, the rest at their last velocity from where they were
+                o_pos = np.where(done[others, None], cur[others], prev[others])
+                o_vel = np.where(done[others, None], new_vel[others], vel[others])
+                cv = np.stack([cand_s * (ca * vi[0] - sa * vi[1]), cand_s * (sa * vi[0] + ca * vi[1])], axis=1)
+                rel0 = prev[i][None, None, :] - o_pos[None, :, :]  # (1, M, 2)
+                relv = cv[:, None, :] - o_vel[None, :, :]  # (C, M, 2)
+                pos = rel0[:, :, None, :] + relv[:, :, None, :] * tau[None, None, :, None]  # (C, M, H, 2)
+                clear = np.hypot(pos[..., 0], pos[..., 1]).min(axis=(1, 2))  # (C,)
+                now = np.hypot(rel0[0, :, 0], rel0[0, :, 1])
+                # only walkers that are (or would get) close matter; being already closer than
+                # min_sep_m, moving apart counts as free
+                ok = clear >= np.minimum(min_sep_m, now.min()) - 1e-9
+                if float(np.hypot(vi[0], vi[1])) < 1e-9:
+                    pick = 0
+                elif ok.any():
+                    pick = int(np.flatnonzero(ok)[np.argmin(dev_cost[ok])])
+                else:
+                    pick = int(np.argmax(clear - 1e-3 * dev_cost))
+                vi = cv[pick]
+            new_vel[i] = vi
+            cur[i] = prev[i] + vi * dt
+            done[i] = True
+        cur[first] = want[first, k]
+        w = np.where(moving, 1.0, 0.25)
+        for _ in range(3):
+            for a in range(idx.size):
+                i = idx[a]
+                for j in idx[a + 1 :]:
+                    d = cur[i] - cur[j]
+                    r = float(np.hypot(d[0], d[1]))
+                    if r >= min_sep_m:
+                        continue
+                    u = d / r if r > 1e-9 else np.array([1.0, 0.0])
+                    deficit = min_sep_m - r
+                    cur[i] += u * deficit * w[i] / (w[i] + w[j])
+                    cur[j] -= u * deficit * w[j] / (w[i] + w[j])
+        vel = np.where(act[:, None], (cur - prev) / dt, 0.0)
+        vel[first] = 0.0
+        q[:, k] = np.where(act[:, None], cur, want[:, k])
+    out: list[WalkerPath] = []
+    for i, p in enumerate(paths):
+        if starts[i] >= t1 - 1e-9:  # never active before the end: nothing to separate
+            out.append(p)
+            continue
+        sel = (times >= starts[i] - 1e-9) & (times <= ends[i] + 1e-9)
+        tt = times[sel]
+        xy = q[i, sel]
+        if tt.size == 0 or tt[-1] < ends[i] - 1e-9:
+            last = np.array([[np.interp(ends[i], p.t, p.xy[:, 0]), np.interp(ends[i], p.t, p.xy[:, 1])]])
+            tt = np.append(tt, ends[i])
+            xy = np.concatenate([xy, xy[-1:] if xy.size else last])
+        if tt.size == 1:
+            tt = np.append(tt, tt[0] + dt)
+            xy = np.concatenate([xy, xy])
+        out.append(WalkerPath(p.id, tt, xy, p.spec))
+    return out

@@ -32,7 +32,7 @@ from pipeline.sim.render import (
 )
 from pipeline.sim.scenes import Face, Scene, WalkerPath, build_paths
 
-SIMULATOR_VERSION = "1.2"
+SIMULATOR_VERSION = "1.3"
 GT_COLUMNS: tuple[str, ...] = ("frame", "t", "id", "x", "y", "vx", "vy", "visible")
 DEFAULT_START = datetime(2025, 6, 1, 12, 0, 0)
 
