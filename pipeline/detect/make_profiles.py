@@ -17,6 +17,7 @@ SIM_TUNED: dict[str, Any] = {
     "boundary": {"require_foreground": True},
     "consolidate": {"radius_m": 0.35, "representative": "weighted_mean"},
     "position": {"centroid": "intensity", "range_offset_m": 0.08},
+    "split": {"enabled": True},
 }
 
 

@@ -15,7 +15,9 @@ Order of operations in one frame (dissertation section III.C, notes.md "Detectio
 5. DBSCAN of red pixels in metres (eps 0.15 m, min_samples 15) and the oriented-extent test
    (>= 0.3 m) -> red clusters; their occlusion boxes (nested suppression);
 6. candidate pixels: blue band minus the red rim (20 px), red and occlusion boxes and the
-   static exclusion mask; DBSCAN of candidates and the extent test (>= 0.2 m);
+   static exclusion mask; DBSCAN of candidates; with ``split.enabled`` (off in the
+   dissertation) each candidate is split at the density peaks of the blurred image
+   (`pipeline.detect.split`: merged pedestrians); the extent test (>= 0.2 m);
 7. consolidation of candidates within 1.0 m (transitive), keeping the most points, then the
    largest extent; during warm-up (the first 4 frames) every surviving candidate is removed
    with reason "warmup" and no detection is emitted.
