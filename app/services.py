@@ -351,6 +351,7 @@ class Services:
                 )
         if self.settings.register_samples and self.settings.samples_dir is not None:
             self.register_samples(self.settings.samples_dir, run=self.settings.sample_default_runs)
+            self.register_profile_presets()
         if self._pipeline_factory is _default_pipeline_factory:
             # the first pipeline imports torch and loads the predictor, and the first frame pays
             # for lazy imports and first calls (~2-3 s in all): do it before the server accepts
@@ -701,6 +702,23 @@ class Services:
             if run and self.store.frame_count(sid):
                 self.create_run(sid, name="default", priority=BACKGROUND_PRIORITY)
         return new
+
+    def register_profile_presets(self) -> list[str]:
+        """Offer each bundled parameter profile (``pipeline/profiles/*.json``, e.g. the tuned
+        tracking profile) as a preset of the same name, once (remembered, so a deleted or
+        edited preset is left alone). Returns the names added."""
+        from pipeline.detect.profiles import list_profiles, load_profile
+
+        added: list[str] = []
+        for name in list_profiles():
+            key = f"profile-preset:{name}"
+            if self.store.get_meta(key) is not None:
+                continue
+            self.store.put_preset(name, load_profile(name).model_dump_json())
+            self.store.set_meta(key, name)
+            self.bus.emit("preset_changed", name=name, deleted=False)
+            added.append(name)
+        return added
 
     @staticmethod
     def _sample_complete(folder: Path) -> bool:

@@ -142,3 +142,24 @@ def test_live_result_listeners_get_the_full_results(settings: Settings, png_fram
         assert len(got) == 3
     finally:
         svc.close()
+
+
+def test_bundled_profiles_become_presets_once(settings: Settings) -> None:
+    from pipeline.config import Params
+    from pipeline.detect.profiles import list_profiles, load_profile
+
+    svc = Services.open(settings)
+    try:
+        names = list_profiles()
+        assert "tracking_tuned" in names
+        assert svc.register_profile_presets() == names
+        got = {p.name: p.params for p in svc.list_presets()}
+        assert sorted(got) == names
+        tuned = Params.model_validate(got["tracking_tuned"])
+        assert tuned == load_profile("tracking_tuned") and tuned.detect.split.enabled
+        # a deleted (or edited) profile preset is left alone on the next start
+        svc.delete_preset("tracking_tuned")
+        assert svc.register_profile_presets() == []
+        assert [p.name for p in svc.list_presets()] == [n for n in names if n != "tracking_tuned"]
+    finally:
+        svc.close()
