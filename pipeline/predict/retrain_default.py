@@ -7,14 +7,19 @@ Steps (each skipped when its output already exists in ``--workdir``, so a run ca
    ``label-tracks`` for every scene x seed of the training, validation and held-out seeds:
    pipeline-extracted tracks labelled with ground-truth futures (held-out rows are also
    labelled with ``--same-id-only`` for the secondary evaluation rule).
-3. ``train`` two models: ``lstm_sim`` (simulated trajectories only, the dissertation's recipe,
-   up to 30 epochs with early stopping) and ``lstm_pipeline`` (pipeline-extracted tracks of the
-   training seeds, x-mirror augmentation, up to 60 epochs; early stopping on the validation
-   seeds' sessions, which are separate renders).
-4. ``evaluate-prediction`` of both beside cv and kalman on the held-out pipeline tracks and on
-   the simulated validation set; ``report.json`` holds every figure.
-5. The default is the model with the lower RMSE on the *validation* pipeline tracks (the
-   held-out seeds are only reported, never used to choose); ``--install`` copies it to
+3. ``train`` three models: ``lstm_sim`` (simulated trajectories only, the dissertation's
+   recipe: masked MSE, up to 30 epochs with early stopping), ``lstm_pipeline_mse`` (pipeline-
+   extracted tracks of the training seeds, x-mirror augmentation, masked MSE, up to 100 epochs;
+   early stopping on the validation seeds' sessions, which are separate renders) and
+   ``lstm_pipeline`` (the same data with ``PIPELINE_RECIPE``: a 3-component Gaussian-mixture
+   head trained by its likelihood, forecasting the most likely component's mean instead of
+   the mean future; see docs/prediction.md "Training for hits").
+4. ``evaluate-prediction`` of each beside cv and kalman on the validation and held-out pipeline
+   tracks and on the simulated validation set; ``report.json`` holds every figure.
+5. The default is chosen on the *validation* pipeline tracks only (the held-out seeds are only
+   reported, never used to choose): among the models whose RMSE is at least 10 % below the
+   kalman baseline's (the issue's RMSE target), the one with the highest hit rate; when none
+   qualifies, the one with the lowest RMSE. ``--install`` copies it to
    ``pipeline/predict/default_lstm.pt``.
 
 Everything is seeded; the same code and seeds give the same data and models (CPU, one thread),
@@ -33,11 +38,26 @@ from pathlib import Path
 from typing import Any
 
 SCENES = ("lab", "corridor", "crowd", "stop_and_go")
-TRAIN_SEEDS = (211, 212, 213, 214, 215, 216)
+TRAIN_SEEDS = tuple(range(211, 227))  # 16 seeds x 4 scenes: hits rose with every seed added
 VAL_SEEDS = (201,)
 HELDOUT_SEEDS = (901,)
 DEFAULT_PARAMS = "pipeline/profiles/tracking_tuned.json"
 SESSION_SECONDS = 60.0
+# `train` options of the shipped pipeline model (after --train/--val/--out/--seed); see
+# docs/prediction.md "Training for hits" for what was measured
+PIPELINE_RECIPE = ("--mirror", "--epochs", "100", "--loss", "mdn", "--mixture", "3")
+MSE_RECIPE = ("--mirror", "--epochs", "100")  # Table III loss on the same data, for comparison
+RMSE_MARGIN = 0.9  # eligible default: RMSE <= 0.9 x kalman's on the validation tracks
+
+
+def choose_default(val: dict[str, dict[str, Any]]) -> str:
+    """Name of the default model from each model's ``evaluate-prediction`` results on the
+    validation pipeline tracks (``{name: {"lstm": {...}, "kalman": {...}}}``): the highest hit
+    rate among those with RMSE <= RMSE_MARGIN x kalman's, else the lowest RMSE."""
+    ok = [k for k, r in val.items() if r["lstm"]["rmse_m"] <= RMSE_MARGIN * r["kalman"]["rmse_m"]]
+    if ok:
+        return max(ok, key=lambda k: (val[k]["lstm"]["hit_rate"], -val[k]["lstm"]["rmse_m"]))
+    return min(val, key=lambda k: val[k]["lstm"]["rmse_m"])
 
 
 def _run(cmd: list[str], log: Path) -> None:
@@ -170,37 +190,36 @@ def main(argv: list[str] | None = None) -> int:
     models = work / "models"
     m_sim = models / "lstm_sim.pt"
     m_pipe = models / "lstm_pipeline.pt"
-    common = ["--seed", str(args.seed), "--no-progress"]
+    m_mse = models / "lstm_pipeline_mse.pt"
+    common = ["--seed", str(args.seed), "--threads", "1", "--no-progress"]
     if not m_sim.exists():
         _run(
             _pipe("train", "--train", str(sim_train), "--val", str(sim_val), "--out", str(m_sim),
-                  "--epochs", "30", "--threads", "1", *common),
+                  "--epochs", "30", *common),
             log,
         )
-    if not m_pipe.exists():
-        _run(
-            _pipe("train", "--train", str(work / "pipeline_train.csv"), "--val",
-                  str(work / "pipeline_val.csv"), "--out", str(m_pipe), "--mirror",
-                  "--epochs", "60", "--threads", "1", *common),
-            log,
-        )
+    for out, recipe in ((m_mse, MSE_RECIPE), (m_pipe, PIPELINE_RECIPE)):
+        if not out.exists():
+            _run(
+                _pipe("train", "--train", str(work / "pipeline_train.csv"), "--val",
+                      str(work / "pipeline_val.csv"), "--out", str(out), *common, *recipe),
+                log,
+            )
     report: dict[str, Any] = {
         "models": {}, "heldout_files": [str(p) for p in sets["heldout"]],
         "params": args.params, "train_seeds": args.train_seeds, "val_seeds": args.val_seeds,
         "heldout_seeds": args.heldout_seeds,
     }
-    for name, path in (("lstm_sim", m_sim), ("lstm_pipeline", m_pipe)):
+    for name, path in (("lstm_sim", m_sim), ("lstm_pipeline_mse", m_mse), ("lstm_pipeline", m_pipe)):
         report["models"][name] = {
             "pipeline_val": _eval(path, work / "pipeline_val.csv", log),
             "pipeline_heldout": _eval(path, work / "pipeline_heldout.csv", log),
             "pipeline_heldout_same_id": _eval(path, work / "pipeline_heldout_same_id.csv", log),
             "sim_val": _eval(path, sim_val, log),
         }
-    best = min(
-        report["models"],
-        key=lambda k: report["models"][k]["pipeline_val"]["results"]["lstm"]["rmse_m"],
-    )
+    best = choose_default({k: v["pipeline_val"]["results"] for k, v in report["models"].items()})
     report["default"] = best
+    report["recipe"] = {"lstm_pipeline": list(PIPELINE_RECIPE), "lstm_pipeline_mse": list(MSE_RECIPE)}
     (work / "report.json").write_text(json.dumps(report, indent=1, sort_keys=True))
     print(json.dumps({k: {s: v[s]["results"] for s in v} for k, v in report["models"].items()}, indent=1))
     print(f"best on validation pipeline tracks: {best}")
