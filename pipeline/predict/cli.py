@@ -40,16 +40,18 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "--mirror", action="store_true", help="augment with every sequence mirrored in x"
     )
     p.add_argument(
-        "--loss", choices=LOSSES, default="mse",
-        help="training loss: mse (Table III, forecasts the mean future), distance (Euclidean "
-        "error: the geometric median), softhit (smooth miss count within 0.30 m), mdn "
-        "(mixture negative log-likelihood, needs --mixture K)",
+        "--loss", choices=LOSSES, default=None,
+        help="training loss: mse (Table III, forecasts the mean future; the default), distance "
+        "(Euclidean error: the geometric median), softhit (smooth miss count within 0.30 m), "
+        "mdn (mixture negative log-likelihood, needs --mixture K); with --init the default is "
+        "the init model's loss (and --mse-weight)",
     )
     p.add_argument(
         "--mixture", type=int, default=0,
-        help="K > 0: Gaussian-mixture head of K components (use with --loss mdn)",
+        help="K > 0: Gaussian-mixture head of K components (use with --loss mdn; with --init "
+        "the init model's head is kept)",
     )
-    p.add_argument("--mse-weight", type=float, default=0.0, help="add this much MSE to --loss")
+    p.add_argument("--mse-weight", type=float, default=None, help="add this much MSE to --loss (default 0)")
     p.add_argument(
         "--select", choices=SELECT, default="loss",
         help="best epoch / early stopping by validation loss or by validation hit rate",
@@ -95,15 +97,29 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     lab.set_defaults(func=_label)
 
 
+def init_loss(init: str | None, loss: str | None, mse_weight: float | None) -> tuple[str, float]:
+    """The training loss and MSE weight: as given, else the ``init`` checkpoint's (so that
+    fine-tuning a mixture model keeps its likelihood loss), else Table III's masked MSE."""
+    if init is not None and (loss is None or mse_weight is None):
+        from pipeline.predict.lstm import load_checkpoint
+
+        _, _, meta = load_checkpoint(init)
+        cfg = meta.get("training", {}).get("config", {})
+        loss = loss if loss is not None else str(cfg.get("loss", "mse"))
+        mse_weight = mse_weight if mse_weight is not None else float(cfg.get("mse_weight", 0.0))
+    return (loss or "mse"), (mse_weight or 0.0)
+
+
 def _train(args: argparse.Namespace) -> int:
     from pipeline.predict.evaluate import format_table, train_and_save
     from pipeline.predict.lstm import Arch
     from pipeline.predict.train import TrainConfig
 
+    loss, mse_weight = init_loss(args.init, args.loss, args.mse_weight)
     cfg = TrainConfig(
         epochs=args.epochs, lr=args.lr, seed=args.seed, threads=args.threads,
-        time_budget_s=args.time_budget, mirror=args.mirror, loss=args.loss,
-        mse_weight=args.mse_weight, select=args.select,
+        time_budget_s=args.time_budget, mirror=args.mirror, loss=loss,
+        mse_weight=mse_weight, select=args.select,
     )
     meta = train_and_save(
         args.train, args.val, args.out, cfg, init_path=args.init,

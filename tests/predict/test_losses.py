@@ -115,3 +115,8 @@ def test_mdn_training_runs_and_round_trips(tmp_path: Path) -> None:
     hist = meta["training"]["history"]
     assert len(hist) == 2 and all(np.isfinite(h["val_loss"]) for h in hist)
     assert main(args[:-2]) != 0  # mdn without a mixture head: an error, no model
+    # fine-tuning it without --loss keeps the mixture head and its loss
+    ft = tmp_path / "ft.pt"
+    assert main([*args[:5], "--out", str(ft), "--epochs", "1", "--no-progress", "--init", str(out)]) == 0
+    model2, _, meta2 = load_checkpoint(ft)
+    assert model2.arch.mixture == 3 and meta2["training"]["config"]["loss"] == "mdn"

@@ -28,4 +28,4 @@ def test_recipes_are_valid_train_options() -> None:
     a = ap.parse_args([*base, *PIPELINE_RECIPE])
     assert a.loss != "mse" and a.mirror
     m = ap.parse_args([*base, *MSE_RECIPE])
-    assert m.loss == "mse" and m.mse_weight == 0.0 and m.mixture == 0
+    assert predict_cli.init_loss(m.init, m.loss, m.mse_weight) == ("mse", 0.0) and m.mixture == 0
