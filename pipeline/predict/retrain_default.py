@@ -13,7 +13,11 @@ Steps (each skipped when its output already exists in ``--workdir``, so a run ca
    early stopping on the validation seeds' sessions, which are separate renders) and
    ``lstm_pipeline`` (the same data with ``PIPELINE_RECIPE``: a 3-component Gaussian-mixture
    head trained by its likelihood, forecasting the most likely component's mean instead of
-   the mean future; see docs/prediction.md "Training for hits").
+   the mean future; see docs/prediction.md "Training for hits"), trained with
+   ``--pipeline-seeds`` training seeds (default 3: ``lstm_pipeline``, ``lstm_pipeline_seed1``,
+   ``lstm_pipeline_seed2``) because its result depends on the seed (seed 0 and 1 ended 10
+   validation points apart); the rule below picks among them on validation. Plus
+   ``lstm_pipeline_softhit`` (``SOFTHIT_RECIPE``: soft hit count + MSE, seed-stable).
 4. ``evaluate-prediction`` of each beside cv and kalman on the validation and held-out pipeline
    tracks and on the simulated validation set; ``report.json`` holds every figure.
 5. The default is chosen on the *validation* pipeline tracks only (the held-out seeds are only
@@ -47,6 +51,10 @@ SESSION_SECONDS = 60.0
 # docs/prediction.md "Training for hits" for what was measured
 PIPELINE_RECIPE = ("--mirror", "--epochs", "100", "--loss", "mdn", "--mixture", "3")
 MSE_RECIPE = ("--mirror", "--epochs", "100")  # Table III loss on the same data, for comparison
+# a second mode-seeking candidate: fewer hits than the best mixture seed, but the same result
+# for every seed measured and a lower RMSE (the safety net if every mixture seed fails)
+SOFTHIT_RECIPE = ("--mirror", "--epochs", "60", "--loss", "softhit", "--mse-weight", "1.0")
+PIPELINE_SEEDS = 3  # the mixture's outcome varies with the training seed: train 3, pick on validation
 RMSE_MARGIN = 0.9  # eligible default: RMSE <= 0.9 x kalman's on the validation tracks
 
 
@@ -152,6 +160,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenes", nargs="*", default=list(SCENES))
     ap.add_argument("--params", default=DEFAULT_PARAMS,
                     help=f"Params JSON for `track` (default {DEFAULT_PARAMS}; '' = package defaults)")
+    ap.add_argument("--pipeline-seeds", type=int, default=PIPELINE_SEEDS,
+                    help=f"training seeds of the recipe model (--seed, --seed + 1, ...; default {PIPELINE_SEEDS})")
     ap.add_argument("--data-only", action="store_true", help="stop after building the data")
     ap.add_argument("--install", action="store_true", help="copy the best model to the package")
     args = ap.parse_args(argv)
@@ -191,18 +201,26 @@ def main(argv: list[str] | None = None) -> int:
     m_sim = models / "lstm_sim.pt"
     m_pipe = models / "lstm_pipeline.pt"
     m_mse = models / "lstm_pipeline_mse.pt"
-    common = ["--seed", str(args.seed), "--threads", "1", "--no-progress"]
+    m_soft = models / "lstm_pipeline_softhit.pt"
+    common = ["--threads", "1", "--no-progress"]
+    recipe_models = [("lstm_pipeline", m_pipe, args.seed)] + [
+        (f"lstm_pipeline_seed{k}", models / f"lstm_pipeline_seed{k}.pt", args.seed + k)
+        for k in range(1, args.pipeline_seeds)
+    ]
     if not m_sim.exists():
         _run(
             _pipe("train", "--train", str(sim_train), "--val", str(sim_val), "--out", str(m_sim),
-                  "--epochs", "30", *common),
+                  "--epochs", "30", "--seed", str(args.seed), *common),
             log,
         )
-    for out, recipe in ((m_mse, MSE_RECIPE), (m_pipe, PIPELINE_RECIPE)):
+    runs = [(m_mse, args.seed, MSE_RECIPE), (m_soft, args.seed, SOFTHIT_RECIPE)]
+    runs += [(p, sd, PIPELINE_RECIPE) for _, p, sd in recipe_models]
+    for out, seed, recipe in runs:
         if not out.exists():
             _run(
                 _pipe("train", "--train", str(work / "pipeline_train.csv"), "--val",
-                      str(work / "pipeline_val.csv"), "--out", str(out), *common, *recipe),
+                      str(work / "pipeline_val.csv"), "--out", str(out), "--seed", str(seed),
+                      *common, *recipe),
                 log,
             )
     report: dict[str, Any] = {
@@ -210,7 +228,8 @@ def main(argv: list[str] | None = None) -> int:
         "params": args.params, "train_seeds": args.train_seeds, "val_seeds": args.val_seeds,
         "heldout_seeds": args.heldout_seeds,
     }
-    for name, path in (("lstm_sim", m_sim), ("lstm_pipeline_mse", m_mse), ("lstm_pipeline", m_pipe)):
+    named = [("lstm_sim", m_sim), ("lstm_pipeline_mse", m_mse), ("lstm_pipeline_softhit", m_soft)]
+    for name, path in named + [(n, p) for n, p, _ in recipe_models]:
         report["models"][name] = {
             "pipeline_val": _eval(path, work / "pipeline_val.csv", log),
             "pipeline_heldout": _eval(path, work / "pipeline_heldout.csv", log),
@@ -219,7 +238,11 @@ def main(argv: list[str] | None = None) -> int:
         }
     best = choose_default({k: v["pipeline_val"]["results"] for k, v in report["models"].items()})
     report["default"] = best
-    report["recipe"] = {"lstm_pipeline": list(PIPELINE_RECIPE), "lstm_pipeline_mse": list(MSE_RECIPE)}
+    report["recipe"] = {
+        "lstm_pipeline": list(PIPELINE_RECIPE), "lstm_pipeline_mse": list(MSE_RECIPE),
+        "lstm_pipeline_softhit": list(SOFTHIT_RECIPE),
+        "pipeline_seeds": [sd for _, _, sd in recipe_models],
+    }
     (work / "report.json").write_text(json.dumps(report, indent=1, sort_keys=True))
     print(json.dumps({k: {s: v[s]["results"] for s in v} for k, v in report["models"].items()}, indent=1))
     print(f"best on validation pipeline tracks: {best}")

@@ -5,7 +5,12 @@ from __future__ import annotations
 import argparse
 
 from pipeline.predict import cli as predict_cli
-from pipeline.predict.retrain_default import MSE_RECIPE, PIPELINE_RECIPE, choose_default
+from pipeline.predict.retrain_default import (
+    MSE_RECIPE,
+    PIPELINE_RECIPE,
+    SOFTHIT_RECIPE,
+    choose_default,
+)
 
 
 def _r(rmse: float, hit: float, kf_rmse: float = 1.0) -> dict[str, dict[str, float]]:
@@ -27,5 +32,7 @@ def test_recipes_are_valid_train_options() -> None:
     base = ["train", "--train", "a.csv", "--val", "b.csv", "--out", "m.pt"]
     a = ap.parse_args([*base, *PIPELINE_RECIPE])
     assert a.loss != "mse" and a.mirror
+    h = ap.parse_args([*base, *SOFTHIT_RECIPE])
+    assert h.loss == "softhit" and h.mse_weight > 0
     m = ap.parse_args([*base, *MSE_RECIPE])
     assert predict_cli.init_loss(m.init, m.loss, m.mse_weight) == ("mse", 0.0) and m.mixture == 0
