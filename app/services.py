@@ -285,6 +285,15 @@ def _prefetch(
         yield fr, fut.result()
 
 
+def sample_run_params() -> Params:
+    """Params of a sample session's default run: the bundled ``tracking_tuned`` profile
+    (simulator-tuned detection with blob splitting + the tuned kalman tracker,
+    docs/tracking.md) with the package's default predictor."""
+    from pipeline.detect.profiles import load_profile
+
+    return load_profile("tracking_tuned")
+
+
 class Services:
     """Facade over the store, the frame cache, background jobs, live streams and the bus.
 
@@ -700,7 +709,8 @@ class Services:
             self.store.set_meta(key, str(sid))
             new.append(sid)
             if run and self.store.frame_count(sid):
-                self.create_run(sid, name="default", priority=BACKGROUND_PRIORITY)
+                # the demo shows the recommended settings: the tuned detection + tracker profile
+                self.create_run(sid, params=sample_run_params(), name="default", priority=BACKGROUND_PRIORITY)
         return new
 
     def register_profile_presets(self) -> list[str]:

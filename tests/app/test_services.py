@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from app.cache import FrameCache
@@ -136,6 +138,11 @@ def test_live_result_listeners_get_the_full_results(settings: Settings, png_fram
             out = svc.add_frame(sid, png_frames[i], t=0.25 * i, wait=True)
             assert out.result is not None and out.result.index == i
         rid = svc.live_run_id(sid)
+        # the listener runs on the live worker after the result is handed back to add_frame,
+        # so the last call may still be on its way
+        deadline = time.monotonic() + 10.0
+        while len(got) < 3 and time.monotonic() < deadline:
+            time.sleep(0.01)
         assert got == [(rid, i, (350, 600), (350, 600)) for i in range(3)]
         unsubscribe()
         svc.add_frame(sid, png_frames[3], t=0.75, wait=True)
