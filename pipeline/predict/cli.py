@@ -9,11 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pipeline.predict.params import PredictorParams
-
-# the training module imports torch; these names are repeated here so the parser stays light
-LOSSES = ("mse", "distance", "softhit", "mdn")
-SELECT = ("loss", "hit")
+from pipeline.predict.params import LOSSES, SELECT, PredictorParams
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]

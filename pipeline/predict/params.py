@@ -6,6 +6,11 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+# training losses and best-epoch rules of `pipeline.predict.train` (here, torch-free, so the
+# command-line parser can offer them without importing torch)
+LOSSES = ("mse", "distance", "softhit", "mdn")
+SELECT = ("loss", "hit")
+
 
 class PredictorParams(BaseModel):
     """Which predictor runs online in the pipeline, and the baselines' settings.

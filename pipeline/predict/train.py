@@ -36,6 +36,7 @@ from pipeline.predict.lstm import (
     sequence_to_features,
     sequence_to_targets,
 )
+from pipeline.predict.params import LOSSES, SELECT
 
 
 @dataclass(frozen=True)
@@ -60,8 +61,6 @@ class TrainConfig:
     select: str = "loss"
 
 
-LOSSES = ("mse", "distance", "softhit", "mdn")
-SELECT = ("loss", "hit")
 DISTANCE_EPS_M = 0.01
 SOFTHIT_SIGMA_M = 0.15
 
@@ -130,11 +129,15 @@ def _batches(
     return out
 
 
+def masked_mean(values: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Sum of ``values`` over the masked steps / number of masked steps (0 when none)."""
+    m = mask.to(values.dtype)
+    return (values * m).sum() / m.sum().clamp_min(1.0)
+
+
 def masked_mse(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     """Sum of dx^2 + dy^2 over masked steps / number of masked steps (normalised units)."""
-    se = ((pred - target) ** 2).sum(-1)
-    m = mask.to(se.dtype)
-    return (se * m).sum() / m.sum().clamp_min(1.0)
+    return masked_mean(((pred - target) ** 2).sum(-1), mask)
 
 
 def row_loss(
@@ -187,9 +190,7 @@ def masked_loss(
     disp_scale: float = 2.5,
 ) -> torch.Tensor:
     """Mean of :func:`row_loss` over the masked steps (``loss="mse"`` = :func:`masked_mse`)."""
-    se = ((pred - target) ** 2).sum(-1)
-    m = mask.to(se.dtype)
-    return (row_loss(se, loss, mse_weight, disp_scale) * m).sum() / m.sum().clamp_min(1.0)
+    return masked_mean(row_loss(((pred - target) ** 2).sum(-1), loss, mse_weight, disp_scale), mask)
 
 
 def evaluate_loss(
@@ -313,9 +314,7 @@ def train_model(
             opt.zero_grad()
             if cfg.loss == "mdn":
                 yl, _ = model.lstm(xb)
-                nl = mixture_nll(*model.mixture_params(yl, xb), yb)
-                mf = mb.to(nl.dtype)
-                loss = (nl * mf).sum() / mf.sum().clamp_min(1.0)
+                loss = masked_mean(mixture_nll(*model.mixture_params(yl, xb), yb), mb)
             else:
                 pred, _ = model(xb)
                 loss = masked_loss(pred, yb, mb, cfg.loss, cfg.mse_weight, norm.disp_scale)
