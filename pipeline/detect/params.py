@@ -131,6 +131,46 @@ class SplitParams(_Stage):
         return self
 
 
+class LivenessParams(_Stage):
+    """Echo liveness: how much a cluster's echo pattern changes from one frame to the next (off
+    in the dissertation's pipeline). A person, even standing, sways by far more than a quarter
+    wavelength (2 mm at 40 kHz) between frames, so the speckle of their echo decorrelates;
+    a static reflector keeps nearly fixed phases (notes.md "Sensor physics"). The measure is
+    the mean absolute deviation, over the cluster's pixels, of the blurred image's change since
+    the previous frame after removing the cluster's median change (a global gain change of the
+    display's normalisation moves all pixels alike and cancels), in uint8 grey levels."""
+
+    enabled: bool = Field(
+        default=False, description="measure every detection's liveness (Detection.liveness)"
+    )
+    red_detections: bool = Field(
+        default=False,
+        description="also emit red clusters whose liveness is >= red_min_level as detections "
+        "(band 'red'): a pedestrian standing since before any track could protect them has "
+        "turned red with the static scene",
+    )
+    red_min_level: float = Field(
+        default=12.0, ge=0.0, le=255.0, description="liveness a red cluster needs to be a detection"
+    )
+    red_max_extent_m: float = Field(
+        default=1.0, gt=0.0, le=10.0,
+        description="red clusters larger than this (oriented extent, m) are never detections",
+    )
+
+    shadow_margin_m: float = Field(
+        default=0.3, ge=0.0, le=5.0,
+        description="no red detection from a cluster with a blue detection nearer to the sensor "
+        "inside its azimuth span widened by this (m at the detection's range): a walker "
+        "passing in front makes a static echo fluctuate; 0 = no such check",
+    )
+
+    @model_validator(mode="after")
+    def _needs_enabled(self) -> LivenessParams:
+        if self.red_detections and not self.enabled:
+            raise ValueError("liveness.red_detections needs liveness.enabled")
+        return self
+
+
 class ConsolidateParams(_Stage):
     """In-frame consolidation of candidates whose centroids lie within a radius."""
 
@@ -182,6 +222,7 @@ class DetectParams(_Stage):
     boundary: BoundaryParams = Field(default_factory=BoundaryParams)
     blue: ClusterParams = Field(default_factory=lambda: ClusterParams(min_extent_m=0.2))
     split: SplitParams = Field(default_factory=SplitParams)
+    liveness: LivenessParams = Field(default_factory=LivenessParams)
     consolidate: ConsolidateParams = Field(default_factory=ConsolidateParams)
     position: PositionParams = Field(default_factory=PositionParams)
     exclusion: ExclusionParams = Field(default_factory=ExclusionParams)

@@ -20,12 +20,17 @@ Order of operations in one frame (dissertation section III.C, notes.md "Detectio
    (`pipeline.detect.split`: merged pedestrians); the extent test (>= 0.2 m);
 7. consolidation of candidates within 1.0 m (transitive), keeping the most points, then the
    largest extent; during warm-up (the first 4 frames) every surviving candidate is removed
-   with reason "warmup" and no detection is emitted.
+   with reason "warmup" and no detection is emitted;
+8. with ``liveness.enabled`` (off in the dissertation) every detection gets its echo liveness
+   (`pipeline.detect.liveness`), and with ``liveness.red_detections`` red clusters of a
+   walker's size whose echo is live become detections too (band "red"): a pedestrian who has
+   stood still since before a track could protect them.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import cv2
@@ -37,6 +42,7 @@ from pipeline.detect import boundary, calibration, occlusion, pats, preprocess
 from pipeline.detect.clusters import clusters_from_dbscan, extent_filter
 from pipeline.detect.consolidate import consolidate, consolidation_groups
 from pipeline.detect.dbscan import dbscan_flat
+from pipeline.detect.liveness import clusters_liveness
 from pipeline.detect.params import ClusterParams, DetectParams
 from pipeline.detect.split import split_clusters
 from pipeline.detect.types import (
@@ -96,7 +102,9 @@ class DetectState:
     prev_boxes: their occlusion boxes; frame_count: frames processed; fg_base: int32 (H, W) and
     fg_recent: uint8 (H, W) foreground counts (folded / of the last ``fg_recent_frames`` frames,
     < 256); ``fg_counts`` (property): int32 (H, W) frames in which each pixel was foreground;
-    geometry: cached constants; red_cache / blue_cache: the last clusters of each band.
+    geometry: cached constants; red_cache / blue_cache: the last clusters of each band;
+    prev_blurred: uint8 (H, W) blurred image of the previous frame, kept only while
+    ``liveness.enabled`` (None otherwise and on the first frame).
     """
 
     scores: NDArray[np.uint8] = field(repr=False)
@@ -109,6 +117,7 @@ class DetectState:
     geometry: DetectGeometry = field(repr=False)
     red_cache: ClusterCache | None = field(default=None, repr=False)
     blue_cache: ClusterCache | None = field(default=None, repr=False)
+    prev_blurred: NDArray[np.uint8] | None = field(default=None, repr=False)
 
     @property
     def fg_counts(self) -> NDArray[np.int32]:
@@ -253,6 +262,63 @@ def blur_image(image: NDArray[np.uint8], params: DetectParams) -> NDArray[np.uin
     """
     pre = params.preprocess
     return preprocess.blur(np.asarray(image), pre.blur_sigma_px, pre.exact_cv2_blur)
+
+
+def _with_liveness(d: Detection, liveness: float) -> Detection:
+    return Detection(d.x, d.y, d.n_points, d.extent_m, d.box_m, d.band, d.cluster_index, liveness)
+
+
+def _shadowed(cl: Cluster, blue: Sequence[Detection], margin_m: float, sensor: SensorConfig) -> bool:
+    """Whether a blue detection nearer to the sensor than the red cluster ``cl`` lies inside the
+    cluster's azimuth span widened by ``margin_m`` (m, at the detection's range): a walker
+    passing in front shadows part of a static echo, which then fluctuates like a live one."""
+    if not blue:
+        return False
+    px = sensor.pixel_size
+    xs = sensor.fov_x[0] + (cl.cols.astype(np.float64) + 0.5) * px
+    ys = sensor.fov_y[0] + (cl.rows.astype(np.float64) + 0.5) * px
+    az = np.arctan2(xs, ys)
+    r_min = float(np.min(np.hypot(xs, ys)))
+    a0, a1 = float(az.min()), float(az.max())
+    for d in blue:
+        r = float(np.hypot(d.x, d.y))
+        if r >= r_min or r <= 0.0:
+            continue
+        a = float(np.arctan2(d.x, d.y))
+        w = float(np.arctan2(margin_m, r))
+        if a0 - w <= a <= a1 + w:
+            return True
+    return False
+
+
+def _red_detections(
+    red_clusters: Sequence[Cluster],
+    blue: Sequence[Detection],
+    blurred: NDArray[np.uint8],
+    foreground: NDArray[np.bool_],
+    previous: NDArray[np.uint8],
+    params: DetectParams,
+    sensor: SensorConfig,
+) -> list[Detection]:
+    """Detections (band "red") from the red clusters (walker-sized: extent <=
+    ``liveness.red_max_extent_m``) whose liveness is >= ``liveness.red_min_level``, skipping
+    those within ``consolidate.radius_m`` of a blue detection (the same walker)."""
+    lp = params.liveness
+    out: list[Detection] = []
+    for i, cl in enumerate(red_clusters):
+        if cl.extent_m > lp.red_max_extent_m:
+            continue
+        live = clusters_liveness([cl], blurred, previous)
+        if not live >= lp.red_min_level:
+            continue
+        x, y = cluster_position(cl, blurred, foreground, params.position.centroid, sensor)
+        x, y = range_offset(x, y, params.position.range_offset_m)
+        if any(np.hypot(d.x - x, d.y - y) <= params.consolidate.radius_m for d in blue):
+            continue
+        if lp.shadow_margin_m > 0.0 and _shadowed(cl, blue, lp.shadow_margin_m, sensor):
+            continue
+        out.append(Detection(x, y, cl.n_points, cl.extent_m, cl.box_m, "red", i, live))
+    return out
 
 
 def detect_step(
@@ -429,6 +495,19 @@ def detect_step(
                 cluster_index=i,
             )
         )
+    lp = params.liveness
+    prev_b = state.prev_blurred if lp.enabled else None
+    if prev_b is not None and prev_b.shape != shape:
+        prev_b = None
+    if lp.enabled and not warming:
+        detections = [
+            _with_liveness(d, clusters_liveness([ok[g] for g in members[kept_local[k]]], blurred, prev_b))
+            for k, d in enumerate(detections)
+        ]
+        if lp.red_detections and prev_b is not None:
+            detections.extend(
+                _red_detections(red_clusters, detections, blurred, foreground, prev_b, params, sensor)
+            )
     lap("consolidate")
 
     new_state = DetectState(
@@ -442,6 +521,7 @@ def detect_step(
         geometry=geo,
         red_cache=red_cache,
         blue_cache=blue_cache,
+        prev_blurred=blurred if lp.enabled else None,
     )
     keep_u8 = geo.keep_u8
     red_min, blue_min = pp.red_min, pp.blue_min

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -79,7 +80,9 @@ class Detection:
     """A consolidated pedestrian candidate handed to the tracker.
 
     x, y: centroid (m); n_points: pixel count; extent_m: oriented extent (m); box_m: bbox (m);
-    band: the band it came from; cluster_index: index into `DetectionResult.candidates`.
+    band: the band it came from; cluster_index: index into `DetectionResult.candidates`
+    (blue) or `DetectionResult.red_clusters` (red). liveness: frame-to-frame change of the
+    echo pattern (grey levels, `LivenessParams`), NaN when not measured.
     """
 
     x: float
@@ -89,6 +92,7 @@ class Detection:
     box_m: MetreBox
     band: Band = "blue"
     cluster_index: int = -1
+    liveness: float = math.nan
 
 
 @dataclass(frozen=True)

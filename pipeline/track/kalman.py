@@ -48,7 +48,8 @@ class KalmanState:
     covariances. birth: (N, 2) first detection (m); birth_t: (N,) its time (s). streak: (N,)
     consecutive hits; hits: (N,) total hits; misses: (N,) consecutive misses; age: (N,) frames
     since birth. pts: (N,) running mean (weight 0.3 per hit) of the n_points of the detections
-    taken. lost_ids: (L,) retired confirmed IDs still remembered for revival (``revive_s``),
+    taken. live: (N,) running mean (weight 0.3 per hit) of their liveness (NaN until one was
+    measured). lost_ids: (L,) retired confirmed IDs still remembered for revival (``revive_s``),
     lost_xy: (L, 2) their last positions (m), lost_t: (L,) their retirement times (s).
     next_id: the next ID to hand out; frames: frames seen.
     """
@@ -63,6 +64,7 @@ class KalmanState:
     age: _I64 = field(default_factory=lambda: _ro(np.zeros(0, np.int64)), repr=False)
     birth_t: F64 = field(default_factory=lambda: _ro(np.zeros(0)), repr=False)
     pts: F64 = field(default_factory=lambda: _ro(np.zeros(0)), repr=False)
+    live: F64 = field(default_factory=lambda: _ro(np.zeros(0)), repr=False)
     lost_ids: _I64 = field(default_factory=lambda: _ro(np.zeros(0, np.int64)), repr=False)
     lost_xy: F64 = field(default_factory=lambda: _ro(np.zeros((0, 2))), repr=False)
     lost_t: F64 = field(default_factory=lambda: _ro(np.zeros(0)), repr=False)
@@ -196,6 +198,7 @@ def kalman_step(
     n_det = len(detections)
     det_xy = np.array([(d.x, d.y) for d in detections], dtype=np.float64).reshape(-1, 2)
     det_pts = np.array([d.n_points for d in detections], dtype=np.float64)
+    det_live = np.array([d.liveness for d in detections], dtype=np.float64)
     n = state.n
     ids = state.ids
 
@@ -212,6 +215,10 @@ def kalman_step(
     valid = np.zeros((n, n_det), dtype=bool)
     if n and n_det:
         cost, valid = _gate_costs(X, P, det_xy, r2, p, (ids > 0) & (state.misses > 0))
+        if p.red_for_tentatives_only:
+            red = np.array([d.band == "red" for d in detections], dtype=bool)
+            if red.any():
+                valid = valid & ~((ids > 0)[:, None] & red[None, :])
         for group in (np.flatnonzero(ids > 0), np.flatnonzero(ids == 0)):
             if group.size == 0 or not free.any():
                 continue
@@ -251,7 +258,16 @@ def kalman_step(
     ids = ids.copy()
     tentative = ids == 0
     moved = np.hypot(X[:, 0] - state.birth[:, 0], X[:, 1] - state.birth[:, 1])
+    live = state.live
+    if n_det and m.any():
+        dl = det_live[np.maximum(det_of, 0)]
+        dl = np.where(m, dl, np.nan)
+        live = np.where(np.isnan(dl), live, np.where(np.isnan(live), dl, 0.7 * live + 0.3 * dl))
     promote = tentative & m & (streak >= p.confirm_hits) & (moved >= p.min_displacement_m)
+    if p.live_confirm_level > 0.0:
+        promote |= tentative & m & (hits >= p.live_confirm_hits) & (live >= p.live_confirm_level)
+    if p.live_floor > 0.0:
+        promote &= ~(live < p.live_floor)
     next_id = state.next_id
     lost_ids, lost_xy, lost_t = state.lost_ids, state.lost_xy, state.lost_t
     if p.revive_s > 0.0 and lost_ids.size:
@@ -279,6 +295,9 @@ def kalman_step(
     if p.static_min_points > 0:
         slow = np.hypot(X[:, 2], X[:, 3]) < p.static_speed
         keep &= ~((ids > 0) & slow & (pts < p.static_min_points))
+    if p.live_floor > 0.0:
+        slow = np.hypot(X[:, 2], X[:, 3]) < p.static_speed
+        keep &= ~((ids > 0) & slow & (live < p.live_floor))
     if p.revive_s > 0.0:
         gone = (ids > 0) & ~keep & ~handed
         lost_ids = np.concatenate([lost_ids, ids[gone]])
@@ -314,6 +333,7 @@ def kalman_step(
         age=_ro(np.concatenate([age[keep], 0 * one])),
         birth_t=_ro(np.concatenate([state.birth_t[keep], np.full(nb, t)])),
         pts=_ro(np.concatenate([pts[keep], det_pts[born]])),
+        live=_ro(np.concatenate([live[keep], det_live[born]])),
         lost_ids=_ro(lost_ids),
         lost_xy=_ro(lost_xy.reshape(-1, 2)),
         lost_t=_ro(lost_t),

@@ -191,6 +191,33 @@ class KalmanParams(_Kind):
     static_speed: float = Field(
         default=0.2, ge=0.0, le=10.0, description="speed (m/s) below which static_min_points applies"
     )
+    live_confirm_level: float = Field(
+        default=0.0,
+        ge=0.0,
+        le=255.0,
+        description="a tentative track whose detections' liveness (running mean, weight 0.3 per "
+        "hit; needs detect.liveness.enabled) is >= this is confirmed after live_confirm_hits "
+        "hits without the min_displacement_m rule: a standing walker's echo is live, a static "
+        "reflector's is not; 0 = off",
+    )
+    live_confirm_hits: int = Field(
+        default=4, ge=1, le=100, description="hits a live tentative needs (with live_confirm_level)"
+    )
+    live_floor: float = Field(
+        default=0.0,
+        ge=0.0,
+        le=255.0,
+        description="tracks whose liveness (running mean) is below this are not confirmed, and a "
+        "confirmed track slower than static_speed whose liveness falls below it is retired (a "
+        "static echo kept blue by the track's own protection disc); 0 = off",
+    )
+    red_for_tentatives_only: bool = Field(
+        default=True,
+        description="red-band detections (detect.liveness.red_detections) may only start or "
+        "extend tentative tracks, never update a confirmed one: they exist to find walkers who "
+        "stood still before any track protected them; once confirmed, the protection disc keeps "
+        "the walker blue, and a confirmed track taking a live static echo would lock onto it",
+    )
     report_position: Literal["posterior", "detection"] = Field(
         default="posterior",
         description="position reported for a track hit this frame: the filter's posterior or the "

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
+from pipeline.detect.types import Detection
 from pipeline.track.kalman import KalmanState
 from pipeline.track.params import KalmanParams, NearestParams, TrackerParams
 from pipeline.track.step import Tracker, init_track_state, track_step
@@ -383,3 +384,72 @@ def test_static_min_points_retires_a_slow_track_on_small_detections() -> None:
     assert res[0][-1] == {1, 2}  # without the rule both survive
     assert res[500][-1] == {1}  # the walker (ID 1, confirmed first) stays, the sliver is gone
     assert 2 in set().union(*res[500][:8])  # the sliver was a track while it moved
+
+
+def _live(x: float, y: float, liveness: float, band: str = "blue") -> Detection:
+    from pipeline.detect.types import MetreBox
+
+    return Detection(x=x, y=y, n_points=1000, extent_m=0.4,
+                     box_m=MetreBox(x - 0.2, y - 0.2, x + 0.2, y + 0.2),
+                     band="red" if band == "red" else "blue", liveness=liveness)
+
+
+def _ids_per_frame(prm: TrackerParams, frames: list[list[Detection]]) -> list[set[int]]:
+    state = init_track_state(prm)
+    got: list[set[int]] = []
+    for k, dets in enumerate(frames):
+        state, out = track_step(state, dets, 0.25 * k, prm)
+        got.append({tr.id for tr in out.tracks})
+    return got
+
+
+def test_live_standing_echo_is_confirmed_without_moving_and_a_static_one_is_not() -> None:
+    """A standing walker (echo liveness 20, never moves) gets an ID on its 6th hit with
+    live_confirm_level 15; a static echo (liveness 2) never does; with the rule off neither does
+    (the min_displacement_m rule). Once confirmed, the track's protection disc turns the echo
+    blue in the pipeline, so the script switches it to the blue band then."""
+    live_on = TrackerParams(kalman=KalmanParams(live_confirm_level=15.0, live_confirm_hits=6))
+    standing = [[_live(0.5, 2.0, 20.0, "red" if k < 6 else "blue")] for k in range(10)]
+    static = [[_live(0.5, 2.0, 2.0, "red")] for _ in range(10)]
+    got = _ids_per_frame(live_on, standing)
+    assert got[:5] == [set()] * 5 and got[5:] == [{1}] * 5
+    assert _ids_per_frame(live_on, static) == [set()] * 10
+    assert _ids_per_frame(KALMAN, standing) == [set()] * 10
+
+
+def test_live_floor_blocks_dead_tentatives_and_retires_static_locks() -> None:
+    """live_floor 5: a moving tentative whose echo is dead (liveness 1, clutter sliding along
+    an arc) never gets an ID; a confirmed walker that stops keeps its ID while its echo stays
+    live (20) and is retired once it is slow and the echo has gone dead (a track holding a
+    static echo blue with its own protection disc)."""
+    floor = TrackerParams(kalman=KalmanParams(min_displacement_m=0.3, live_floor=5.0))
+    slide = [[_live(-1.0 + 0.1 * k, 2.0, 1.0)] for k in range(12)]
+    assert _ids_per_frame(floor, slide) == [set()] * 12
+    assert _ids_per_frame(KALMAN, slide)[-1] == {1}  # without the floor it gets an ID
+    walk = [(-2.0 + 0.25 * k, 1.5) for k in range(8)] + [(-0.25, 1.5)] * 24
+    alive = [[_live(x, y, 20.0)] for x, y in walk]
+    dead = [[_live(x, y, 20.0 if k < 8 else 1.0)] for k, (x, y) in enumerate(walk)]
+    assert _ids_per_frame(floor, alive)[-1] == {1}
+    got = _ids_per_frame(floor, dead)
+    assert got[8] == {1} and got[-1] == set()
+    assert _ids_per_frame(KALMAN, dead)[-1] == {1}  # without the floor it stays
+
+
+def test_red_detections_never_update_a_confirmed_track() -> None:
+    """A confirmed walker stops where a live red detection sits: with red_for_tentatives_only
+    (default) the track does not take it (it coasts, then retires, and the red detection starts
+    its own tentative); with the flag off it takes it and keeps its ID."""
+    walk = [[_live(-2.0 + 0.25 * k, 1.5, 20.0)] for k in range(8)]
+    red = [[_live(-0.25, 1.5, 20.0, "red")] for _ in range(4)]
+    only = TrackerParams(kalman=KalmanParams(max_misses=1, report_max_misses=1))
+    anyb = TrackerParams(kalman=KalmanParams(max_misses=1, report_max_misses=1,
+                                             red_for_tentatives_only=False))
+    state = init_track_state(only)
+    outs = []
+    for k, dets in enumerate(walk + red):
+        state, out = track_step(state, dets, 0.25 * k, only)
+        outs.append(out)
+    assert [tr.status for tr in outs[8].tracks] == ["coasting"]
+    assert outs[-1].tracks == () and len(outs[-1].tentative_xy) == 1
+    got = _ids_per_frame(anyb, walk + red)
+    assert got[-1] == {1}
