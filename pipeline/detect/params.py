@@ -150,7 +150,7 @@ class LivenessParams(_Stage):
         "turned red with the static scene",
     )
     red_min_level: float = Field(
-        default=12.0, ge=0.0, le=255.0, description="liveness a red cluster needs to be a detection"
+        default=8.0, ge=0.0, le=255.0, description="liveness a red cluster needs to be a detection"
     )
     red_max_extent_m: float = Field(
         default=1.0, gt=0.0, le=10.0,

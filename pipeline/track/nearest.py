@@ -66,7 +66,10 @@ def nearest_step(
     det_xy = np.array([(d.x, d.y) for d in detections], dtype=np.float64).reshape(-1, 2)
     trk_xy = np.array([(tr.x, tr.y) for tr in tracks], dtype=np.float64).reshape(-1, 2)
     dist = pairwise_distances(trk_xy, det_xy)
-    valid = (dist >= p.gate_min_m) & (dist <= p.gate_m)
+    # the dissertation's tracker associates the consolidated blue candidates only; red-band
+    # detections (detect.liveness.red_detections) are for the kalman tracker's tentatives
+    blue = np.array([d.band == "blue" for d in detections], dtype=bool)
+    valid = (dist >= p.gate_min_m) & (dist <= p.gate_m) & blue[None, :]
     pairs = greedy_nearest(dist, valid)
     match = dict(pairs)
     next_id = state.next_id
@@ -97,7 +100,7 @@ def nearest_step(
         det_of.append(j)
 
     for j, d in enumerate(detections):
-        if j in used:
+        if j in used or not blue[j]:
             continue
         tid = 0
         if p.confirm_hits <= 1:

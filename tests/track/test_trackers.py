@@ -453,3 +453,12 @@ def test_red_detections_never_update_a_confirmed_track() -> None:
     assert outs[-1].tracks == () and len(outs[-1].tentative_xy) == 1
     got = _ids_per_frame(anyb, walk + red)
     assert got[-1] == {1}
+
+
+def test_nearest_ignores_red_detections() -> None:
+    """The dissertation's tracker associates blue candidates only: a live red detection never
+    starts or feeds a nearest track."""
+    red = [[_live(0.5 + 0.2 * k, 2.0, 20.0, "red")] for k in range(6)]
+    blue = [[_live(0.5 + 0.2 * k, 2.0, 20.0)] for k in range(6)]
+    assert _ids_per_frame(NEAREST, red) == [set()] * 6
+    assert _ids_per_frame(NEAREST, blue)[-1] == {1}
