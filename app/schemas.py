@@ -105,6 +105,11 @@ class DetectionOut(_Out):
     box_m: BoxM
     band: Literal["red", "blue"]
     cluster_index: int
+    liveness: float | None = Field(
+        default=None,
+        description="frame-to-frame change of the echo pattern (grey levels); null when not "
+        "measured (detect.liveness off, or the first frame)",
+    )
 
 
 class TrackStateOut(_Out):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -165,7 +166,7 @@ class Pipeline:
 
 
 DETECTION_COLUMNS: tuple[str, ...] = (
-    "frame", "t", "band", "x", "y", "n_points", "extent_m", "x0", "y0", "x1", "y1",
+    "frame", "t", "band", "x", "y", "n_points", "extent_m", "x0", "y0", "x1", "y1", "liveness",
 )
 TRACK_COLUMNS: tuple[str, ...] = (
     "t", "frame", "id", "x", "y", "vx", "vy", "v", "status", "x_pred_1s", "y_pred_1s",
@@ -177,7 +178,8 @@ def _f(v: float, nd: int = 4) -> str:
 
 
 def detection_rows(result: FrameResult) -> list[dict[str, str | int]]:
-    """One CSV row per detection of a frame (columns `DETECTION_COLUMNS`; metres, seconds)."""
+    """One CSV row per detection of a frame (columns `DETECTION_COLUMNS`; metres, seconds;
+    ``liveness`` in grey levels, empty when not measured)."""
     rows: list[dict[str, str | int]] = []
     for d in result.detection.detections:
         b = d.box_m
@@ -186,6 +188,7 @@ def detection_rows(result: FrameResult) -> list[dict[str, str | int]]:
                 "frame": result.index, "t": _f(result.t), "band": d.band, "x": _f(d.x),
                 "y": _f(d.y), "n_points": d.n_points, "extent_m": _f(d.extent_m),
                 "x0": _f(b.x0), "y0": _f(b.y0), "x1": _f(b.x1), "y1": _f(b.y1),
+                "liveness": "" if math.isnan(d.liveness) else _f(d.liveness, 2),
             }
         )
     return rows
