@@ -24,7 +24,9 @@ def tracking_metrics(
     radius_m: float = 0.5,
 ) -> dict[str, Any]:
     """CLEAR MOT / identity / HOTA scores (`pipeline.metrics.tracking.evaluate`) of a run's
-    confirmed track rows against the session's ground truth (invisible rows are don't-care)."""
+    track rows against the session's ground truth, by the rules of ``evaluate-tracking``:
+    every reported row (coasting ones too, as in ``tracks.csv``), ground truth that is
+    invisible or outside the sensor's image area is don't-care."""
     import pandas as pd
 
     from pipeline.metrics.tracking import evaluate
@@ -33,14 +35,14 @@ def tracking_metrics(
         {"frame": fr["index"], "t": tr["t"], "id": tr["id"], "x": tr["x"], "y": tr["y"]}
         for fr in frames
         for tr in fr["tracks"]
-        if tr["status"] == "confirmed"
     ]
     tracks = pd.DataFrame(rows, columns=["frame", "t", "id", "x", "y"])
     gt = pd.DataFrame([dict(r) for r in gt_rows], columns=list(GT_COLUMNS))
     if frames:
         done = {int(fr["index"]) for fr in frames}
         gt = gt[gt["frame"].isin(done)]
-    scores = evaluate(tracks, gt, radius=radius_m).as_dict()
+    fov = (sensor.fov_x[0], sensor.fov_x[1], sensor.fov_y[0], sensor.fov_y[1])
+    scores = evaluate(tracks, gt, radius=radius_m, fov=fov).as_dict()
     return {k: (float(v) if isinstance(v, float) else v) for k, v in scores.items()}
 
 

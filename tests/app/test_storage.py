@@ -138,6 +138,17 @@ def test_samples_registered_once_with_default_run(tmp_path: Path, png_frames: li
         assert m["tracking"] is not None, m["tracking_note"]
         # walker 1 is tracked from its confirmation (frame 6) on; walker 2 is not in this GT
         assert m["tracking"]["n_gt_ids"] == 1 and m["tracking"]["num_matches"] >= 8
+        # the dashboard scores by the rules of `evaluate-tracking` on the run's tracks.csv
+        from pipeline.metrics.tracking import evaluate_files
+
+        exported = tmp_path / "run-tracks.csv"
+        exported.write_text(c.get(f"/api/runs/{run.id}/tracks.csv").text)
+        cli = evaluate_files(exported, samples / "corridor" / "ground_truth.csv").as_dict()
+        for key in ("mota", "idf1", "id_switches", "num_matches", "num_false_positives", "num_misses"):
+            assert m["tracking"][key] == pytest.approx(cli[key]), key
+        # part of walker 1's path is outside the image: those rows are don't-care
+        unclipped = evaluate_files(exported, samples / "corridor" / "ground_truth.csv", clip_fov=False)
+        assert unclipped.as_dict()["num_misses"] > cli["num_misses"]
         # the frames are in the data dir under numeric names
         assert (settings.data_dir / "sessions" / str(sid) / "frames" / "0.png").is_file()
     with TestClient(create_app(settings)) as c:
