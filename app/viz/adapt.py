@@ -32,6 +32,7 @@ def view_from_result(res: FrameResult, sensor: SensorConfig, gt: NDArray[np.floa
     """A pipeline `FrameResult` -> `FrameView` (metres; boxes as [x0, y0, x1, y1])."""
     det = res.detection
     dets = np.asarray([[d.x, d.y] for d in det.detections], np.float64).reshape(-1, 2)
+    red_det = np.asarray([d.band == "red" for d in det.detections], dtype=bool)
     red = np.asarray(
         [[c.box_m.x0, c.box_m.y0, c.box_m.x1, c.box_m.y1] for c in det.red_clusters], np.float64
     ).reshape(-1, 4)
@@ -56,6 +57,7 @@ def view_from_result(res: FrameResult, sensor: SensorConfig, gt: NDArray[np.floa
         occlusion_boxes=occ,
         candidate_boxes=cand,
         gt=gt if gt is not None else np.zeros((0, 3)),
+        red_detection=red_det,
     )
 
 
@@ -141,6 +143,9 @@ def view_from_json(
     dets = np.asarray(
         [[float(d["x"]), float(d["y"])] for d in data.get("detections", ()) or ()], np.float64
     ).reshape(-1, 2)
+    red_det = np.asarray(
+        [d.get("band") == "red" for d in data.get("detections", ()) or ()], dtype=bool
+    )
     tracks = tuple(
         TrackView(
             id=int(tr["id"]),
@@ -186,4 +191,5 @@ def view_from_json(
         occlusion_boxes=occ,
         candidate_boxes=_boxes(data.get("candidates", ())),
         gt=gt if gt is not None else np.zeros((0, 3)),
+        red_detection=red_det,
     )

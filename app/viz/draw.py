@@ -38,6 +38,7 @@ COLOR_RED_BOX: RGB = (255, 80, 80)
 COLOR_OCCLUSION: RGB = (255, 160, 0)
 COLOR_CANDIDATE: RGB = (0, 220, 220)
 COLOR_DETECTION: RGB = (255, 255, 255)
+COLOR_LIVE_RED_DETECTION: RGB = (255, 120, 200)  # a live red cluster (standing walker)
 COLOR_PREDICTION: RGB = (255, 0, 255)
 COLOR_GT: RGB = (60, 255, 90)
 COLOR_SELECTED: RGB = (255, 255, 0)
@@ -128,7 +129,8 @@ class FrameView:
     """The vector content of one frame's result, as the dashboard draws it.
 
     Boxes are (K, 4) float arrays of [x0, y0, x1, y1] in metres (pixel edges); ``detections`` is
-    (N, 2) [x, y] m; ``predictions`` maps track id -> (x, y) m at t + horizon; ``gt`` is (G, 3)
+    (N, 2) [x, y] m, ``red_detection`` (N,) bool marks the ones from live red clusters
+    (detect.liveness.red_detections); ``predictions`` maps track id -> (x, y) m at t + horizon; ``gt`` is (G, 3)
     [id, x, y] of visible ground-truth pedestrians (empty when the session has none).
     """
 
@@ -145,6 +147,7 @@ class FrameView:
         default_factory=lambda: np.zeros((0, 4)), repr=False
     )
     gt: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)), repr=False)
+    red_detection: NDArray[np.bool_] | None = field(default=None, repr=False)
 
 
 @dataclass(frozen=True)
@@ -357,9 +360,12 @@ def scene_draw(
     }
     points: dict[str, Points] = {}
     det = np.asarray(frame.detections, np.float64).reshape(-1, 2)
+    det_rgb = np.broadcast_to(np.asarray(COLOR_DETECTION, np.uint8), (det.shape[0], 3)).copy()
+    if frame.red_detection is not None and frame.red_detection.shape == (det.shape[0],):
+        det_rgb[frame.red_detection] = COLOR_LIVE_RED_DETECTION
     points["detections"] = Points(
         np.concatenate([det, np.full((det.shape[0], 1), Z_TRACKS)], 1).astype(np.float32),
-        np.broadcast_to(np.asarray(COLOR_DETECTION, np.uint8), (det.shape[0], 3)).copy(),
+        det_rgb,
     )
 
     segments["trails"] = trail_segments(track_histories(history, upto, trail_seconds), labels, trail_seconds)

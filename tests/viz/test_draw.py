@@ -156,3 +156,23 @@ def test_grid_ticks_and_placement(sensor: SensorConfig) -> None:
     assert grid.n == 7 + 4  # x = -3..3 and y = 0..3
     texts = {lab.text for lab in draw.axis_ticks(sensor)}
     assert {"-3 m", "0 m", "3 m", "1 m", "sensor"} <= texts
+
+
+def test_live_red_detections_get_their_own_colour(sensor: SensorConfig) -> None:
+    """Detections from live red clusters (a standing walker) are drawn pink, blue ones white,
+    from a pipeline result's bands and from the stored JSON alike."""
+    from app.viz.adapt import view_from_json
+
+    data = {
+        "index": 3, "t": 0.75, "tracks": [],
+        "detections": [{"x": 0.0, "y": 2.0, "band": "blue"}, {"x": 1.0, "y": 2.5, "band": "red"}],
+    }
+    fr = view_from_json(data, sensor)
+    assert fr.red_detection is not None and fr.red_detection.tolist() == [False, True]
+    sd = draw.scene_draw(fr, [fr], 0, {}, velocity_horizon_s=1.0, selected=None)
+    cols = [tuple(c) for c in sd.points["detections"].colors]
+    assert cols == [draw.COLOR_DETECTION, draw.COLOR_LIVE_RED_DETECTION]
+    # an older stored frame without bands draws every detection white
+    old = view_from_json({"index": 0, "t": 0.0, "detections": [{"x": 0.0, "y": 2.0}]}, sensor)
+    sd = draw.scene_draw(old, [old], 0, {}, velocity_horizon_s=1.0, selected=None)
+    assert [tuple(c) for c in sd.points["detections"].colors] == [draw.COLOR_DETECTION]
