@@ -294,6 +294,21 @@ def sample_run_params() -> Params:
     return load_profile("tracking_tuned")
 
 
+def sample_run_fingerprint() -> str:
+    """What a sample's default run was made with: sha256 of `sample_run_params` (JSON) and of
+    the shipped default model file. A data directory kept across an upgrade gets a new default
+    run when this changes (the demo then shows the current settings and model)."""
+    import hashlib
+
+    import pipeline.predict
+
+    h = hashlib.sha256(sample_run_params().model_dump_json().encode("utf-8"))
+    model = Path(pipeline.predict.__file__).with_name("default_lstm.pt")
+    if model.is_file():
+        h.update(model.read_bytes())
+    return h.hexdigest()
+
+
 class Services:
     """Facade over the store, the frame cache, background jobs, live streams and the bus.
 
@@ -692,14 +707,22 @@ class Services:
     def register_samples(self, samples_dir: Path, run: bool = True) -> list[int]:
         """Register each ``<samples_dir>/<name>/frames/`` folder once (remembered by folder
         name, so a deleted sample stays deleted); frames are hard-linked or copied in. Starts a
-        default run for each new one when ``run``. Returns the new session ids."""
+        default run for each new one when ``run``, and a fresh one for an already registered
+        sample whose default run was made with other settings or another default model
+        (`sample_run_fingerprint`; the old runs are kept). Returns the new session ids."""
         root = Path(samples_dir)
         if not root.is_dir():
             return []
         new: list[int] = []
+        fingerprint = sample_run_fingerprint() if run else ""
         for folder in sorted(p for p in root.iterdir() if (p / "frames").is_dir()):
             key = f"sample:{folder.name}"
-            if self.store.get_meta(key) is not None or not self._sample_complete(folder):
+            known = self.store.get_meta(key)
+            if known is not None:
+                if run:
+                    self._refresh_sample_run(folder.name, known, fingerprint)
+                continue
+            if not self._sample_complete(folder):
                 continue
             try:
                 sid = self._register_sample(folder)
@@ -711,7 +734,25 @@ class Services:
             if run and self.store.frame_count(sid):
                 # the demo shows the recommended settings: the tuned detection + tracker profile
                 self.create_run(sid, params=sample_run_params(), name="default", priority=BACKGROUND_PRIORITY)
+                self.store.set_meta(f"sample-run:{folder.name}", fingerprint)
         return new
+
+    def _refresh_sample_run(self, name: str, known: str, fingerprint: str) -> None:
+        """A new default run for a registered sample (session id ``known``) whose default run
+        is out of date (its fingerprint differs from ``fingerprint``)."""
+        meta_key = f"sample-run:{name}"
+        if self.store.get_meta(meta_key) == fingerprint:
+            return
+        try:
+            sid = int(known)
+            self.store.session_row(sid)
+        except (ValueError, NotFound):
+            return  # the sample's session was deleted: it stays deleted
+        if not self.store.frame_count(sid):
+            return
+        log.info("sample %s: default run out of date, starting a new one", name)
+        self.create_run(sid, params=sample_run_params(), name="default", priority=BACKGROUND_PRIORITY)
+        self.store.set_meta(meta_key, fingerprint)
 
     def register_profile_presets(self) -> list[str]:
         """Offer each bundled parameter profile (``pipeline/profiles/*.json``, e.g. the tuned

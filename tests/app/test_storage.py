@@ -15,7 +15,7 @@ from fastapi.testclient import TestClient
 from app.db import MIGRATIONS, Database
 from app.events import Event, EventBus
 from app.main import create_app
-from app.services import Services
+from app.services import Services, sample_run_fingerprint
 from app.settings import Settings
 from pipeline.config import SensorConfig
 from tests.app.conftest import N_FRAMES
@@ -154,6 +154,18 @@ def test_samples_registered_once_with_default_run(tmp_path: Path, png_frames: li
     with TestClient(create_app(settings)) as c:
         assert len(c.get("/api/sessions").json()) == 1  # not registered twice
         assert len(c.get(f"/api/sessions/{sid}/runs").json()) == 1  # no second default run
+        svc = c.app.state.services  # type: ignore[attr-defined]
+        # a data directory from an older version: its default run was made with other
+        # settings or another model (a different fingerprint)
+        svc.store.set_meta("sample-run:corridor", "made by an older version")
+    with TestClient(create_app(settings)) as c:
+        svc = c.app.state.services  # type: ignore[attr-defined]
+        runs = c.get(f"/api/sessions/{sid}/runs").json()
+        assert [r["name"] for r in runs] == ["default", "default"]  # the old run is kept
+        assert svc.wait_run(runs[-1]["id"]).status == "done"
+        assert svc.store.get_meta("sample-run:corridor") == sample_run_fingerprint()
+    with TestClient(create_app(settings)) as c:
+        assert len(c.get(f"/api/sessions/{sid}/runs").json()) == 2  # up to date: no third
         assert c.delete(f"/api/sessions/{sid}").status_code == 204
     with TestClient(create_app(settings)) as c:
         assert c.get("/api/sessions").json() == []  # a deleted sample stays deleted
