@@ -58,7 +58,7 @@ def frame_result_dict(r: FrameResult) -> dict[str, Any]:
                 "box_m": _box_m(d.box_m),
                 "band": d.band,
                 "cluster_index": int(d.cluster_index),
-                "liveness": None if math.isnan(d.liveness) else round(float(d.liveness), 3),
+                "liveness": None if d.liveness is None else round(float(d.liveness), 3),
             }
             for d in det.detections
         ],

@@ -108,7 +108,7 @@ class DetectionOut(_Out):
     liveness: float | None = Field(
         default=None,
         description="frame-to-frame change of the echo pattern (grey levels); null when not "
-        "measured (detect.liveness off, or the first frame)",
+        "measured (detect.liveness off, or no previous frame)",
     )
 
 

@@ -750,6 +750,10 @@ class Services:
             return  # the sample's session was deleted: it stays deleted
         if not self.store.frame_count(sid):
             return
+        for row in self.store.unfinished_runs():
+            # an out-of-date default run resumed by `start` is replaced, not run twice over
+            if int(row["session_id"]) == sid and row["name"] == "default":
+                self.jobs.cancel(int(row["id"]))
         log.info("sample %s: default run out of date, starting a new one", name)
         self.create_run(sid, params=sample_run_params(), name="default", priority=BACKGROUND_PRIORITY)
         self.store.set_meta(meta_key, fingerprint)

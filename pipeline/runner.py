@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -188,7 +187,7 @@ def detection_rows(result: FrameResult) -> list[dict[str, str | int]]:
                 "frame": result.index, "t": _f(result.t), "band": d.band, "x": _f(d.x),
                 "y": _f(d.y), "n_points": d.n_points, "extent_m": _f(d.extent_m),
                 "x0": _f(b.x0), "y0": _f(b.y0), "x1": _f(b.x1), "y1": _f(b.y1),
-                "liveness": "" if math.isnan(d.liveness) else _f(d.liveness, 2),
+                "liveness": "" if d.liveness is None else _f(d.liveness, 2),
             }
         )
     return rows

@@ -1,7 +1,9 @@
 """``python -m pipeline detect SESSION --out DIR [--params P.json] [--overlays] [--sensor S.json]``.
 
 Writes ``DIR/detections.csv`` (``frame,t,band,x,y,n_points,extent_m,x0,y0,x1,y1``: every red
-cluster with band ``red`` and every final candidate detection with band ``blue``; metres and
+cluster with band ``red`` and every final candidate detection with band ``blue`` (a live red
+cluster that ``detect.liveness.red_detections`` also hands to the tracker is only in the red
+rows; the ``track`` command's detections.csv lists it with band ``red``); metres and
 seconds) and, with ``--overlays``, one PNG per frame in ``DIR/overlays/`` in the style of the
 dissertation's Fig. 6: raw | blur | Otsu | final (red band red, blue band blue, occlusion boxes
 yellow, red cluster boxes red, candidate centroids green, detections white).
@@ -51,9 +53,11 @@ def load_detect_params(path: str | None) -> DetectParams:
 
 
 def csv_rows(res: DetectionResult) -> list[list[str]]:
-    """The detections.csv rows of one frame: red clusters, then blue detections."""
+    """The detections.csv rows of one frame: red clusters, then blue detections (a live red
+    detection is the red cluster row already)."""
     rows = []
-    for band, items in (("red", res.red_clusters), ("blue", res.detections)):
+    blue = [d for d in res.detections if d.band == "blue"]
+    for band, items in (("red", res.red_clusters), ("blue", blue)):
         for d in items:
             b = d.box_m
             rows.append(
@@ -130,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
             res = det.step(frame)
             rows = csv_rows(res)
             n_red += len(res.red_clusters)
-            n_blue += len(res.detections)
+            n_blue += sum(1 for d in res.detections if d.band == "blue")
             writer.writerows(rows)
             if args.overlays:
                 name = f"{frame.index:06d}.png"

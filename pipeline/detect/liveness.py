@@ -19,21 +19,21 @@ from pipeline.detect.types import Cluster
 
 def pixel_liveness(
     rows: NDArray[np.integer], cols: NDArray[np.integer], blurred: NDArray[np.uint8], previous: NDArray[np.uint8]
-) -> float:
+) -> float | None:
     """Mean absolute deviation (grey levels) of ``blurred - previous`` (uint8 (H, W) each) over
-    the pixels (rows, cols) (N,) each, about its median; NaN when there are no pixels."""
+    the pixels (rows, cols) (N,) each, about its median; None when there are no pixels."""
     if rows.size == 0:
-        return float("nan")
+        return None
     d = blurred[rows, cols].astype(np.int16) - previous[rows, cols].astype(np.int16)
     return float(np.mean(np.abs(d - np.median(d))))
 
 
 def clusters_liveness(
     clusters: Sequence[Cluster], blurred: NDArray[np.uint8], previous: NDArray[np.uint8] | None
-) -> float:
-    """`pixel_liveness` over the union of the clusters' pixels; NaN without a previous frame."""
+) -> float | None:
+    """`pixel_liveness` over the union of the clusters' pixels; None without a previous frame."""
     if previous is None or not clusters:
-        return float("nan")
+        return None
     if len(clusters) == 1:
         return pixel_liveness(clusters[0].rows, clusters[0].cols, blurred, previous)
     rows = np.concatenate([c.rows for c in clusters])

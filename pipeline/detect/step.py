@@ -264,7 +264,7 @@ def blur_image(image: NDArray[np.uint8], params: DetectParams) -> NDArray[np.uin
     return preprocess.blur(np.asarray(image), pre.blur_sigma_px, pre.exact_cv2_blur)
 
 
-def _with_liveness(d: Detection, liveness: float) -> Detection:
+def _with_liveness(d: Detection, liveness: float | None) -> Detection:
     return Detection(d.x, d.y, d.n_points, d.extent_m, d.box_m, d.band, d.cluster_index, liveness)
 
 
@@ -299,18 +299,23 @@ def _red_detections(
     previous: NDArray[np.uint8],
     params: DetectParams,
     sensor: SensorConfig,
+    exclusion: NDArray[np.bool_] | None = None,
 ) -> list[Detection]:
     """Detections (band "red") from the red clusters (walker-sized: extent <=
     ``liveness.red_max_extent_m``) whose liveness is >= ``liveness.red_min_level``, skipping
-    those within ``consolidate.radius_m`` of a blue detection (the same walker)."""
+    those with half or more of their pixels in ``exclusion`` (bool (H, W), the site exclusion
+    mask), those within ``consolidate.radius_m`` of a blue detection (the same walker) and
+    those shadowed by a nearer one (`_shadowed`)."""
     lp = params.liveness
     out: list[Detection] = []
     for i, cl in enumerate(red_clusters):
         if cl.extent_m > lp.red_max_extent_m:
             continue
         live = clusters_liveness([cl], blurred, previous)
-        if not live >= lp.red_min_level:
+        if live is None or live < lp.red_min_level:
             continue
+        if exclusion is not None and np.mean(exclusion[cl.rows, cl.cols]) >= 0.5:
+            continue  # mostly inside the static site exclusion, like the blue candidates
         x, y = cluster_position(cl, blurred, foreground, params.position.centroid, sensor)
         x, y = range_offset(x, y, params.position.range_offset_m)
         if any(np.hypot(d.x - x, d.y - y) <= params.consolidate.radius_m for d in blue):
@@ -506,7 +511,9 @@ def detect_step(
         ]
         if lp.red_detections and prev_b is not None:
             detections.extend(
-                _red_detections(red_clusters, detections, blurred, foreground, prev_b, params, sensor)
+                _red_detections(
+                    red_clusters, detections, blurred, foreground, prev_b, params, sensor, geo.exclusion
+                )
             )
     lap("consolidate")
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -82,7 +81,8 @@ class Detection:
     x, y: centroid (m); n_points: pixel count; extent_m: oriented extent (m); box_m: bbox (m);
     band: the band it came from; cluster_index: index into `DetectionResult.candidates`
     (blue) or `DetectionResult.red_clusters` (red). liveness: frame-to-frame change of the
-    echo pattern (grey levels, `LivenessParams`), NaN when not measured.
+    echo pattern (grey levels, `LivenessParams`), None when not measured (liveness off, or no
+    previous frame).
     """
 
     x: float
@@ -92,7 +92,7 @@ class Detection:
     box_m: MetreBox
     band: Band = "blue"
     cluster_index: int = -1
-    liveness: float = math.nan
+    liveness: float | None = None
 
 
 @dataclass(frozen=True)

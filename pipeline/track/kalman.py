@@ -198,7 +198,9 @@ def kalman_step(
     n_det = len(detections)
     det_xy = np.array([(d.x, d.y) for d in detections], dtype=np.float64).reshape(-1, 2)
     det_pts = np.array([d.n_points for d in detections], dtype=np.float64)
-    det_live = np.array([d.liveness for d in detections], dtype=np.float64)
+    det_live = np.array(
+        [np.nan if d.liveness is None else d.liveness for d in detections], dtype=np.float64
+    )
     n = state.n
     ids = state.ids
 

@@ -167,6 +167,8 @@ def test_samples_registered_once_with_default_run(tmp_path: Path, png_frames: li
     with TestClient(create_app(settings)) as c:
         assert len(c.get(f"/api/sessions/{sid}/runs").json()) == 2  # up to date: no third
         assert c.delete(f"/api/sessions/{sid}").status_code == 204
+        # ... even when its default run would be out of date
+        c.app.state.services.store.set_meta("sample-run:corridor", "stale")  # type: ignore[attr-defined]
     with TestClient(create_app(settings)) as c:
         assert c.get("/api/sessions").json() == []  # a deleted sample stays deleted
 

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 from pydantic import ValidationError
@@ -27,7 +25,7 @@ def test_pixel_liveness_known_answers() -> None:
     assert pixel_liveness(rows, cols, cur, cur + np.uint8(7)) == 0.0
     # a fall in level counts like a rise (int16 maths, no uint8 wrap-around)
     assert pixel_liveness(rows, cols, prev, cur) == pytest.approx(10.0)
-    assert math.isnan(pixel_liveness(rows[:0], cols[:0], cur, prev))
+    assert pixel_liveness(rows[:0], cols[:0], cur, prev) is None
 
 
 def test_clusters_liveness_pools_the_pixels_and_needs_a_previous_frame(sensor: SensorConfig) -> None:
@@ -38,7 +36,7 @@ def test_clusters_liveness_pools_the_pixels_and_needs_a_previous_frame(sensor: S
     b = make_cluster("blue", np.full(2, 100, np.int32), np.array([102, 103], np.int32), sensor)
     assert clusters_liveness([a, b], cur, prev) == pytest.approx(10.0)
     assert clusters_liveness([a], cur, prev) == pytest.approx(5.0)  # 0, 10: median 5
-    assert math.isnan(clusters_liveness([a, b], cur, None))
+    assert clusters_liveness([a, b], cur, None) is None
 
 
 def _blob(sensor: SensorConfig, cx: float, cy: float, rng: np.random.Generator | None) -> np.ndarray:
@@ -94,7 +92,7 @@ def test_a_live_red_cluster_becomes_a_red_detection_and_a_static_one_does_not(
 
 def test_blue_detections_carry_their_liveness(sensor: SensorConfig) -> None:
     """A blob moving 0.1 m per frame is blue; its detections get a liveness from the second
-    frame on (the first has no previous frame: NaN); without liveness.enabled it stays NaN."""
+    frame on (the first has no previous frame: None); without liveness.enabled it stays None."""
     rng = np.random.default_rng(3)
     on = Detector(sensor, _params())
     plain = Detector(sensor, DetectParams.model_validate(
@@ -107,8 +105,8 @@ def test_blue_detections_carry_their_liveness(sensor: SensorConfig) -> None:
         assert len(r_on.detections) == 1 and r_on.detections[0].band == "blue"
         got_on.append(r_on.detections[0].liveness)
         got_off.append(r_off.detections[0].liveness)
-    assert math.isnan(got_on[0]) and all(v > 5.0 for v in got_on[1:])
-    assert all(math.isnan(v) for v in got_off)
+    assert got_on[0] is None and all(v is not None and v > 5.0 for v in got_on[1:])
+    assert all(v is None for v in got_off)
 
 
 def test_red_detection_is_dropped_behind_a_nearer_walker(sensor: SensorConfig) -> None:
@@ -136,3 +134,27 @@ def test_liveness_params_are_checked() -> None:
     with pytest.raises(ValidationError):
         LivenessParams.model_validate({"enabled": True, "bogus": 1})
     assert LivenessParams().enabled is False  # off in the dissertation's pipeline
+
+
+def test_no_red_detection_inside_the_site_exclusion(sensor: SensorConfig) -> None:
+    """A live standing blob inside an exclusion polygon gives no red detection (the exclusion
+    masks red detections as it masks blue candidates); outside it, it does."""
+    found = {}
+    for name, poly in (("excluded", [(0.6, 2.1), (1.4, 2.1), (1.4, 2.9), (0.6, 2.9)]),
+                       ("elsewhere", [(-2.0, 1.0), (-1.5, 1.0), (-1.5, 1.5)])):
+        rng = np.random.default_rng(7)
+        params = DetectParams.model_validate(
+            {
+                "preprocess": {"near_field_m": 0.0},
+                "pats": {"warmup_frames": 0},
+                "liveness": {"enabled": True, "red_detections": True, "red_min_level": 6.0},
+                "exclusion": {"polygons_m": [poly]},
+            }
+        )
+        det = Detector(sensor, params)
+        res = None
+        for k in range(12):
+            res = det.step(Frame(k, 0.25 * k, _blob(sensor, 1.0, 2.5, rng), f"f{k}"))
+        assert res is not None and len(res.red_clusters) == 1
+        found[name] = [d.band for d in res.detections]
+    assert found == {"excluded": [], "elsewhere": ["red"]}

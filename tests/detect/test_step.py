@@ -168,11 +168,14 @@ def test_noise_map_on_a_scripted_sequence(sensor: SensorConfig) -> None:
         exclusion_from_noise_map(nm, 1.5)
 
 
-def test_pure_step_and_wrapper_agree_and_state_is_not_mutated(sensor: SensorConfig) -> None:
+@pytest.mark.parametrize("live", [False, True], ids=["defaults", "liveness"])
+def test_pure_step_and_wrapper_agree_and_state_is_not_mutated(sensor: SensorConfig, live: bool) -> None:
     from pipeline.detect.bench import synthetic_session
 
     frames = synthetic_session(10, sensor, np.random.default_rng(5))
-    params = DetectParams()
+    params = DetectParams.model_validate(
+        {"liveness": {"enabled": True, "red_detections": True, "red_min_level": 1.0}} if live else {}
+    )
     det = Detector(sensor, params)
     state = init_detect_state(sensor, params)
     prot = np.array([[0.0, 2.0]])
@@ -184,8 +187,11 @@ def test_pure_step_and_wrapper_agree_and_state_is_not_mutated(sensor: SensorConf
         assert res.detections == wres.detections
         assert np.array_equal(res.scores, wres.scores)
         assert [c.box_px for c in res.red_clusters] == [c.box_px for c in wres.red_clusters]
+        if live and f.index >= params.pats.warmup_frames:
+            assert res.detections and all(d.liveness is not None for d in res.detections)
         state = new_state
     assert state.frame_count == det.state.frame_count == 10
+    assert (state.prev_blurred is not None) == live
 
 
 def test_bad_frame_size_names_the_frame(sensor: SensorConfig) -> None:

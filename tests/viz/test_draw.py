@@ -159,8 +159,9 @@ def test_grid_ticks_and_placement(sensor: SensorConfig) -> None:
 
 
 def test_live_red_detections_get_their_own_colour(sensor: SensorConfig) -> None:
-    """Detections from live red clusters (a standing walker) are drawn pink, blue ones white,
-    from a pipeline result's bands and from the stored JSON alike."""
+    """Detections from live red clusters (a standing walker) are drawn pink, blue ones white
+    (the bands as the stored JSON gives them; `view_from_result` reads the same field of the
+    pipeline's `Detection`)."""
     from app.viz.adapt import view_from_json
 
     data = {
