@@ -32,6 +32,16 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "--only", nargs="*", default=None, help="sections to run (default: all): "
         + ", ".join(s for s, _, _ in SECTIONS)
     )
+    p.add_argument(
+        "--params", default=None,
+        help="root params JSON for the tracking section's per-session table and its tracker "
+        "timing (e.g. pipeline/profiles/tracking_tuned.json); default: the package defaults",
+    )
+    p.add_argument(
+        "--sessions", nargs="*", default=None,
+        help="sessions (folders with ground_truth.csv) scored by the tracking section; "
+        "default: sample_sessions/*",
+    )
     p.set_defaults(func=run)
 
 

@@ -7,7 +7,10 @@
   ``--frames`` frames of ``sample_sessions/lab``.
 - ``tracking_scenes`` (only when the section is asked for explicitly, ``--only tracking``, as it
   runs the whole pipeline twice per scene): MOTA, IDF1, HOTA, ID switches, noise-ID share ... of
-  ``nearest`` and ``kalman`` on every ``sample_sessions/*`` session with ground truth.
+  ``nearest`` and ``kalman`` on every ``sample_sessions/*`` session with ground truth, or on
+  the ``--sessions`` given; with ``--params P.json`` both trackers run on that file's detection
+  (and kalman) settings, ``tracker.kind`` set per column, and
+  ``track_ms_per_frame_10_tracks_params`` times that file's tracker.
 """
 
 from __future__ import annotations
@@ -114,6 +117,13 @@ def scene_sessions(root: Path = SAMPLES) -> list[Path]:
 def bench(args: argparse.Namespace) -> dict[str, Any]:
     res: dict[str, Any] = {}
     default = TrackerParams()
+    params: Params | None = None
+    if getattr(args, "params", None):
+        from pipeline.detect.profiles import load_params_file
+
+        params = load_params_file(args.params)
+        c, w = time_tracker(params.tracker, seed=args.seed)
+        res["track_ms_per_frame_10_tracks_params"] = {"cpu_ms": round(c, 4), "wall_ms": round(w, 4)}
     timed = {
         kind: time_tracker(TrackerParams(kind=kind), seed=args.seed)  # type: ignore[arg-type]
         for kind in ("nearest", "kalman")
@@ -130,7 +140,14 @@ def bench(args: argparse.Namespace) -> dict[str, Any]:
         res["pipeline_fps_note"] = f"{lab} is missing"
     if args.only and "tracking" in args.only:
         table: dict[str, dict[str, Any]] = {}
-        for session in scene_sessions():
-            table[session.name] = {kind: score_session(session, kind) for kind in ("nearest", "kalman")}
+        given = getattr(args, "sessions", None)
+        sessions = [Path(s) for s in given] if given else scene_sessions()
+        for session in sessions:
+            if not (session / "ground_truth.csv").is_file():
+                raise SystemExit(f"bench: {session} has no ground_truth.csv to score against")
+            name = session.name if session.name not in table else str(session)
+            table[name] = {kind: score_session(session, kind, params) for kind in ("nearest", "kalman")}
         res["tracking_scenes"] = table
+        if params is not None:
+            res["tracking_params"] = str(args.params)
     return res

@@ -60,3 +60,34 @@ def test_track_cli_writes_csvs_and_summary(
     scores = json.loads(capsys.readouterr().out)
     assert scores["num_frames"] == 16
     assert -1.0 <= scores["mota"] <= 1.0 and 0.0 <= scores["idf1"] <= 1.0
+
+
+def test_bench_tracking_table_on_given_sessions_and_params(session: Path, tmp_path: Path) -> None:
+    """`bench --only tracking --params P --sessions S...` scores exactly the given sessions with
+    the given settings (the README's per-session table); a session without ground truth is
+    refused by name."""
+    import argparse
+
+    from pipeline.metrics.tracking import evaluate_files
+    from pipeline.track.bench import bench
+
+    params = tmp_path / "p.json"
+    params.write_text(json.dumps({"tracker": {"kalman": {"min_displacement_m": 0.3}}}))
+    args = argparse.Namespace(only=["tracking"], params=str(params), sessions=[str(session)],
+                              seed=7, frames=8)
+    res = bench(args)
+    assert list(res["tracking_scenes"]) == [session.name]
+    assert res["tracking_params"] == str(params)
+    assert res["track_ms_per_frame_10_tracks_params"]["cpu_ms"] > 0
+    # the kalman column is what `track --params P` + `evaluate-tracking` give
+    out = tmp_path / "out"
+    assert main(["track", str(session), "--out", str(out), "--params", str(params),
+                 "--predictor", "none", "--no-progress"]) == 0
+    want = evaluate_files(out / "tracks.csv", session / "ground_truth.csv").as_dict()
+    got = res["tracking_scenes"][session.name]["kalman"]
+    assert got["mota"] == pytest.approx(round(want["mota"], 4)) and got["id_switches"] == want["id_switches"]
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    args.sessions = [str(bare)]
+    with pytest.raises(SystemExit, match="bare has no ground_truth.csv"):
+        bench(args)
