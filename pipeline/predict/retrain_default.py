@@ -24,7 +24,9 @@ Steps (each skipped when its output already exists in ``--workdir``, so a run ca
    reported, never used to choose): among the models whose RMSE is at least 10 % below the
    kalman baseline's (the issue's RMSE target), the one with the highest hit rate; when none
    qualifies, the one with the lowest RMSE. ``--install`` copies it to
-   ``pipeline/predict/default_lstm.pt``.
+   ``pipeline/predict/default_lstm.pt``. A run on a finished work folder reuses
+   ``report.json``'s evaluations when its recorded ``inputs`` (sha256 of every model file and
+   evaluation dataset) are unchanged, so ``--install`` afterwards takes seconds.
 
 Everything is seeded; the same code and seeds give the same data and models (CPU, one thread),
 so ``--install`` reproduces the shipped model.
@@ -66,6 +68,35 @@ def choose_default(val: dict[str, dict[str, Any]]) -> str:
     if ok:
         return max(ok, key=lambda k: (val[k]["lstm"]["hit_rate"], -val[k]["lstm"]["rmse_m"]))
     return min(val, key=lambda k: val[k]["lstm"]["rmse_m"])
+
+
+def input_digests(files: list[Path]) -> dict[str, str]:
+    """sha256 of each file (by file name): what a report's evaluations were computed from."""
+    import hashlib
+
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in files}
+
+
+def reusable_evaluations(
+    report_file: Path, models: list[tuple[str, Path]], data: list[Path]
+) -> dict[str, Any] | None:
+    """The ``models`` block of an earlier ``report.json`` when it can stand for a new
+    evaluation (so ``--install`` on a finished work folder does not re-evaluate every model):
+    it evaluates exactly these model names, and its ``inputs`` (`input_digests` of the model
+    files and the datasets in ``data``) equal the files' digests now. None otherwise."""
+    if not report_file.is_file():
+        return None
+    try:
+        earlier = json.loads(report_file.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    block = earlier.get("models") if isinstance(earlier, dict) else None
+    if not isinstance(block, dict) or set(block) != {name for name, _ in models}:
+        return None
+    files = [m for _, m in models] + data
+    if not all(p.is_file() for p in files) or earlier.get("inputs") != input_digests(files):
+        return None
+    return block
 
 
 def _run(cmd: list[str], log: Path) -> None:
@@ -229,7 +260,14 @@ def main(argv: list[str] | None = None) -> int:
         "heldout_seeds": args.heldout_seeds,
     }
     named = [("lstm_sim", m_sim), ("lstm_pipeline_mse", m_mse), ("lstm_pipeline_softhit", m_soft)]
-    for name, path in named + [(n, p) for n, p, _ in recipe_models]:
+    all_models = named + [(n, p) for n, p, _ in recipe_models]
+    data_files = [work / f"pipeline_{k}.csv" for k in ("val", "heldout", "heldout_same_id")] + [sim_val]
+    earlier = reusable_evaluations(work / "report.json", all_models, data_files)
+    if earlier is not None:
+        print("report.json evaluated these very models and datasets: its figures are reused", file=sys.stderr)
+        report["models"] = earlier
+    report["inputs"] = input_digests([m for _, m in all_models] + data_files)
+    for name, path in all_models if earlier is None else []:
         report["models"][name] = {
             "pipeline_val": _eval(path, work / "pipeline_val.csv", log),
             "pipeline_heldout": _eval(path, work / "pipeline_heldout.csv", log),

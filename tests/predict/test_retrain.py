@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from pipeline.predict import cli as predict_cli
 from pipeline.predict.retrain_default import (
@@ -36,3 +37,33 @@ def test_recipes_are_valid_train_options() -> None:
     assert h.loss == "softhit" and h.mse_weight > 0
     m = ap.parse_args([*base, *MSE_RECIPE])
     assert predict_cli.init_loss(m.init, m.loss, m.mse_weight) == ("mse", 0.0) and m.mixture == 0
+
+
+def test_a_report_of_the_same_inputs_is_reused_and_another_is_not(tmp_path: Path) -> None:
+    import json
+
+    from pipeline.predict.retrain_default import input_digests, reusable_evaluations
+
+    models = [("a", tmp_path / "a.pt"), ("b", tmp_path / "b.pt")]
+    data = [tmp_path / "val.csv"]
+    for p in [m for _, m in models] + data:
+        p.write_text(p.name)
+    report = tmp_path / "report.json"
+    block = {"a": {"pipeline_val": {}}, "b": {"pipeline_val": {}}}
+    files = [m for _, m in models] + data
+    report.write_text(json.dumps({"models": block, "inputs": input_digests(files)}))
+    assert reusable_evaluations(report, models, data) == block
+    # rewriting a file with the same bytes (as every run does with the datasets) is fine
+    data[0].write_text("val.csv")
+    assert reusable_evaluations(report, models, data) == block
+    # a retrained model, a remade dataset, another set of models, no report: evaluate again
+    models[1][1].write_text("retrained")
+    assert reusable_evaluations(report, models, data) is None
+    models[1][1].write_text("b.pt")
+    data[0].write_text("other rows")
+    assert reusable_evaluations(report, models, data) is None
+    data[0].write_text("val.csv")
+    assert reusable_evaluations(report, models[:1], data) is None
+    report.write_text(json.dumps({"models": block}))  # a report of an older version
+    assert reusable_evaluations(report, models, data) is None
+    assert reusable_evaluations(tmp_path / "missing.json", models, data) is None
