@@ -134,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
             res = det.step(frame)
             rows = csv_rows(res)
             n_red += len(res.red_clusters)
-            n_blue += sum(1 for d in res.detections if d.band == "blue")
+            n_blue += len(rows) - len(res.red_clusters)
             writer.writerows(rows)
             if args.overlays:
                 name = f"{frame.index:06d}.png"

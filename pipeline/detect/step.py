@@ -264,19 +264,14 @@ def blur_image(image: NDArray[np.uint8], params: DetectParams) -> NDArray[np.uin
     return preprocess.blur(np.asarray(image), pre.blur_sigma_px, pre.exact_cv2_blur)
 
 
-def _with_liveness(d: Detection, liveness: float | None) -> Detection:
-    return Detection(d.x, d.y, d.n_points, d.extent_m, d.box_m, d.band, d.cluster_index, liveness)
-
-
-def _shadowed(cl: Cluster, blue: Sequence[Detection], margin_m: float, sensor: SensorConfig) -> bool:
+def _shadowed(cl: Cluster, blue: Sequence[Detection], margin_m: float, geo: DetectGeometry) -> bool:
     """Whether a blue detection nearer to the sensor than the red cluster ``cl`` lies inside the
     cluster's azimuth span widened by ``margin_m`` (m, at the detection's range): a walker
     passing in front shadows part of a static echo, which then fluctuates like a live one."""
     if not blue:
         return False
-    px = sensor.pixel_size
-    xs = sensor.fov_x[0] + (cl.cols.astype(np.float64) + 0.5) * px
-    ys = sensor.fov_y[0] + (cl.rows.astype(np.float64) + 0.5) * px
+    xs = geo.col_x[cl.cols]
+    ys = geo.row_y[cl.rows]
     az = np.arctan2(xs, ys)
     r_min = float(np.min(np.hypot(xs, ys)))
     a0, a1 = float(az.min()), float(az.max())
@@ -299,12 +294,12 @@ def _red_detections(
     previous: NDArray[np.uint8],
     params: DetectParams,
     sensor: SensorConfig,
-    exclusion: NDArray[np.bool_] | None = None,
+    geo: DetectGeometry,
 ) -> list[Detection]:
     """Detections (band "red") from the red clusters (walker-sized: extent <=
     ``liveness.red_max_extent_m``) whose liveness is >= ``liveness.red_min_level``, skipping
-    those with half or more of their pixels in ``exclusion`` (bool (H, W), the site exclusion
-    mask), those within ``consolidate.radius_m`` of a blue detection (the same walker) and
+    those with half or more of their pixels in the site exclusion mask (``geo.exclusion``),
+    those within ``consolidate.radius_m`` of a blue detection (the same walker) and
     those shadowed by a nearer one (`_shadowed`)."""
     lp = params.liveness
     out: list[Detection] = []
@@ -314,13 +309,13 @@ def _red_detections(
         live = clusters_liveness([cl], blurred, previous)
         if live is None or live < lp.red_min_level:
             continue
-        if exclusion is not None and np.mean(exclusion[cl.rows, cl.cols]) >= 0.5:
+        if geo.exclusion is not None and np.mean(geo.exclusion[cl.rows, cl.cols]) >= 0.5:
             continue  # mostly inside the static site exclusion, like the blue candidates
         x, y = cluster_position(cl, blurred, foreground, params.position.centroid, sensor)
         x, y = range_offset(x, y, params.position.range_offset_m)
         if any(np.hypot(d.x - x, d.y - y) <= params.consolidate.radius_m for d in blue):
             continue
-        if lp.shadow_margin_m > 0.0 and _shadowed(cl, blue, lp.shadow_margin_m, sensor):
+        if lp.shadow_margin_m > 0.0 and _shadowed(cl, blue, lp.shadow_margin_m, geo):
             continue
         out.append(Detection(x, y, cl.n_points, cl.extent_m, cl.box_m, "red", i, live))
     return out
@@ -465,6 +460,8 @@ def detect_step(
         for group in consolidation_groups(ok, cp.radius_m):
             rep = next(j for j in group if j in kept_set)
             members[rep] = group
+    lp = params.liveness
+    prev_b = state.prev_blurred if lp.enabled else None  # same shape as scores (checked above)
     detections: list[Detection] = []
     for j in kept_local:
         i = ok_pos[j]
@@ -498,23 +495,13 @@ def detect_step(
                 box_m=box,
                 band="blue",
                 cluster_index=i,
+                liveness=clusters_liveness(grp, blurred, prev_b),
             )
         )
-    lp = params.liveness
-    prev_b = state.prev_blurred if lp.enabled else None
-    if prev_b is not None and prev_b.shape != shape:
-        prev_b = None
-    if lp.enabled and not warming:
-        detections = [
-            _with_liveness(d, clusters_liveness([ok[g] for g in members[kept_local[k]]], blurred, prev_b))
-            for k, d in enumerate(detections)
-        ]
-        if lp.red_detections and prev_b is not None:
-            detections.extend(
-                _red_detections(
-                    red_clusters, detections, blurred, foreground, prev_b, params, sensor, geo.exclusion
-                )
-            )
+    if lp.red_detections and prev_b is not None and not warming:
+        detections.extend(
+            _red_detections(red_clusters, detections, blurred, foreground, prev_b, params, sensor, geo)
+        )
     lap("consolidate")
 
     new_state = DetectState(

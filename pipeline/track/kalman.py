@@ -294,12 +294,13 @@ def kalman_step(
     keep &= ~((ids == 0) & (age >= p.tentative_max_age))
     keep &= ~handed
     pts = np.where(m, 0.7 * state.pts + 0.3 * det_pts[np.maximum(det_of, 0)] if n_det else 0.0, state.pts)
-    if p.static_min_points > 0:
-        slow = np.hypot(X[:, 2], X[:, 3]) < p.static_speed
-        keep &= ~((ids > 0) & slow & (pts < p.static_min_points))
-    if p.live_floor > 0.0:
-        slow = np.hypot(X[:, 2], X[:, 3]) < p.static_speed
-        keep &= ~((ids > 0) & slow & (live < p.live_floor))
+    if p.static_min_points > 0 or p.live_floor > 0.0:
+        # slow confirmed tracks on small (static_min_points) or dead (live_floor) echoes
+        slow = (ids > 0) & (np.hypot(X[:, 2], X[:, 3]) < p.static_speed)
+        if p.static_min_points > 0:
+            keep &= ~(slow & (pts < p.static_min_points))
+        if p.live_floor > 0.0:
+            keep &= ~(slow & (live < p.live_floor))
     if p.revive_s > 0.0:
         gone = (ids > 0) & ~keep & ~handed
         lost_ids = np.concatenate([lost_ids, ids[gone]])
