@@ -294,18 +294,19 @@ def sample_run_params() -> Params:
     return load_profile("tracking_tuned")
 
 
-def sample_run_fingerprint() -> str:
-    """What a sample's default run was made with: sha256 of `sample_run_params` (JSON) and of
-    the shipped default model file. A data directory kept across an upgrade gets a new default
-    run when this changes (the demo then shows the current settings and model)."""
+def sample_run_fingerprint(params: Params | None = None) -> str:
+    """What a sample's default run was made with: sha256 of its params (JSON; default
+    `sample_run_params`) and of the shipped default model file. A data directory kept across an
+    upgrade gets a new default run when this changes (the demo then shows the current settings
+    and model)."""
     import hashlib
 
-    import pipeline.predict
+    from pipeline.predict.params import DEFAULT_MODEL_PATH
 
-    h = hashlib.sha256(sample_run_params().model_dump_json().encode("utf-8"))
-    model = Path(pipeline.predict.__file__).with_name("default_lstm.pt")
-    if model.is_file():
-        h.update(model.read_bytes())
+    p = sample_run_params() if params is None else params
+    h = hashlib.sha256(p.model_dump_json().encode("utf-8"))
+    if DEFAULT_MODEL_PATH.is_file():
+        h.update(DEFAULT_MODEL_PATH.read_bytes())
     return h.hexdigest()
 
 
@@ -714,13 +715,14 @@ class Services:
         if not root.is_dir():
             return []
         new: list[int] = []
-        fingerprint = sample_run_fingerprint() if run else ""
+        params = sample_run_params() if run else None
+        fingerprint = sample_run_fingerprint(params) if params is not None else ""
         for folder in sorted(p for p in root.iterdir() if (p / "frames").is_dir()):
             key = f"sample:{folder.name}"
             known = self.store.get_meta(key)
             if known is not None:
-                if run:
-                    self._refresh_sample_run(folder.name, known, fingerprint)
+                if params is not None:
+                    self._refresh_sample_run(folder.name, known, params, fingerprint)
                 continue
             if not self._sample_complete(folder):
                 continue
@@ -731,17 +733,20 @@ class Services:
                 continue
             self.store.set_meta(key, str(sid))
             new.append(sid)
-            if run and self.store.frame_count(sid):
-                # the demo shows the recommended settings: the tuned detection + tracker profile
-                self.create_run(sid, params=sample_run_params(), name="default", priority=BACKGROUND_PRIORITY)
-                self.store.set_meta(f"sample-run:{folder.name}", fingerprint)
+            if params is not None and self.store.frame_count(sid):
+                self._queue_sample_run(sid, folder.name, params, fingerprint)
         return new
 
-    def _refresh_sample_run(self, name: str, known: str, fingerprint: str) -> None:
+    def _queue_sample_run(self, sid: int, name: str, params: Params, fingerprint: str) -> None:
+        """The sample's run named ``default`` (the demo shows the recommended settings: the
+        tuned detection + tracker profile), and what it was made with (``fingerprint``)."""
+        self.create_run(sid, params=params, name="default", priority=BACKGROUND_PRIORITY)
+        self.store.set_meta(f"sample-run:{name}", fingerprint)
+
+    def _refresh_sample_run(self, name: str, known: str, params: Params, fingerprint: str) -> None:
         """A new default run for a registered sample (session id ``known``) whose default run
         is out of date (its fingerprint differs from ``fingerprint``)."""
-        meta_key = f"sample-run:{name}"
-        if self.store.get_meta(meta_key) == fingerprint:
+        if self.store.get_meta(f"sample-run:{name}") == fingerprint:
             return
         try:
             sid = int(known)
@@ -755,8 +760,7 @@ class Services:
             if int(row["session_id"]) == sid and row["name"] == "default":
                 self.jobs.cancel(int(row["id"]))
         log.info("sample %s: default run out of date, starting a new one", name)
-        self.create_run(sid, params=sample_run_params(), name="default", priority=BACKGROUND_PRIORITY)
-        self.store.set_meta(meta_key, fingerprint)
+        self._queue_sample_run(sid, name, params, fingerprint)
 
     def register_profile_presets(self) -> list[str]:
         """Offer each bundled parameter profile (``pipeline/profiles/*.json``, e.g. the tuned

@@ -37,10 +37,10 @@ from pipeline.predict.dataset import (
     TrackTable,
     build_sequences,
 )
+from pipeline.predict.params import DEFAULT_MODEL_PATH
 from pipeline.predict.types import History
 
 CHECKPOINT_FORMAT = "echotrack-lstm-displacement/1"
-DEFAULT_MODEL_PATH = Path(__file__).with_name("default_lstm.pt")
 LOG_SIGMA_MIN = -5.0  # sigma >= 0.7 % of v_scale * horizon (1.7 cm at 2.5 m)
 LOG_SIGMA_MAX = 2.0
 

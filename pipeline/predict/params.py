@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
@@ -10,6 +11,8 @@ from pydantic import BaseModel, ConfigDict, Field
 # command-line parser can offer them without importing torch)
 LOSSES = ("mse", "distance", "softhit", "mdn")
 SELECT = ("loss", "hit")
+# the shipped model (`lstm` with no model_path); defined here so torch-free code can find it
+DEFAULT_MODEL_PATH = Path(__file__).with_name("default_lstm.pt")
 
 
 class PredictorParams(BaseModel):

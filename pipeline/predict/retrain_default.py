@@ -285,7 +285,7 @@ def main(argv: list[str] | None = None) -> int:
     print(json.dumps({k: {s: v[s]["results"] for s in v} for k, v in report["models"].items()}, indent=1))
     print(f"best on validation pipeline tracks: {best}")
     if args.install:
-        from pipeline.predict.lstm import DEFAULT_MODEL_PATH
+        from pipeline.predict.params import DEFAULT_MODEL_PATH
 
         shutil.copyfile(models / f"{best}.pt", DEFAULT_MODEL_PATH)
         print(f"installed {best} as {DEFAULT_MODEL_PATH}")
