@@ -138,6 +138,28 @@ def _duplicates(
     return dup
 
 
+def _shadowed(X: F64, ids: _I64, width_m: float, depth_m: float) -> NDArray[np.bool_]:
+    """Confirmed tracks (N,) whose position (X (N, 4), m) is in the acoustic shadow of a nearer
+    confirmed track: further from the sensor (the origin) along that track's line of sight by
+    more than ``depth_m`` (m) and within ``width_m`` (m) of it, measured across the line of
+    sight. Tentative tracks neither cast nor receive a shadow."""
+    out = np.zeros(ids.shape[0], dtype=bool)
+    conf = np.flatnonzero(ids > 0)
+    if width_m <= 0.0 or conf.size < 2:
+        return out
+    xy = X[conf, :2]
+    r = np.hypot(xy[:, 0], xy[:, 1])
+    u = xy / np.maximum(r, 1e-9)[:, None]  # unit lines of sight (C, 2)
+    # far track i, occluder j: lateral offset of i from j's line of sight
+    lat = np.abs(xy[:, None, 0] * u[None, :, 1] - xy[:, None, 1] * u[None, :, 0])
+    along = xy[:, None, 0] * u[None, :, 0] + xy[:, None, 1] * u[None, :, 1]
+    behind = along - r[None, :] > depth_m
+    np.fill_diagonal(behind, False)
+    sh = (behind & (lat < width_m)).any(axis=1)
+    out[conf[sh]] = True
+    return out
+
+
 def _share_rows(
     X: F64, det_xy: F64, ids: _I64, det_of: _I64, valid: NDArray[np.bool_], gate_m: float
 ) -> _I64:
@@ -211,7 +233,9 @@ def kalman_step(
         X, P = km.predict(X, P, km.cv_transition(dt), km.cv_process_noise(dt, p.accel_sigma))
         X = _clip_speed(X, p.max_speed)
 
-    # 2. gate and assign: confirmed tracks first, then tentative ones on what is left
+    # 2. gate and assign: confirmed tracks first (a track in another's acoustic shadow pays
+    # shadow_penalty), then tentative ones on what is left
+    shadow = _shadowed(X, ids, p.shadow_width_m, p.shadow_depth_m)
     det_of = np.full(n, -1, dtype=np.int64)
     free = np.ones(n_det, dtype=bool)
     valid = np.zeros((n, n_det), dtype=bool)
@@ -221,6 +245,8 @@ def kalman_step(
             red = np.array([d.band == "red" for d in detections], dtype=bool)
             if red.any():
                 valid = valid & ~((ids > 0)[:, None] & red[None, :])
+        if shadow.any():
+            cost = cost + np.where(shadow, p.shadow_penalty, 0.0)[:, None]
         for group in (np.flatnonzero(ids > 0), np.flatnonzero(ids == 0)):
             if group.size == 0 or not free.any():
                 continue
@@ -231,7 +257,7 @@ def kalman_step(
     # 2b. merged blobs: a confirmed track left over may share a confirmed track's detection
     shared = np.zeros(n, dtype=bool)
     if p.share_gate_m > 0.0 and n and n_det:
-        rows_sh = _share_rows(X, det_xy, ids, det_of, valid, p.share_gate_m)
+        rows_sh = _share_rows(X, det_xy, np.where(shadow, 0, ids), det_of, valid, p.share_gate_m)
         shared = rows_sh >= 0
         det_of = np.where(shared, rows_sh, det_of)
 

@@ -143,6 +143,29 @@ class KalmanParams(_Kind):
         "to another confirmed track if it lies within this distance (m) of its prediction (two "
         "walkers merged into one blob); 0 = off",
     )
+    shadow_width_m: float = Field(
+        default=0.0,
+        ge=0.0,
+        le=2.0,
+        description="acoustic shadows: a confirmed track whose prediction lies behind a nearer "
+        "confirmed track (further from the sensor by more than shadow_depth_m, within this "
+        "lateral half-width (m) of the nearer track's line of sight) is expected to miss - the "
+        "sensor cannot see through a person. It pays shadow_penalty to take a detection and "
+        "never shares one (the occluder's echo is not its walker's); 0 = off",
+    )
+    shadow_depth_m: float = Field(
+        default=0.2,
+        ge=0.0,
+        le=5.0,
+        description="range gap (m) behind a nearer track where its shadow starts",
+    )
+    shadow_penalty: float = Field(
+        default=4.0,
+        ge=0.0,
+        le=100.0,
+        description="association cost added to a shadowed track (units of the squared "
+        "Mahalanobis distance; the metric gate's cost is in metres)",
+    )
     share_sigma_m: float = Field(
         default=0.3,
         gt=0.0,

@@ -7,7 +7,7 @@ import pytest
 from pydantic import ValidationError
 
 from pipeline.detect.types import Detection
-from pipeline.track.kalman import KalmanState
+from pipeline.track.kalman import KalmanState, _shadowed
 from pipeline.track.params import KalmanParams, NearestParams, TrackerParams
 from pipeline.track.step import Tracker, init_track_state, track_step
 from tests.track.helpers import det, ids_at, run
@@ -309,6 +309,51 @@ def test_shared_detection_keeps_both_walkers_of_a_merged_blob() -> None:
         ]
     ys = {tr.id: tr.y for tr in share[15].tracks}
     assert sorted(ys) == [1, 2] and abs(ys[1] - ys[2]) > 0.2  # they separate again, IDs kept
+
+
+def test_shadowed_marks_tracks_behind_a_nearer_confirmed_track() -> None:
+    def shadowed(xy: list[tuple[float, float]], ids: list[int], depth: float = 0.1) -> list[bool]:
+        X = np.array([(x, y, 0.0, 0.0) for x, y in xy])
+        return _shadowed(X, np.array(ids, dtype=np.int64), 0.25, depth).tolist()
+
+    assert shadowed([(0.0, 1.0), (0.0, 2.0)], [1, 2]) == [False, True]  # straight behind
+    assert shadowed([(0.6, 0.8), (1.2, 1.6)], [1, 2]) == [False, True]  # same bearing, 1 m further
+    assert shadowed([(0.0, 1.0), (0.3, 2.0)], [1, 2]) == [False, False]  # 0.3 m off its line
+    assert shadowed([(0.0, 1.0), (0.2, 2.0)], [1, 2]) == [False, True]  # 0.2 m off: inside
+    assert shadowed([(0.0, 1.0), (0.0, 1.05)], [1, 2]) == [False, False]  # not deep enough
+    assert shadowed([(0.0, 1.0), (0.0, 1.05)], [1, 2], depth=0.0) == [False, True]
+    assert shadowed([(0.0, 1.0), (0.0, 2.0)], [0, 2]) == [False, False]  # tentatives cast none
+    assert shadowed([(0.0, 1.0)], [1], depth=0.0) == [False]  # never its own shadow
+
+
+def test_shadowed_track_coasts_instead_of_sharing_the_occluders_echo() -> None:
+    """A and B walk away from the sensor along the same line of sight, B 0.6 m behind A, so for
+    frames 8-11 the sensor sees only A, whose echo centre leans 0.1 m towards B. Without
+    shadows B's track shares A's detection (and is drawn towards A); with shadow_width_m it
+    coasts and hides, A keeps its detection, and B's ID comes back when B is seen again."""
+    n = 18
+    a = [(0.3 + 0.03 * k, 1.0 + 0.15 * k) for k in range(n)]
+    b = [(x * (1.0 + 0.6 / float(np.hypot(x, y))), y * (1.0 + 0.6 / float(np.hypot(x, y)))) for x, y in a]
+    lean = [(x * (1.0 + 0.1 / float(np.hypot(x, y))), y * (1.0 + 0.1 / float(np.hypot(x, y)))) for x, y in a]
+    frames = [[a[k], b[k]] if not 8 <= k < 12 else [lean[k]] for k in range(n)]
+    base = KalmanParams(max_misses=6, min_displacement_m=0.3, share_gate_m=0.6)
+    plain = run(frames, TrackerParams(kalman=base))
+    shadow = run(frames, TrackerParams(kalman=base.model_copy(update={"shadow_width_m": 0.25})))
+    before = ids_at(shadow[7])
+    id_b = max(before, key=lambda i: before[i][1])
+    assert ids_at(plain[7]) == before  # nothing differs before the shadow
+    for k in range(8, 12):
+        assert [(tr.status, tr.detection_index) for tr in plain[k].tracks] == [
+            ("confirmed", 0), ("confirmed", 0)
+        ]
+        a_track = [tr for tr in shadow[k].tracks if tr.id != id_b]
+        assert [(tr.status, tr.detection_index) for tr in a_track] == [("confirmed", 0)]
+        b_track = [tr for tr in shadow[k].tracks if tr.id == id_b]
+        assert all(tr.status == "coasting" for tr in b_track)
+    assert len(shadow[10].tracks) == 1  # B hidden after its 3rd miss
+    after = ids_at(shadow[13])
+    assert set(after) == set(before)
+    assert float(np.hypot(after[id_b][0] - b[13][0], after[id_b][1] - b[13][1])) < 0.15
 
 
 def test_revival_gives_a_retired_id_back_to_the_walker_who_returns() -> None:
