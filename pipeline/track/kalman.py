@@ -142,7 +142,10 @@ def _shadowed(X: F64, ids: _I64, width_m: float, depth_m: float) -> NDArray[np.b
     """Confirmed tracks (N,) whose position (X (N, 4), m) is in the acoustic shadow of a nearer
     confirmed track: further from the sensor (the origin) along that track's line of sight by
     more than ``depth_m`` (m) and within ``width_m`` (m) of it, measured across the line of
-    sight. Tentative tracks neither cast nor receive a shadow."""
+    sight at the far track's position - a strip of constant width behind the occluder, not a
+    cone (a cone, the occluder within ``width_m`` of the far track's line of sight, was measured
+    no better). Tentative tracks neither cast nor receive a shadow; hidden coasting confirmed
+    tracks do both."""
     out = np.zeros(ids.shape[0], dtype=bool)
     conf = np.flatnonzero(ids > 0)
     if width_m <= 0.0 or conf.size < 2:
@@ -257,6 +260,7 @@ def kalman_step(
     # 2b. merged blobs: a confirmed track left over may share a confirmed track's detection
     shared = np.zeros(n, dtype=bool)
     if p.share_gate_m > 0.0 and n and n_det:
+        # shadowed tracks neither share a detection nor lend the one they took
         rows_sh = _share_rows(X, det_xy, np.where(shadow, 0, ids), det_of, valid, p.share_gate_m)
         shared = rows_sh >= 0
         det_of = np.where(shared, rows_sh, det_of)

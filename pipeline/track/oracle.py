@@ -9,14 +9,17 @@ pedestrians don't-care). With ``sigma = 0`` and no merging this is the best the 
 on the scene's motion alone; raising ``sigma`` to the detector's centroid error (about 0.09 m
 RMS) and merging at 0.5 m shows how much of a tracking score is lost to the detector.
 
-No protection feedback (there are no frames): use this to compare trackers and their
-parameters, not as a substitute for ``track`` + ``evaluate-tracking``.
+No protection feedback (there are no frames) and no echo liveness: use this to compare
+trackers and their parameters, not as a substitute for ``track`` + ``evaluate-tracking``. The
+tracker sees the frames that have ground-truth rows (a rendered session has a row per
+pedestrian and frame; a frame with nobody in the scene at all would be skipped).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -24,6 +27,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
+from pydantic import ValidationError
 
 from pipeline.detect.types import Detection, MetreBox
 from pipeline.metrics.tracking import evaluate, load_ground_truth, session_fov
@@ -64,12 +68,14 @@ def replay(gt: pd.DataFrame, params: TrackerParams, sigma: float, merge_m: float
     """Run a tracker over the oracle detections of a ground-truth table (columns frame, t, id,
     x, y, visible; one row per pedestrian and frame). Returns the reported tracks (t, frame, id,
     x, y) like ``tracks.csv``. Seeded: the same inputs give the same tracks."""
+    if sigma < 0.0 or merge_m < 0.0:
+        raise ValueError(f"sigma ({sigma}) and merge_m ({merge_m}) must be >= 0 m")
     rng = np.random.default_rng(seed)
     tracker = Tracker(params)
     rows: list[dict[str, Any]] = []
     for frame, gf in gt.sort_values(["frame", "id"]).groupby("frame", sort=True):
         t = float(gf["t"].iloc[0])
-        vis = gf[gf["visible"].astype(int) == 1]
+        vis = gf[gf["visible"] == 1]
         dets = oracle_detections(vis[["x", "y"]].to_numpy(dtype=np.float64), sigma, merge_m, rng)
         out = tracker.update(dets, t)
         rows.extend({"t": t, "frame": int(frame), "id": tr.id, "x": tr.x, "y": tr.y} for tr in out.tracks)
@@ -79,13 +85,18 @@ def replay(gt: pd.DataFrame, params: TrackerParams, sigma: float, merge_m: float
 def oracle_scores(
     sessions: Sequence[str | Path], params: TrackerParams, sigma: float, merge_m: float, seed: int = 0
 ) -> list[dict[str, Any]]:
-    """`replay` + `evaluate` (radius 0.5 m, field-of-view clip) for every session directory."""
-    out = []
+    """`replay` + `evaluate` (radius 0.5 m, field-of-view clip) for every session directory:
+    one dict per session (``session``, ``sigma_m``, ``merge_m`` and the `TrackingScores`
+    fields). Raises ValueError naming the file for a missing or malformed ground truth."""
+    out: list[dict[str, Any]] = []
     for s in sessions:
         gt_csv = Path(s) / "ground_truth.csv"
         if not gt_csv.is_file():
             raise FileNotFoundError(f"{s}: no ground_truth.csv (expected a rendered session directory)")
         gt = load_ground_truth(gt_csv)
+        bad = [c for c in ("frame", "t", "x", "y", "visible") if gt[c].isna().any()]
+        if bad:
+            raise ValueError(f"{gt_csv}: empty or NaN values in column(s) {', '.join(bad)}")
         trk = replay(gt, params, sigma, merge_m, seed)
         sc = evaluate(trk, gt, 0.5, session_fov(gt_csv)).as_dict()
         out.append({"session": str(s), "sigma_m": sigma, "merge_m": merge_m, **sc})
@@ -93,6 +104,8 @@ def oracle_scores(
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Command line: print a per-session table (or ``--json`` rows); exit 2 with a one-line
+    error on bad input, like ``python -m pipeline``."""
     ap = argparse.ArgumentParser(
         prog="python -m pipeline.track.oracle", description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -107,8 +120,15 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     from pipeline.track.cli import load_params
 
-    params = load_params(args.params, args.tracker).tracker
-    rows = [r for sg in args.sigma for r in oracle_scores(args.sessions, params, sg, args.merge_m, args.seed)]
+    try:
+        params = load_params(args.params, args.tracker).tracker
+        rows = [r for sg in args.sigma for r in oracle_scores(args.sessions, params, sg, args.merge_m, args.seed)]
+    except ValidationError as exc:
+        print(f"error: invalid parameters:\n{exc}", file=sys.stderr)
+        return 2
+    except (ValueError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     if args.json:
         print(json.dumps(rows, indent=1))
         return 0

@@ -163,8 +163,8 @@ class KalmanParams(_Kind):
         default=4.0,
         ge=0.0,
         le=100.0,
-        description="association cost added to a shadowed track (units of the squared "
-        "Mahalanobis distance; the metric gate's cost is in metres)",
+        description="association cost added to a shadowed track, in units of the squared "
+        "Mahalanobis distance (so shadows need gate 'mahalanobis')",
     )
     share_sigma_m: float = Field(
         default=0.3,
@@ -249,6 +249,11 @@ class KalmanParams(_Kind):
 
     @model_validator(mode="after")
     def _gates(self) -> KalmanParams:
+        if self.shadow_width_m > 0.0 and self.gate != "mahalanobis":
+            raise ValueError(
+                "shadow_width_m > 0 needs gate 'mahalanobis': shadow_penalty is in squared "
+                f"Mahalanobis units, the {self.gate!r} gate's cost is in metres"
+            )
         if self.gate == "metric" and self.gate_m > self.max_gate_m:
             raise ValueError(
                 f"metric gate_m ({self.gate_m}) must not exceed max_gate_m ({self.max_gate_m})"

@@ -63,12 +63,29 @@ def test_invisible_walkers_give_no_detection_and_are_dont_care(tmp_path: Path) -
     assert len(full) - len(trk) == 1  # the 3rd missed frame is hidden (report_max_misses 2)
     (sc,) = oracle_scores([d], TrackerParams(), 0.0, 0.0)
     assert sc["id_switches"] == 0 and sc["n_track_ids"] == 2  # walker 2 coasts through the gap
+    # the 3 invisible walker-frames are don't-care, not misses: 77 objects scored, and the 2
+    # reported coasting rows over them are removed, not false positives
+    assert sc["num_objects"] == 77 and sc["removed_dont_care"] == 2
+    assert sc["num_false_positives"] == 0 and sc["false_tracks"] == 0
 
 
-def test_cli_json_and_clear_error(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_cli_json_and_clear_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     d = _gt(tmp_path)
     assert main([str(d), "--sigma", "0", "0.05", "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)
     assert [r["sigma_m"] for r in rows] == [0.0, 0.05]
-    with pytest.raises(FileNotFoundError, match="no ground_truth.csv"):
-        main([str(tmp_path / "missing")])
+    assert main([str(tmp_path / "missing")]) == 2
+    assert "missing: no ground_truth.csv" in capsys.readouterr().err
+    assert main([str(d), "--sigma", "-0.1"]) == 2
+    assert "must be >= 0" in capsys.readouterr().err
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    pd.read_csv(d / "ground_truth.csv").drop(columns="y").to_csv(bad / "ground_truth.csv", index=False)
+    assert main([str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "bad/ground_truth.csv" in err and "missing column(s) y" in err
+    gt = pd.read_csv(d / "ground_truth.csv")
+    gt.loc[3, "visible"] = np.nan
+    gt.to_csv(bad / "ground_truth.csv", index=False)
+    assert main([str(bad)]) == 2
+    assert "NaN values in column(s) visible" in capsys.readouterr().err

@@ -356,6 +356,37 @@ def test_shadowed_track_coasts_instead_of_sharing_the_occluders_echo() -> None:
     assert float(np.hypot(after[id_b][0] - b[13][0], after[id_b][1] - b[13][1])) < 0.15
 
 
+@pytest.mark.parametrize(
+    ("lean", "width", "penalty", "owner"),
+    [
+        (0.05, 0.0, 4.0, 2),  # no shadows: the nearer track (B, behind) takes it
+        (0.05, 0.25, 4.0, 1),  # B is in A's shadow: the penalty hands it to A
+        (0.05, 0.25, 0.0, 2),  # no penalty: B again (the rule is the penalty, not an order)
+        (0.28, 0.25, 4.0, 2),  # B's own echo, outside A's gate: B takes it despite the shadow
+    ],
+)
+def test_shadow_penalty_decides_a_contested_detection(
+    lean: float, width: float, penalty: float, owner: int
+) -> None:
+    """A stands at (0, 1.2), B behind it at (0, 1.8); then one detection between them, `lean`
+    metres nearer B than the midpoint."""
+    prm = TrackerParams(
+        kalman=KalmanParams(
+            min_displacement_m=0.0, confirm_hits=2, share_gate_m=0.0,
+            shadow_width_m=width, shadow_penalty=penalty,
+        )
+    )
+    outs = run([[(0.0, 1.2), (0.0, 1.8)]] * 6 + [[(0.0, 1.5 + lean)]], prm)
+    assert ids_at(outs[5]) == {1: pytest.approx((0.0, 1.2)), 2: pytest.approx((0.0, 1.8))}
+    hit = [tr.id for tr in outs[-1].tracks if tr.detection_index == 0]
+    assert hit == [owner]
+
+
+def test_shadows_need_the_mahalanobis_gate() -> None:
+    with pytest.raises(ValidationError, match="needs gate 'mahalanobis'"):
+        KalmanParams(gate="metric", shadow_width_m=0.25)
+
+
 def test_revival_gives_a_retired_id_back_to_the_walker_who_returns() -> None:
     """A walker vanishes for 10 frames (2.5 s, longer than max_misses) and reappears 0.9 m on:
     without revival it is a new ID 2; with revive_s 4 the new confirmation gets ID 1 back. A
