@@ -323,6 +323,8 @@ def test_shadowed_marks_tracks_behind_a_nearer_confirmed_track() -> None:
     assert shadowed([(0.0, 1.0), (0.0, 1.05)], [1, 2]) == [False, False]  # not deep enough
     assert shadowed([(0.0, 1.0), (0.0, 1.05)], [1, 2], depth=0.0) == [False, True]
     assert shadowed([(0.0, 1.0), (0.0, 2.0)], [0, 2]) == [False, False]  # tentatives cast none
+    assert shadowed([(0.0, 1.0), (0.0, 2.0)], [1, 0]) == [False, False]  # ... and receive none
+    assert shadowed([(0.0, 1.0), (0.0, 2.0), (0.0, 3.0)], [1, 2, 3]) == [False, True, True]
     assert shadowed([(0.0, 1.0)], [1], depth=0.0) == [False]  # never its own shadow
 
 
