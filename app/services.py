@@ -745,15 +745,22 @@ class Services:
 
     def _refresh_sample_run(self, name: str, known: str, params: Params, fingerprint: str) -> None:
         """A new default run for a registered sample (session id ``known``) whose default run
-        is out of date (its fingerprint differs from ``fingerprint``)."""
-        if self.store.get_meta(f"sample-run:{name}") == fingerprint:
-            return
+        is out of date (its fingerprint differs from ``fingerprint``), or whose newest default
+        run failed (one new attempt per start; a run the user cancelled is left alone)."""
+        up_to_date = self.store.get_meta(f"sample-run:{name}") == fingerprint
         try:
             sid = int(known)
             self.store.session_row(sid)
         except (ValueError, NotFound):
             return  # the sample's session was deleted: it stays deleted
         if not self.store.frame_count(sid):
+            return
+        if up_to_date:
+            defaults = [r for r in self.store.run_rows(sid) if r["name"] == "default"]
+            if not defaults or str(defaults[-1]["status"]) != "failed":
+                return
+            log.info("sample %s: its default run failed (%s), trying again", name, defaults[-1]["error"])
+            self._queue_sample_run(sid, name, params, fingerprint)
             return
         for row in self.store.unfinished_runs():
             # an out-of-date default run resumed by `start` is replaced, not run twice over

@@ -165,7 +165,17 @@ def test_samples_registered_once_with_default_run(tmp_path: Path, png_frames: li
         assert svc.wait_run(runs[-1]["id"]).status == "done"
         assert svc.store.get_meta("sample-run:corridor") == sample_run_fingerprint()
     with TestClient(create_app(settings)) as c:
-        assert len(c.get(f"/api/sessions/{sid}/runs").json()) == 2  # up to date: no third
+        runs = c.get(f"/api/sessions/{sid}/runs").json()
+        assert len(runs) == 2  # up to date: no third
+        # the newest default run failed (e.g. the server was killed mid-run): one retry per start
+        c.app.state.services.store.update_run(runs[-1]["id"], status="failed", error="RuntimeError: boom")  # type: ignore[attr-defined]
+    with TestClient(create_app(settings)) as c:
+        svc = c.app.state.services  # type: ignore[attr-defined]
+        runs = c.get(f"/api/sessions/{sid}/runs").json()
+        assert [r["status"] for r in runs][:2] == ["done", "failed"] and len(runs) == 3
+        assert svc.wait_run(runs[-1]["id"]).status == "done"
+    with TestClient(create_app(settings)) as c:
+        assert len(c.get(f"/api/sessions/{sid}/runs").json()) == 3  # done: no fourth
         assert c.delete(f"/api/sessions/{sid}").status_code == 204
         # ... even when its default run would be out of date
         c.app.state.services.store.set_meta("sample-run:corridor", "stale")  # type: ignore[attr-defined]
