@@ -167,7 +167,7 @@ def test_samples_registered_once_with_default_run(tmp_path: Path, png_frames: li
     with TestClient(create_app(settings)) as c:
         runs = c.get(f"/api/sessions/{sid}/runs").json()
         assert len(runs) == 2  # up to date: no third
-        # the newest default run failed (e.g. the server was killed mid-run): one retry per start
+        # the newest default run failed (an error while it ran): one new attempt per start
         c.app.state.services.store.update_run(runs[-1]["id"], status="failed", error="RuntimeError: boom")  # type: ignore[attr-defined]
     with TestClient(create_app(settings)) as c:
         svc = c.app.state.services  # type: ignore[attr-defined]
