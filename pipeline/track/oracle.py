@@ -7,7 +7,10 @@ other are merged into one detection at their mean (the detector's merged blobs).
 scored exactly like ``evaluate-tracking`` (radius 0.5 m, field-of-view clip, invisible
 pedestrians don't-care). With ``sigma = 0`` and no merging this is the best the tracker can do
 on the scene's motion alone; raising ``sigma`` to the detector's centroid error (about 0.09 m
-RMS) and merging at 0.5 m shows how much of a tracking score is lost to the detector.
+RMS) and merging at 0.5 m shows how much of a tracking score is lost to the detector. With
+``--detections-root`` only the walkers the real detector found are kept (a detection of that
+frame in the run's ``detections.csv`` within 0.3 m): the real detector's misses with exact
+association otherwise, which separates "missed" from "mis-placed".
 
 No protection feedback (there are no frames) and no echo liveness: use this to compare
 trackers and their parameters, not as a substitute for ``track`` + ``evaluate-tracking``. The
@@ -64,10 +67,20 @@ def oracle_detections(xy: F64, sigma: float, merge_m: float, rng: np.random.Gene
     return out
 
 
-def replay(gt: pd.DataFrame, params: TrackerParams, sigma: float, merge_m: float, seed: int) -> pd.DataFrame:
+def replay(
+    gt: pd.DataFrame,
+    params: TrackerParams,
+    sigma: float,
+    merge_m: float,
+    seed: int,
+    found: dict[int, F64] | None = None,
+    found_radius_m: float = 0.3,
+) -> pd.DataFrame:
     """Run a tracker over the oracle detections of a ground-truth table (columns frame, t, id,
-    x, y, visible; one row per pedestrian and frame). Returns the reported tracks (t, frame, id,
-    x, y) like ``tracks.csv``. Seeded: the same inputs give the same tracks."""
+    x, y, visible; one row per pedestrian and frame). ``found`` (frame -> (K, 2) m positions of
+    a real detector's detections), when given, keeps only the visible walkers with one of them
+    within ``found_radius_m``. Returns the reported tracks (t, frame, id, x, y) like
+    ``tracks.csv``. Seeded: the same inputs give the same tracks."""
     if sigma < 0.0 or merge_m < 0.0:
         raise ValueError(f"sigma ({sigma}) and merge_m ({merge_m}) must be >= 0 m")
     rng = np.random.default_rng(seed)
@@ -75,19 +88,39 @@ def replay(gt: pd.DataFrame, params: TrackerParams, sigma: float, merge_m: float
     rows: list[dict[str, Any]] = []
     for frame, gf in gt.sort_values(["frame", "id"]).groupby("frame", sort=True):
         t = float(gf["t"].iloc[0])
-        vis = gf[gf["visible"] == 1]
-        dets = oracle_detections(vis[["x", "y"]].to_numpy(dtype=np.float64), sigma, merge_m, rng)
+        xy = gf.loc[gf["visible"] == 1, ["x", "y"]].to_numpy(dtype=np.float64)
+        if found is not None:
+            q = found.get(int(frame), np.zeros((0, 2)))
+            near = np.hypot(xy[:, None, 0] - q[None, :, 0], xy[:, None, 1] - q[None, :, 1])
+            xy = xy[(near <= found_radius_m).any(axis=1)] if q.shape[0] else xy[:0]
+        dets = oracle_detections(xy, sigma, merge_m, rng)
         out = tracker.update(dets, t)
         rows.extend({"t": t, "frame": int(frame), "id": tr.id, "x": tr.x, "y": tr.y} for tr in out.tracks)
     return pd.DataFrame(rows, columns=["t", "frame", "id", "x", "y"])
 
 
+def load_found(path: str | Path) -> dict[int, F64]:
+    """Detections of a ``detections.csv`` (columns frame, x, y) by frame: (K, 2) m arrays."""
+    df = pd.read_csv(path)
+    missing = [c for c in ("frame", "x", "y") if c not in df.columns]
+    if missing:
+        raise ValueError(f"{path}: missing column(s) {', '.join(missing)}")
+    return {int(f): g[["x", "y"]].to_numpy(dtype=np.float64) for f, g in df.groupby("frame")}
+
+
 def oracle_scores(
-    sessions: Sequence[str | Path], params: TrackerParams, sigma: float, merge_m: float, seed: int = 0
+    sessions: Sequence[str | Path],
+    params: TrackerParams,
+    sigma: float,
+    merge_m: float,
+    seed: int = 0,
+    detections_root: str | Path | None = None,
 ) -> list[dict[str, Any]]:
     """`replay` + `evaluate` (radius 0.5 m, field-of-view clip) for every session directory:
     one dict per session (``session``, ``sigma_m``, ``merge_m`` and the `TrackingScores`
-    fields). Raises ValueError naming the file for a missing or malformed ground truth."""
+    fields). With ``detections_root``, session S keeps only the walkers found in
+    ``detections_root/<S's folder name>/detections.csv`` (what ``track S --out`` writes).
+    Raises ValueError naming the file for a missing or malformed input."""
     out: list[dict[str, Any]] = []
     for s in sessions:
         gt_csv = Path(s) / "ground_truth.csv"
@@ -97,7 +130,13 @@ def oracle_scores(
         bad = [c for c in ("frame", "t", "x", "y", "visible") if gt[c].isna().any()]
         if bad:
             raise ValueError(f"{gt_csv}: empty or NaN values in column(s) {', '.join(bad)}")
-        trk = replay(gt, params, sigma, merge_m, seed)
+        found = None
+        if detections_root is not None:
+            dpath = Path(detections_root) / Path(s).name / "detections.csv"
+            if not dpath.is_file():
+                raise FileNotFoundError(f"{dpath}: no detections.csv (run `track {s} --out {dpath.parent}`)")
+            found = load_found(dpath)
+        trk = replay(gt, params, sigma, merge_m, seed, found)
         sc = evaluate(trk, gt, 0.5, session_fov(gt_csv)).as_dict()
         out.append({"session": str(s), "sigma_m": sigma, "merge_m": merge_m, **sc})
     return out
@@ -116,13 +155,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sigma", type=float, nargs="+", default=[0.0, 0.09], help="detection noise (m per axis)")
     ap.add_argument("--merge-m", type=float, default=0.0, help="merge walkers closer than this (m)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--detections-root", type=Path, default=None,
+        help="keep only walkers found by a real run: ROOT/<session folder name>/detections.csv",
+    )
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     from pipeline.track.cli import load_params
 
     try:
         params = load_params(args.params, args.tracker).tracker
-        rows = [r for sg in args.sigma for r in oracle_scores(args.sessions, params, sg, args.merge_m, args.seed)]
+        rows = [r for sg in args.sigma for r in oracle_scores(
+            args.sessions, params, sg, args.merge_m, args.seed, args.detections_root
+        )]
     except ValidationError as exc:
         print(f"error: invalid parameters:\n{exc}", file=sys.stderr)
         return 2
@@ -132,7 +177,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps(rows, indent=1))
         return 0
-    print(f"tracker {params.kind}, merge < {args.merge_m:.2f} m, seed {args.seed}")
+    found = f", walkers found in {args.detections_root}" if args.detections_root else ""
+    print(f"tracker {params.kind}, merge < {args.merge_m:.2f} m, seed {args.seed}{found}")
     print(f"{'session':28s} {'sigma':>6s} {'MOTA':>6s} {'IDF1':>6s} {'IDsw':>5s}")
     for r in rows:
         print(f"{Path(r['session']).name:28s} {r['sigma_m']:6.3f} {r['mota']:6.3f} {r['idf1']:6.3f} {r['id_switches']:5d}")

@@ -69,6 +69,23 @@ def test_invisible_walkers_give_no_detection_and_are_dont_care(tmp_path: Path) -
     assert sc["num_false_positives"] == 0 and sc["false_tracks"] == 0
 
 
+def test_detections_root_keeps_only_the_walkers_a_real_run_found(tmp_path: Path) -> None:
+    d = _gt(tmp_path)
+    gt = pd.read_csv(d / "ground_truth.csv")
+    # a "real run" that found walker 1 in every frame and walker 2 only in frames >= 20
+    w = gt[(gt["id"] == 1) | (gt["frame"] >= 20)]
+    run_dir = tmp_path / "runs" / d.name
+    run_dir.mkdir(parents=True)
+    w.assign(x=w["x"] + 0.2)[["frame", "x", "y"]].to_csv(run_dir / "detections.csv", index=False)
+    (sc,) = oracle_scores([d], TrackerParams(), 0.0, 0.0, detections_root=tmp_path / "runs")
+    (full,) = oracle_scores([d], TrackerParams(), 0.0, 0.0)
+    assert full["num_misses"] + 20 == sc["num_misses"]  # walker 2's first 20 frames are lost
+    trk = replay(gt, TrackerParams(), 0.0, 0.0, 0, found={0: np.array([[9.0, 9.0]])})
+    assert trk.empty  # nothing found within 0.3 m, in frame 0 or (absent) any other
+    with pytest.raises(FileNotFoundError, match="no detections.csv"):
+        oracle_scores([d], TrackerParams(), 0.0, 0.0, detections_root=tmp_path / "nowhere")
+
+
 def test_cli_json_and_clear_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     d = _gt(tmp_path)
     assert main([str(d), "--sigma", "0", "0.05", "--json"]) == 0
