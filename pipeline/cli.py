@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from pydantic import ValidationError
 
@@ -36,14 +36,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+def exit_code_of(run: Callable[[], int | None]) -> int:
+    """Run a command's body and return its exit code; invalid parameters or bad input (the
+    messages name the file, field or value) become a one-line ``error: ...`` on stderr and
+    exit code 2 instead of a traceback."""
     try:
-        return int(args.func(args) or 0)
+        return int(run() or 0)
     except ValidationError as exc:
         print(f"error: invalid parameters:\n{exc}", file=sys.stderr)
         return 2
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    return exit_code_of(lambda: args.func(args))

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -30,7 +29,6 @@ from typing import Any
 import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
-from pydantic import ValidationError
 
 from pipeline.detect.types import Detection, MetreBox
 from pipeline.metrics.tracking import evaluate, load_ground_truth, session_fov
@@ -161,19 +159,18 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
+    from pipeline.cli import exit_code_of
+
+    return exit_code_of(lambda: _run(args))
+
+
+def _run(args: argparse.Namespace) -> int:
     from pipeline.track.cli import load_params
 
-    try:
-        params = load_params(args.params, args.tracker).tracker
-        rows = [r for sg in args.sigma for r in oracle_scores(
-            args.sessions, params, sg, args.merge_m, args.seed, args.detections_root
-        )]
-    except ValidationError as exc:
-        print(f"error: invalid parameters:\n{exc}", file=sys.stderr)
-        return 2
-    except (ValueError, OSError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    params = load_params(args.params, args.tracker).tracker
+    rows = [r for sg in args.sigma for r in oracle_scores(
+        args.sessions, params, sg, args.merge_m, args.seed, args.detections_root
+    )]
     if args.json:
         print(json.dumps(rows, indent=1))
         return 0
