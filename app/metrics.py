@@ -29,7 +29,7 @@ def tracking_metrics(
     invisible or outside the sensor's image area is don't-care."""
     import pandas as pd
 
-    from pipeline.metrics.tracking import evaluate
+    from pipeline.metrics.tracking import evaluate, sensor_fov
 
     rows = [
         {"frame": fr["index"], "t": tr["t"], "id": tr["id"], "x": tr["x"], "y": tr["y"]}
@@ -41,8 +41,7 @@ def tracking_metrics(
     if frames:
         done = {int(fr["index"]) for fr in frames}
         gt = gt[gt["frame"].isin(done)]
-    fov = (sensor.fov_x[0], sensor.fov_x[1], sensor.fov_y[0], sensor.fov_y[1])
-    scores = evaluate(tracks, gt, radius=radius_m, fov=fov).as_dict()
+    scores = evaluate(tracks, gt, radius=radius_m, fov=sensor_fov(sensor)).as_dict()
     return {k: (float(v) if isinstance(v, float) else v) for k, v in scores.items()}
 
 

@@ -760,13 +760,12 @@ class Services:
             if not defaults or str(defaults[-1]["status"]) != "failed":
                 return
             log.info("sample %s: its default run failed (%s), trying again", name, defaults[-1]["error"])
-            self._queue_sample_run(sid, name, params, fingerprint)
-            return
-        for row in self.store.unfinished_runs():
-            # an out-of-date default run resumed by `start` is replaced, not run twice over
-            if int(row["session_id"]) == sid and row["name"] == "default":
-                self.jobs.cancel(int(row["id"]))
-        log.info("sample %s: default run out of date, starting a new one", name)
+        else:
+            for row in self.store.unfinished_runs():
+                # an out-of-date default run resumed by `start` is replaced, not run twice over
+                if int(row["session_id"]) == sid and row["name"] == "default":
+                    self.jobs.cancel(int(row["id"]))
+            log.info("sample %s: default run out of date, starting a new one", name)
         self._queue_sample_run(sid, name, params, fingerprint)
 
     def register_profile_presets(self) -> list[str]:

@@ -23,12 +23,15 @@ import json
 import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
+
+if TYPE_CHECKING:
+    from pipeline.config import SensorConfig
 
 F64 = NDArray[np.float64]
 
@@ -308,14 +311,18 @@ def evaluate(
     )
 
 
+def sensor_fov(sensor: SensorConfig) -> Fov:
+    """A sensor's image area, (x_min, x_max, y_min, y_max) in metres: the ``fov`` of `evaluate`."""
+    return (sensor.fov_x[0], sensor.fov_x[1], sensor.fov_y[0], sensor.fov_y[1])
+
+
 def session_fov(gt_csv: str | Path) -> Fov:
     """Image area of the session a ground-truth file belongs to (its ``session.json`` sensor,
     else the default sensor): (x_min, x_max, y_min, y_max) in metres."""
     from pipeline.config import SensorConfig
     from pipeline.frames import session_sensor
 
-    sensor = session_sensor(Path(gt_csv).parent) or SensorConfig()
-    return (sensor.fov_x[0], sensor.fov_x[1], sensor.fov_y[0], sensor.fov_y[1])
+    return sensor_fov(session_sensor(Path(gt_csv).parent) or SensorConfig())
 
 
 def evaluate_files(
