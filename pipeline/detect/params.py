@@ -24,6 +24,28 @@ class PreprocessParams(_Stage):
     exact_cv2_blur: bool = Field(
         default=False, description="use cv2.GaussianBlur instead of the equivalent separable filter"
     )
+    faint_ratio: float = Field(
+        default=0.0,
+        ge=0.0,
+        lt=1.0,
+        description="isolated faint echoes: connected regions of the blurred image above this "
+        "share of the Otsu threshold that hold no pixel above it are foreground too (far walkers "
+        "whose echo fell below a threshold set by near, bright returns); 0 = off (Otsu only)",
+    )
+    faint_min_range_m: float = Field(
+        default=2.0, ge=0.0, le=20.0, description="faint echoes count only beyond this range (m)"
+    )
+    faint_min_pixels: int = Field(
+        default=200, ge=1, le=1_000_000, description="smallest faint region (pixels)"
+    )
+    faint_ghost_m: float = Field(
+        default=0.8,
+        ge=0.0,
+        le=5.0,
+        description="a faint region with Otsu foreground in front of it (nearer to the sensor, "
+        "inside its azimuth span) within this range (m) is dropped: the floor-bounce ghost "
+        "behind a walker, or a target's fainter far side; 0 = no such check",
+    )
 
 
 class PatsParams(_Stage):

@@ -52,6 +52,82 @@ def above(blurred: NDArray[np.uint8], threshold: float) -> NDArray[np.bool_]:
     return out.view(bool)
 
 
+def faint_echoes(
+    blurred: NDArray[np.uint8],
+    threshold: float,
+    strong: NDArray[np.bool_],
+    col_x: NDArray[np.float64],
+    row_y: NDArray[np.float64],
+    range_m: NDArray[np.float64],
+    ratio: float,
+    min_range_m: float,
+    min_pixels: int,
+    ghost_m: float,
+) -> NDArray[np.bool_]:
+    """Isolated faint echoes beyond ``min_range_m``, bool (H, W).
+
+    ``blurred`` uint8 (H, W); ``threshold`` its Otsu threshold and ``strong`` the mask above it;
+    ``col_x`` (W,) / ``row_y`` (H,) pixel-centre coordinates (m) and ``range_m`` (H, W) their
+    range from the sensor (m). The 8-connected regions of ``blurred > ratio * threshold`` are
+    kept when they hold no ``strong`` pixel (a bright echo's blur halo is not grown), have
+    >= ``min_pixels`` pixels, and, with ``ghost_m`` > 0, have no ``strong`` pixel in front of
+    them: nearer to the sensor than the region's nearest pixel by at most ``ghost_m``, at a
+    bearing inside the region's span (an echo's floor-bounce ghost and fainter far side lie
+    straight behind it). Only their pixels at range >= ``min_range_m`` are returned; ``ratio``
+    0 returns an empty mask.
+    """
+    out = np.zeros(blurred.shape, dtype=bool)
+    if ratio <= 0.0:
+        return out
+    low = (blurred > ratio * threshold).view(np.uint8)
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(low, connectivity=8)
+    if n <= 1:
+        return out
+    ok = stats[:, cv2.CC_STAT_AREA] >= min_pixels
+    ok[np.unique(lab[strong])] = False
+    ok[0] = False
+    if ghost_m > 0.0:
+        for c in np.flatnonzero(ok).tolist():
+            if _strong_in_front(np.asarray(lab), stats[c], c, strong, col_x, row_y, ghost_m):
+                ok[c] = False
+    return np.asarray(ok[lab] & (range_m >= min_range_m))
+
+
+def _strong_in_front(
+    lab: NDArray[np.int32],
+    box: NDArray[np.int32],
+    c: int,
+    strong: NDArray[np.bool_],
+    col_x: NDArray[np.float64],
+    row_y: NDArray[np.float64],
+    ghost_m: float,
+) -> bool:
+    """Whether ``strong`` has a pixel up to ``ghost_m`` nearer than region ``c`` of ``lab``
+    (bounding box ``box`` = x, y, w, h in pixels) at a bearing inside the region's span."""
+    x0, y0, w, h = (int(v) for v in box[:4])
+    rr, cc = np.nonzero(lab[y0 : y0 + h, x0 : x0 + w] == c)
+    xs, ys = col_x[cc + x0], row_y[rr + y0]
+    az = np.arctan2(xs, ys)
+    a0, a1 = float(az.min()), float(az.max())
+    r0 = float(np.hypot(xs, ys).min())
+    r_near = max(r0 - ghost_m, 0.0)
+    # the sector in front lies inside the bounding box of its corners (and of bearing 0's
+    # farthest point when it spans bearing 0)
+    angs = [a0, a1] + ([0.0] if a0 < 0.0 < a1 else [])
+    cx = [r * np.sin(a) for r in (r_near, r0) for a in angs]
+    cy = [r * np.cos(a) for r in (r_near, r0) for a in angs]
+    px = float(col_x[1] - col_x[0]) if col_x.size > 1 else 1.0
+    c_lo, c_hi = np.searchsorted(col_x, [min(cx) - px, max(cx) + px])
+    r_lo, r_hi = np.searchsorted(row_y, [min(cy) - px, max(cy) + px])
+    win = strong[r_lo:r_hi, c_lo:c_hi]
+    if not win.any():
+        return False
+    wr, wc = np.nonzero(win)
+    fx, fy = col_x[wc + c_lo], row_y[wr + r_lo]
+    fa, fr = np.arctan2(fx, fy), np.hypot(fx, fy)
+    return bool(np.any((fa >= a0) & (fa <= a1) & (fr < r0) & (fr >= r0 - ghost_m)))
+
+
 def near_field_mask(sensor: SensorConfig, near_field_m: float, mode: str) -> NDArray[np.bool_]:
     """Pixels to zero near the sensor, bool (H, W).
 

@@ -2,8 +2,9 @@
 
 Order of operations in one frame (dissertation section III.C, notes.md "Detection details"):
 
-1. blur (Gaussian, sigma 7 px) and Otsu -> ``otsu_mask``; near-field pixels zeroed ->
-   ``foreground``; the noise-map counters add ``foreground``;
+1. blur (Gaussian, sigma 7 px) and Otsu -> ``otsu_mask`` (with ``preprocess.faint_ratio`` > 0,
+   off in the dissertation, plus the isolated faint echoes of `preprocess.faint_echoes`);
+   near-field pixels zeroed -> ``foreground``; the noise-map counters add ``foreground``;
 2. cluster-aware hold: a red cluster of the previous frame with >= 60 % of its pixels in
    ``foreground`` now has none of its pixels decremented;
 3. occlusion masking of the score update: the foreground used for scoring is zeroed inside the
@@ -73,6 +74,7 @@ class DetectGeometry:
     col_x: NDArray[np.float64] = field(repr=False)
     row_y: NDArray[np.float64] = field(repr=False)
     keep_u8: NDArray[np.uint8] = field(repr=False)
+    range_m: NDArray[np.float64] = field(repr=False)
 
 
 @dataclass(frozen=True)
@@ -149,15 +151,18 @@ def make_geometry(sensor: SensorConfig, params: DetectParams) -> DetectGeometry:
     pre = params.preprocess
     px = sensor.pixel_size
     near = preprocess.near_field_mask(sensor, pre.near_field_m, pre.near_field_mode)
+    col_x = (sensor.fov_x[0] + (np.arange(sensor.width) + 0.5) * px).astype(np.float64)
+    row_y = (sensor.fov_y[0] + (np.arange(sensor.height) + 0.5) * px).astype(np.float64)
     return DetectGeometry(
         key=_geometry_key(sensor, params),
         near_field=near,
         exclusion=calibration.exclusion_mask(
             params.exclusion.mask_path, params.exclusion.polygons_m, sensor
         ),
-        col_x=(sensor.fov_x[0] + (np.arange(sensor.width) + 0.5) * px).astype(np.float64),
-        row_y=(sensor.fov_y[0] + (np.arange(sensor.height) + 0.5) * px).astype(np.float64),
+        col_x=col_x,
+        row_y=row_y,
         keep_u8=np.ascontiguousarray((~near).view(np.uint8)),
+        range_m=np.hypot(col_x[None, :], row_y[:, None]),
     )
 
 
@@ -245,6 +250,11 @@ def band_clusters(
 def _foreground(otsu_mask: NDArray[np.bool_], keep_u8: NDArray[np.uint8]) -> NDArray[np.bool_]:
     """Otsu mask with the near field zeroed (``keep_u8``: 1 outside it), bool (H, W)."""
     return np.bitwise_and(otsu_mask.view(np.uint8), keep_u8).view(bool)
+
+
+def _with_faint(mask: NDArray[np.bool_], faint: NDArray[np.bool_] | None) -> NDArray[np.bool_]:
+    """The Otsu mask with the faint echoes (`preprocess.faint_echoes`) added, when there are any."""
+    return mask if faint is None else mask | faint
 
 
 def _flat_mask(flat: NDArray[np.int64], shape: tuple[int, int]) -> NDArray[np.bool_]:
@@ -385,6 +395,14 @@ def detect_step(
         )
     lap("blur")
     otsu_thr, otsu_mask = preprocess.otsu(blurred)
+    faint: NDArray[np.bool_] | None = None
+    pre = params.preprocess
+    if pre.faint_ratio > 0.0:
+        faint = preprocess.faint_echoes(
+            blurred, otsu_thr, otsu_mask, geo.col_x, geo.row_y, geo.range_m,
+            pre.faint_ratio, pre.faint_min_range_m, pre.faint_min_pixels, pre.faint_ghost_m,
+        )
+        otsu_mask = otsu_mask | faint
     foreground = _foreground(otsu_mask, geo.keep_u8)
     fg_base, fg_recent, fg_recent_frames = _add_foreground(state, foreground)
     lap("otsu")
@@ -534,8 +552,10 @@ def detect_step(
         timings_ms=timings,
         # the masks are remade on access from what the result keeps anyway (same arrays)
         layers=LazyLayers(
-            otsu_mask=lambda: preprocess.above(blurred, otsu_thr),
-            foreground=lambda: _foreground(preprocess.above(blurred, otsu_thr), keep_u8),
+            otsu_mask=lambda: _with_faint(preprocess.above(blurred, otsu_thr), faint),
+            foreground=lambda: _foreground(
+                _with_faint(preprocess.above(blurred, otsu_thr), faint), keep_u8
+            ),
             red_mask=lambda: pats.bands(scores, red_min, blue_min)[0],
             blue_mask=lambda: pats.bands(scores, red_min, blue_min)[1],
             candidate_mask=lambda: _flat_mask(cand_flat, shape),
