@@ -209,6 +209,10 @@ def simulated_ceiling(minutes: float = 30.0, seed: int = 2) -> dict[str, Any]:
     steps, i.e. a sharp turn), ``paused``, ``walk``. Pauses and turns are drawn per step with
     fixed probabilities (memoryless), so nothing in the history announces them; the cv forecast
     (the simulator's own velocity) is the most likely future of every row.
+
+    ``shortened``: the cv forecast moved back along the heading by d metres (d = 0 .. 0.30 m),
+    the best a point forecast can do for hits by hedging towards a stop: for each d its hit rate
+    and RMSE, so the hit-rate / RMSE trade-off of hedging is on record.
     """
     from pipeline.sim.trajectories import TrajectoryParams, simulate
 
@@ -217,12 +221,18 @@ def simulated_ceiling(minutes: float = 30.0, seed: int = 2) -> dict[str, Any]:
     trajs = simulate(prm, minutes * 60.0, np.random.default_rng(seed))
     errs: list[float] = []
     kinds: list[str] = []
+    now: list[NDArray[np.float64]] = []
+    disp: list[NDArray[np.float64]] = []
+    fut: list[NDArray[np.float64]] = []
     thr = np.radians(12.0)
     for tr in trajs:
         v, p = tr.v, tr.paused
         hd = np.arctan2(v[:, 1], v[:, 0])
         for i in range(len(tr.xy) - k1):
             e = float(np.hypot(*(tr.xy[i] + v[i] * k1 * prm.dt - tr.xy[i + k1])))
+            now.append(tr.xy[i])
+            disp.append(v[i] * k1 * prm.dt)
+            fut.append(tr.xy[i + k1])
             if p[i] and not p[i + 1 : i + k1].all():
                 kind = "restart"
             elif not p[i] and p[i + 1 : i + k1].any():
@@ -243,6 +253,14 @@ def simulated_ceiling(minutes: float = 30.0, seed: int = 2) -> dict[str, Any]:
     n = err.shape[0]
     ev = sum(out["by_kind"][k]["cv_misses"] for k in ("pause_onset", "restart"))
     out["hit_rate_if_every_turn_and_walk_row_hit"] = 1.0 - ev / n
+    xy0, dv, xy1 = np.array(now).reshape(-1, 2), np.array(disp).reshape(-1, 2), np.array(fut).reshape(-1, 2)
+    length = np.hypot(dv[:, 0], dv[:, 1])
+    unit = dv / np.maximum(length, 1e-12)[:, None]
+    out["shortened"] = []
+    for d in np.arange(0.0, 0.301, 0.03):
+        fc = xy0 + np.maximum(length - d, 0.0)[:, None] * unit
+        s = summarize(np.hypot(*(fc - xy1).T))
+        out["shortened"].append({"d_m": round(float(d), 2), "hit_rate": s["hit_rate"], "rmse_m": s["rmse_m"]})
     return out
 
 

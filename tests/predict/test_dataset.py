@@ -187,3 +187,9 @@ def test_simulated_ceiling_classifies_every_row() -> None:
     assert sum(k["n"] for k in kinds.values()) == rep["cv"]["n"] > 300
     assert sum(k["cv_misses"] for k in kinds.values()) == rep["cv"]["n"] - rep["cv"]["hits"]
     assert kinds["paused"]["cv_misses"] == 0 and kinds["walk"]["cv_misses"] <= 1
+    # hedging: d = 0 is the cv forecast itself; shortening by more than any 1 s walk (0.30 m
+    # vs >= 0.5 m/s) loses hits on walking rows
+    short = rep["shortened"]
+    assert short[0]["d_m"] == 0.0 and short[0]["hit_rate"] == rep["cv"]["hit_rate"]
+    assert short[0]["rmse_m"] == rep["cv"]["rmse_m"]
+    assert short[-1]["d_m"] == 0.3 and short[-1]["hit_rate"] < short[0]["hit_rate"]
