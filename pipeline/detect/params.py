@@ -27,7 +27,7 @@ class PreprocessParams(_Stage):
     faint_ratio: float = Field(
         default=0.0,
         ge=0.0,
-        lt=1.0,
+        le=0.95,
         description="isolated faint echoes: connected regions of the blurred image above this "
         "share of the Otsu threshold that hold no pixel above it are foreground too (far walkers "
         "whose echo fell below a threshold set by near, bright returns); 0 = off (Otsu only)",
@@ -36,7 +36,7 @@ class PreprocessParams(_Stage):
         default=2.0, ge=0.0, le=20.0, description="faint echoes count only beyond this range (m)"
     )
     faint_min_pixels: int = Field(
-        default=200, ge=1, le=1_000_000, description="smallest faint region (pixels)"
+        default=200, ge=1, le=20_000, description="smallest faint region (pixels)"
     )
     faint_ghost_m: float = Field(
         default=0.8,

@@ -79,6 +79,7 @@ def faint_echoes(
     out = np.zeros(blurred.shape, dtype=bool)
     if ratio <= 0.0:
         return out
+    strong = np.asarray(strong, dtype=bool)
     low = (blurred > ratio * threshold).view(np.uint8)
     n, lab, stats, _ = cv2.connectedComponentsWithStats(low, connectivity=8)
     if n <= 1:
@@ -102,8 +103,11 @@ def _strong_in_front(
     row_y: NDArray[np.float64],
     ghost_m: float,
 ) -> bool:
-    """Whether ``strong`` has a pixel up to ``ghost_m`` nearer than region ``c`` of ``lab``
-    (bounding box ``box`` = x, y, w, h in pixels) at a bearing inside the region's span."""
+    """Whether ``strong`` (bool (H, W)) has a pixel up to ``ghost_m`` (m) nearer to the sensor
+    than region ``c`` of the label image ``lab`` (int32 (H, W); bounding box ``box`` = x, y, w,
+    h in pixels) at a bearing inside the region's span; ``col_x`` (W,) / ``row_y`` (H,) are
+    pixel-centre coordinates (m). Only the bounding box of that sector is searched when the
+    image lies in front of the sensor (every y > 0, bearings inside (-pi/2, pi/2))."""
     x0, y0, w, h = (int(v) for v in box[:4])
     rr, cc = np.nonzero(lab[y0 : y0 + h, x0 : x0 + w] == c)
     xs, ys = col_x[cc + x0], row_y[rr + y0]
@@ -119,6 +123,8 @@ def _strong_in_front(
     px = float(col_x[1] - col_x[0]) if col_x.size > 1 else 1.0
     c_lo, c_hi = np.searchsorted(col_x, [min(cx) - px, max(cx) + px])
     r_lo, r_hi = np.searchsorted(row_y, [min(cy) - px, max(cy) + px])
+    if row_y[0] <= 0.0:  # a view reaching beside / behind the sensor: search everything
+        c_lo, c_hi, r_lo, r_hi = 0, col_x.size, 0, row_y.size
     win = strong[r_lo:r_hi, c_lo:c_hi]
     if not win.any():
         return False

@@ -97,6 +97,37 @@ def test_a_faint_region_beside_a_bright_echo_is_not_a_ghost(sensor: SensorConfig
     assert _at(_run(img, sensor, min_range_m=1.5), sensor, r * np.sin(a), r * np.cos(a))
 
 
+def test_ghost_rule_looks_in_front_only_and_across_bearing_zero(sensor: SensorConfig) -> None:
+    # a bright echo 0.3 m *behind* a faint region does not veto it
+    img = np.zeros((sensor.height, sensor.width), dtype=np.uint8)
+    _disc(img, sensor, 1.0, 2.4, 0.12, 70)
+    _disc(img, sensor, 1.0 * 2.7 / 2.4 + 0.0, 2.7, 0.05, 200)
+    assert _at(_run(img, sensor, min_pixels=50), sensor, 1.0, 2.4)
+    # a wide faint arc across bearing 0 with a bright spot straight ahead 0.3 m in front of its
+    # nearest point: the part of the sector at bearing 0 is the farthest from the corners
+    img = np.zeros((sensor.height, sensor.width), dtype=np.uint8)
+    x, y = pixel_grid_m(sensor)
+    r, az = np.hypot(x, y), np.arctan2(x, y)
+    img[(r >= 3.0) & (r <= 3.1) & (np.abs(az) <= np.radians(40))] = 70
+    img[np.hypot(x, y - 2.72) <= 0.02] = 200
+    assert not _at(_run(img, sensor), sensor, 0.0, 3.05)
+    img[np.hypot(x, y - 2.72) <= 0.02] = 0
+    assert _at(_run(img, sensor), sensor, 0.0, 3.05)
+
+
+def test_a_view_beside_the_sensor_is_searched_whole() -> None:
+    side = SensorConfig(fov_y=(-1.0, 2.5))  # y <= 0: bearings beyond +-90 deg
+    img = np.zeros((side.height, side.width), dtype=np.uint8)
+    x, y = pixel_grid_m(side)
+    r, az = np.hypot(x, y), np.arctan2(x, y)
+    arc = (r >= 2.0) & (r <= 2.1) & (az >= np.radians(50)) & (az <= np.radians(130))
+    img[arc] = 70
+    img[np.hypot(x - 1.95, y - 0.0) <= 0.03] = 200  # 1.95 m out at bearing 90 deg: in front
+    geo = make_geometry(side, DetectParams())
+    out = faint_echoes(img, THR, img > THR, geo.col_x, geo.row_y, geo.range_m, 0.6, 1.0, 50, 0.8)
+    assert not out[arc].any()
+
+
 def test_only_the_part_beyond_the_minimum_range_counts(sensor: SensorConfig) -> None:
     img = np.zeros((sensor.height, sensor.width), dtype=np.uint8)
     _disc(img, sensor, 0.0, 2.0, 0.2, 70)  # range 1.8 .. 2.2 m
@@ -108,7 +139,7 @@ def test_only_the_part_beyond_the_minimum_range_counts(sensor: SensorConfig) -> 
 def test_params_are_checked() -> None:
     assert PreprocessParams().faint_ratio == 0.0  # off by default (the dissertation: Otsu only)
     with pytest.raises(ValidationError, match="faint_ratio"):
-        PreprocessParams(faint_ratio=1.0)
+        PreprocessParams(faint_ratio=0.96)
     with pytest.raises(ValidationError, match="faint_min_pixels"):
         PreprocessParams(faint_min_pixels=0)
 
@@ -122,7 +153,9 @@ def test_detector_foreground_gains_the_faint_echo_only_when_asked(sensor: Sensor
     on = Detector(sensor, DetectParams.model_validate({"preprocess": {"faint_ratio": 0.3}})).step(frame)
     # Otsu alone leaves the far echo out (its blurred level is below the threshold) ...
     assert off.otsu_threshold == on.otsu_threshold
-    assert off.blurred[int((3.0 - 0.1) / 0.01), int((1.5 + 3.0) / 0.01)] <= off.otsu_threshold
+    far = np.zeros(off.blurred.shape, dtype=bool)
+    _disc(far.view(np.uint8), sensor, 1.5, 3.0, 0.02, 1)
+    assert off.blurred[far].max() <= off.otsu_threshold
     assert not _at(off.foreground, sensor, 1.5, 3.0)
     # ... and the faint rule brings it in, in the Otsu mask and the foreground layers alike
     assert _at(on.foreground, sensor, 1.5, 3.0) and _at(on.otsu_mask, sensor, 1.5, 3.0)

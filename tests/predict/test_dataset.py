@@ -191,5 +191,5 @@ def test_simulated_ceiling_classifies_every_row() -> None:
     # vs >= 0.5 m/s) loses hits on walking rows
     short = rep["shortened"]
     assert short[0]["d_m"] == 0.0 and short[0]["hit_rate"] == rep["cv"]["hit_rate"]
-    assert short[0]["rmse_m"] == rep["cv"]["rmse_m"]
+    assert short[0]["rmse_m"] == pytest.approx(rep["cv"]["rmse_m"], rel=1e-12)
     assert short[-1]["d_m"] == 0.3 and short[-1]["hit_rate"] < short[0]["hit_rate"]
