@@ -24,7 +24,12 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--out", required=True, help="checkpoint to write (.pt)")
     p.add_argument("--init", default=None, help="checkpoint to fine-tune from")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--epochs", type=int, default=30, help="maximum epochs (early stopping, patience 5)")
+    p.add_argument("--epochs", type=int, default=30, help="maximum epochs (early stopping, --patience)")
+    p.add_argument("--patience", type=int, default=5,
+                   help="early stopping: epochs without a better validation score (Table III: 5)")
+    p.add_argument("--lr-patience", type=int, default=2,
+                   help="ReduceLROnPlateau: epochs without a better validation loss before the "
+                   "learning rate is halved (default 2)")
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--threads", type=int, default=1, help="torch CPU threads (1: fastest on a shared machine)")
     p.add_argument("--time-budget", type=float, default=None, help="stop after this many seconds")
@@ -112,10 +117,15 @@ def _train(args: argparse.Namespace) -> int:
     from pipeline.predict.train import TrainConfig
 
     loss, mse_weight = init_loss(args.init, args.loss, args.mse_weight)
+    if args.patience < 1 or args.lr_patience < 0:
+        raise ValueError(
+            f"--patience {args.patience} / --lr-patience {args.lr_patience}: expected >= 1 / >= 0"
+        )
     cfg = TrainConfig(
         epochs=args.epochs, lr=args.lr, seed=args.seed, threads=args.threads,
         time_budget_s=args.time_budget, mirror=args.mirror, loss=loss,
-        mse_weight=mse_weight, select=args.select,
+        mse_weight=mse_weight, select=args.select, patience=args.patience,
+        lr_patience=args.lr_patience,
     )
     meta = train_and_save(
         args.train, args.val, args.out, cfg, init_path=args.init,

@@ -51,7 +51,13 @@ DEFAULT_PARAMS = "pipeline/profiles/tracking_tuned.json"
 SESSION_SECONDS = 60.0
 # `train` options of the shipped pipeline model (after --train/--val/--out/--seed); see
 # docs/prediction.md "Training for hits" for what was measured
-PIPELINE_RECIPE = ("--mirror", "--epochs", "100", "--loss", "mdn", "--mixture", "3")
+# the mixture's likelihood has a long plateau (every component wide) before it learns narrow
+# components for standing walkers; halving the learning rate after 2 flat epochs (the default)
+# froze all 3 seeds on it with the faint-echo tracks, so this recipe waits longer
+PIPELINE_RECIPE = (
+    "--mirror", "--epochs", "100", "--loss", "mdn", "--mixture", "3",
+    "--lr-patience", "6", "--patience", "12",
+)
 MSE_RECIPE = ("--mirror", "--epochs", "100")  # Table III loss on the same data, for comparison
 # a second mode-seeking candidate: fewer hits than the best mixture seed, but the same result
 # for every seed measured and a lower RMSE (the safety net if every mixture seed fails)

@@ -74,3 +74,15 @@ def test_train_then_evaluate_json(tmp_path: Path, capsys: pytest.CaptureFixture[
     _, _, meta = load_checkpoint(model)
     assert meta["training"]["config"]["seed"] == 1 and meta["data"]["train"]["rows"] == 160
     assert meta["metrics"]["val"]["results"]["lstm"]["n"] == n
+    cfg = meta["training"]["config"]
+    assert cfg["patience"] == 5 and cfg["lr_patience"] == 2  # Table III's early stopping, defaults
+
+    # the schedule options reach the training config, and bad ones are refused by name
+    m2 = tmp_path / "m2.pt"
+    assert main(args + ["--out", str(m2), "--epochs", "1", "--no-progress", "--patience", "9",
+                        "--lr-patience", "4"]) == 0
+    cfg2 = load_checkpoint(m2)[2]["training"]["config"]
+    assert cfg2["patience"] == 9 and cfg2["lr_patience"] == 4
+    capsys.readouterr()
+    assert main(args + ["--out", str(tmp_path / "m3.pt"), "--patience", "0", "--no-progress"]) == 2
+    assert "--patience 0" in capsys.readouterr().err and not (tmp_path / "m3.pt").exists()

@@ -32,7 +32,7 @@ def test_recipes_are_valid_train_options() -> None:
     predict_cli.register(ap.add_subparsers())
     base = ["train", "--train", "a.csv", "--val", "b.csv", "--out", "m.pt"]
     a = ap.parse_args([*base, *PIPELINE_RECIPE])
-    assert a.loss != "mse" and a.mirror
+    assert a.loss != "mse" and a.mirror and a.lr_patience > 2 and a.patience > 5
     h = ap.parse_args([*base, *SOFTHIT_RECIPE])
     assert h.loss == "softhit" and h.mse_weight > 0
     m = ap.parse_args([*base, *MSE_RECIPE])
