@@ -77,40 +77,44 @@ def faint_echoes(
     0 returns an empty mask.
     """
     out = np.zeros(blurred.shape, dtype=bool)
-    if ratio <= 0.0:
+    if ratio <= 0.0 or threshold <= 0.0:  # threshold 0: every region holds a strong pixel
         return out
     strong = np.asarray(strong, dtype=bool)
-    low = (blurred > ratio * threshold).view(np.uint8)
-    n, lab, stats, _ = cv2.connectedComponentsWithStats(low, connectivity=8)
+    # uint8 > t  <=>  uint8 > floor(t), which is what cv2.threshold does on 8-bit images
+    _, low = cv2.threshold(np.asarray(blurred, dtype=np.uint8), ratio * threshold, 1, cv2.THRESH_BINARY)
+    n, lab = cv2.connectedComponents(low, connectivity=8)
     if n <= 1:
         return out
-    ok = stats[:, cv2.CC_STAT_AREA] >= min_pixels
-    ok[np.unique(lab[strong])] = False
+    # work on the (sparse) pixels above the low threshold only: labels, areas, strong members
+    w = blurred.shape[1]
+    flat = np.flatnonzero(low.view(bool))
+    labs = np.asarray(lab).ravel()[flat]
+    ok = np.bincount(labs, minlength=n) >= min_pixels
+    ok[labs[strong.ravel()[flat]]] = False
     ok[0] = False
-    if ghost_m > 0.0:
-        for c in np.flatnonzero(ok).tolist():
-            if _strong_in_front(np.asarray(lab), stats[c], c, strong, col_x, row_y, ghost_m):
-                ok[c] = False
-    return np.asarray(ok[lab] & (range_m >= min_range_m))
+    for c in np.flatnonzero(ok).tolist():
+        rr, cc = np.divmod(flat[labs == c], w)
+        if ghost_m > 0.0 and _strong_in_front(rr, cc, strong, col_x, row_y, ghost_m):
+            continue
+        far = range_m[rr, cc] >= min_range_m
+        out[rr[far], cc[far]] = True
+    return out
 
 
 def _strong_in_front(
-    lab: NDArray[np.int32],
-    box: NDArray[np.int32],
-    c: int,
+    rows: NDArray[np.intp],
+    cols: NDArray[np.intp],
     strong: NDArray[np.bool_],
     col_x: NDArray[np.float64],
     row_y: NDArray[np.float64],
     ghost_m: float,
 ) -> bool:
     """Whether ``strong`` (bool (H, W)) has a pixel up to ``ghost_m`` (m) nearer to the sensor
-    than region ``c`` of the label image ``lab`` (int32 (H, W); bounding box ``box`` = x, y, w,
-    h in pixels) at a bearing inside the region's span; ``col_x`` (W,) / ``row_y`` (H,) are
-    pixel-centre coordinates (m). Only the bounding box of that sector is searched when the
-    image lies in front of the sensor (every y > 0, bearings inside (-pi/2, pi/2))."""
-    x0, y0, w, h = (int(v) for v in box[:4])
-    rr, cc = np.nonzero(lab[y0 : y0 + h, x0 : x0 + w] == c)
-    xs, ys = col_x[cc + x0], row_y[rr + y0]
+    than the region of pixels ``rows``, ``cols`` (K,) at a bearing inside the region's span;
+    ``col_x`` (W,) / ``row_y`` (H,) are pixel-centre coordinates (m). Only the bounding box of
+    that sector is searched when the image lies in front of the sensor (every y > 0, bearings
+    inside (-pi/2, pi/2))."""
+    xs, ys = col_x[cols], row_y[rows]
     az = np.arctan2(xs, ys)
     a0, a1 = float(az.min()), float(az.max())
     r0 = float(np.hypot(xs, ys).min())
