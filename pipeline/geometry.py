@@ -52,6 +52,17 @@ def range_azimuth_grid(sensor: SensorConfig) -> tuple[NDArray[np.float64], NDArr
     return np.hypot(x, y), np.arctan2(x, y)
 
 
+def bearing_span(
+    rows: NDArray[np.integer], cols: NDArray[np.integer], col_x: NDArray[np.float64], row_y: NDArray[np.float64]
+) -> tuple[float, float, float]:
+    """(smallest bearing, largest bearing, nearest range) of the pixels ``rows``, ``cols`` (K,),
+    K >= 1, given the pixel-centre coordinates ``col_x`` (W,) / ``row_y`` (H,) in metres; bearings
+    in rad (0 along +y, positive towards +x), range in m from the sensor at the origin."""
+    xs, ys = col_x[cols], row_y[rows]
+    az = np.arctan2(xs, ys)
+    return float(az.min()), float(az.max()), float(np.hypot(xs, ys).min())
+
+
 def polar_to_cartesian(r: ArrayLike, theta: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Range / azimuth (theta from +y towards +x) -> (x, y) metres."""
     rr = np.asarray(r, dtype=np.float64)

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pipeline.config import SensorConfig
-from pipeline.geometry import pixel_grid_m
+from pipeline.geometry import bearing_span, pixel_grid_m
 
 
 def gaussian_ksize(sigma: float) -> int:
@@ -114,10 +114,7 @@ def _strong_in_front(
     ``col_x`` (W,) / ``row_y`` (H,) are pixel-centre coordinates (m). Only the bounding box of
     that sector is searched when the image lies in front of the sensor (every y > 0, bearings
     inside (-pi/2, pi/2))."""
-    xs, ys = col_x[cols], row_y[rows]
-    az = np.arctan2(xs, ys)
-    a0, a1 = float(az.min()), float(az.max())
-    r0 = float(np.hypot(xs, ys).min())
+    a0, a1, r0 = bearing_span(rows, cols, col_x, row_y)
     r_near = max(r0 - ghost_m, 0.0)
     # the sector in front lies inside the bounding box of its corners (and of bearing 0's
     # farthest point when it spans bearing 0)

@@ -57,6 +57,7 @@ from pipeline.detect.types import (
     Removal,
 )
 from pipeline.frames import Frame, FrameSizeError
+from pipeline.geometry import bearing_span
 
 
 @dataclass(frozen=True)
@@ -252,11 +253,6 @@ def _foreground(otsu_mask: NDArray[np.bool_], keep_u8: NDArray[np.uint8]) -> NDA
     return np.bitwise_and(otsu_mask.view(np.uint8), keep_u8).view(bool)
 
 
-def _with_faint(mask: NDArray[np.bool_], faint: NDArray[np.bool_] | None) -> NDArray[np.bool_]:
-    """The Otsu mask with the faint echoes (`preprocess.faint_echoes`) added, when there are any."""
-    return mask if faint is None else mask | faint
-
-
 def _flat_mask(flat: NDArray[np.int64], shape: tuple[int, int]) -> NDArray[np.bool_]:
     """Bool (H, W) mask of the pixels with flat indices ``flat``."""
     out = np.zeros(shape, dtype=bool)
@@ -280,11 +276,7 @@ def _shadowed(cl: Cluster, blue: Sequence[Detection], margin_m: float, geo: Dete
     passing in front shadows part of a static echo, which then fluctuates like a live one."""
     if not blue:
         return False
-    xs = geo.col_x[cl.cols]
-    ys = geo.row_y[cl.rows]
-    az = np.arctan2(xs, ys)
-    r_min = float(np.min(np.hypot(xs, ys)))
-    a0, a1 = float(az.min()), float(az.max())
+    a0, a1, r_min = bearing_span(cl.rows, cl.cols, geo.col_x, geo.row_y)
     for d in blue:
         r = float(np.hypot(d.x, d.y))
         if r >= r_min or r <= 0.0:
@@ -395,14 +387,14 @@ def detect_step(
         )
     lap("blur")
     otsu_thr, otsu_mask = preprocess.otsu(blurred)
-    faint: NDArray[np.bool_] | None = None
+    with_faint: NDArray[np.bool_] | None = None  # the Otsu mask plus the faint echoes
     pre = params.preprocess
     if pre.faint_ratio > 0.0:
         faint = preprocess.faint_echoes(
             blurred, otsu_thr, otsu_mask, geo.col_x, geo.row_y, geo.range_m,
             pre.faint_ratio, pre.faint_min_range_m, pre.faint_min_pixels, pre.faint_ghost_m,
         )
-        otsu_mask = otsu_mask | faint
+        otsu_mask = with_faint = otsu_mask | faint
     foreground = _foreground(otsu_mask, geo.keep_u8)
     fg_base, fg_recent, fg_recent_frames = _add_foreground(state, foreground)
     lap("otsu")
@@ -550,11 +542,12 @@ def detect_step(
         detections=tuple(detections),
         warming_up=warming,
         timings_ms=timings,
-        # the masks are remade on access from what the result keeps anyway (same arrays)
+        # the masks are remade on access from what the result keeps anyway (same arrays); with
+        # faint echoes the Otsu mask cannot be remade from the threshold, so it is kept
         layers=LazyLayers(
-            otsu_mask=lambda: _with_faint(preprocess.above(blurred, otsu_thr), faint),
+            otsu_mask=(lambda: preprocess.above(blurred, otsu_thr)) if with_faint is None else with_faint,
             foreground=lambda: _foreground(
-                _with_faint(preprocess.above(blurred, otsu_thr), faint), keep_u8
+                preprocess.above(blurred, otsu_thr) if with_faint is None else with_faint, keep_u8
             ),
             red_mask=lambda: pats.bands(scores, red_min, blue_min)[0],
             blue_mask=lambda: pats.bands(scores, red_min, blue_min)[1],

@@ -219,7 +219,6 @@ def simulated_ceiling(minutes: float = 30.0, seed: int = 2) -> dict[str, Any]:
     prm = TrajectoryParams()
     k1 = int(round(prm.rate_hz))
     trajs = simulate(prm, minutes * 60.0, np.random.default_rng(seed))
-    errs: list[float] = []
     kinds: list[str] = []
     now: list[NDArray[np.float64]] = []
     disp: list[NDArray[np.float64]] = []
@@ -229,7 +228,6 @@ def simulated_ceiling(minutes: float = 30.0, seed: int = 2) -> dict[str, Any]:
         v, p = tr.v, tr.paused
         hd = np.arctan2(v[:, 1], v[:, 0])
         for i in range(len(tr.xy) - k1):
-            e = float(np.hypot(*(tr.xy[i] + v[i] * k1 * prm.dt - tr.xy[i + k1])))
             now.append(tr.xy[i])
             disp.append(v[i] * k1 * prm.dt)
             fut.append(tr.xy[i + k1])
@@ -242,9 +240,9 @@ def simulated_ceiling(minutes: float = 30.0, seed: int = 2) -> dict[str, Any]:
             else:
                 dh = np.abs((np.diff(hd[i : i + k1]) + np.pi) % (2 * np.pi) - np.pi)
                 kind = "turn" if dh.max() > thr else "walk"
-            errs.append(e)
             kinds.append(kind)
-    err = np.array(errs)
+    xy0, dv, xy1 = np.array(now).reshape(-1, 2), np.array(disp).reshape(-1, 2), np.array(fut).reshape(-1, 2)
+    err = np.hypot(*(xy0 + dv - xy1).T)  # the cv forecast's error of every row
     kk = np.array(kinds)
     out: dict[str, Any] = {"minutes": minutes, "seed": seed, "cv": summarize(err), "by_kind": {}}
     for k in ("walk", "paused", "turn", "pause_onset", "restart"):
@@ -253,7 +251,6 @@ def simulated_ceiling(minutes: float = 30.0, seed: int = 2) -> dict[str, Any]:
     n = err.shape[0]
     ev = sum(out["by_kind"][k]["cv_misses"] for k in ("pause_onset", "restart"))
     out["hit_rate_if_every_turn_and_walk_row_hit"] = 1.0 - ev / n
-    xy0, dv, xy1 = np.array(now).reshape(-1, 2), np.array(disp).reshape(-1, 2), np.array(fut).reshape(-1, 2)
     length = np.hypot(dv[:, 0], dv[:, 1])
     unit = dv / np.maximum(length, 1e-12)[:, None]
     out["shortened"] = []
