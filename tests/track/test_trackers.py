@@ -464,6 +464,30 @@ def test_static_min_points_retires_a_slow_track_on_small_detections() -> None:
     assert 2 in set().union(*res[500][:8])  # the sliver was a track while it moved
 
 
+def test_tuned_profile_keeps_a_far_walker_who_stops() -> None:
+    """A far walker's echo is small (400 pixels) but live (liveness 8). It walks for 2 s, stands
+    for 3 s and walks on: the tuned profile (static_min_points 0; with the old 500 the slow
+    track was retired the moment it stopped) keeps one ID for the whole walk, reported in every
+    frame after confirmation; with static_min_points 500 the walker loses its ID when it stops."""
+    from pipeline.detect.profiles import load_profile
+    from pipeline.detect.types import MetreBox
+
+    tuned = load_profile("tracking_tuned").tracker
+    assert tuned.kalman.static_min_points == 0
+    xs = [-1.0 + 0.25 * k for k in range(8)] + [1.0] * 12 + [1.0 + 0.25 * k for k in range(1, 9)]
+
+    def frames() -> list[list[Detection]]:
+        return [[Detection(x=x, y=2.6, n_points=400, extent_m=0.3, liveness=8.0,
+                           box_m=MetreBox(x - 0.15, 2.45, x + 0.15, 2.75))] for x in xs]
+
+    got = _ids_per_frame(tuned, frames())
+    assert all(ids == {1} for ids in got[3:])
+    kal = tuned.kalman.model_copy(update={"static_min_points": 500})
+    old = tuned.model_copy(update={"kalman": kal})
+    got_old = _ids_per_frame(old, frames())
+    assert any(ids == set() for ids in got_old[8:20])  # gone while it stands
+
+
 def _live(x: float, y: float, liveness: float, band: str = "blue") -> Detection:
     from pipeline.detect.types import MetreBox
 
