@@ -102,6 +102,14 @@ class DisplacementLSTM(nn.Module):
             with torch.no_grad():
                 self.head.weight.mul_(0.1)
                 self.head.bias.zero_()
+        if arch.mixture:
+            # break the components' symmetry: identical components get identical gradients
+            # and train as one wide Gaussian for tens of epochs (the likelihood's plateau);
+            # start them at different widths, from 0.3 down to 0.03 x disp_scale (0.75 m to
+            # 7.5 cm at the default scale), so a narrow one can take the standing walkers
+            with torch.no_grad():
+                widths = torch.logspace(np.log10(0.3), np.log10(0.03), arch.mixture)
+                self.head.bias.view(arch.mixture, 4)[:, 2] = torch.log(widths)
 
     def mixture_params(
         self, y: torch.Tensor, x: torch.Tensor

@@ -91,6 +91,32 @@ def test_mixture_nll_known_value_and_mode_readout(rng: np.random.Generator) -> N
     np.testing.assert_allclose(model.readout(torch.zeros(3, 4), x).detach().numpy(), [[0.0, 2.0]] * 3)
 
 
+def test_mixture_components_start_at_different_widths() -> None:
+    """A fresh mixture head is not symmetric: with zero inputs its K components share the cv
+    mean but start at widths 0.3 .. 0.03 (log-spaced, in units of disp_scale), so the
+    likelihood's gradient differs between them from the first step; the readout (highest
+    density peak) is then the narrowest one. Without the asymmetry every component got the
+    same gradient and training sat on a plateau (docs/prediction.md)."""
+    from pipeline.predict.lstm import Arch, DisplacementLSTM
+
+    model = DisplacementLSTM(Arch(hidden=8, layers=1, mixture=3))
+    with torch.no_grad():
+        model.head.weight.zero_()
+    x = torch.tensor([[0.0, 0.0, 0.4, -0.2]])
+    mu, log_sig, logit = model.mixture_params(torch.zeros(1, 8), x)
+    np.testing.assert_allclose(log_sig.exp().detach().numpy(), [[0.3, 0.3 * 0.1**0.5, 0.03]], rtol=1e-5)
+    np.testing.assert_allclose(mu.detach().numpy(), [[[0.4, -0.2]] * 3], atol=1e-7)  # residual: the cv step
+    assert logit.abs().max().item() == 0.0
+    # gradients of the likelihood of one target differ between the components
+    from pipeline.predict.train import mixture_nll
+
+    model.zero_grad()
+    mu, log_sig, logit = model.mixture_params(torch.zeros(1, 8), x)
+    mixture_nll(mu, log_sig, logit, torch.tensor([[0.45, -0.2]])).sum().backward()
+    g = model.head.bias.grad.view(3, 4)[:, 2]
+    assert len({round(float(v), 6) for v in g}) == 3
+
+
 def test_mixture_online_matches_whole_sequence(rng: np.random.Generator) -> None:
     from pipeline.predict.api import predict_table
     from pipeline.predict.lstm import Arch, DisplacementLSTM, LSTMPredictor, Norm
