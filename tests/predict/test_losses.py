@@ -113,7 +113,9 @@ def test_mixture_components_start_at_different_widths() -> None:
     model.zero_grad()
     mu, log_sig, logit = model.mixture_params(torch.zeros(1, 8), x)
     mixture_nll(mu, log_sig, logit, torch.tensor([[0.45, -0.2]])).sum().backward()
-    g = model.head.bias.grad.view(3, 4)[:, 2]
+    grad = model.head.bias.grad
+    assert grad is not None
+    g = grad.view(3, 4)[:, 2]
     assert len({round(float(v), 6) for v in g}) == 3
 
 
