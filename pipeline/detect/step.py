@@ -399,6 +399,10 @@ def detect_step(
     fg_base, fg_recent, fg_recent_frames = _add_foreground(state, foreground)
     lap("otsu")
 
+    def otsu_layer() -> NDArray[np.bool_]:
+        # with faint echoes the mask cannot be remade from the threshold, so it is kept
+        return preprocess.above(blurred, otsu_thr) if with_faint is None else with_faint
+
     # 2-4. hold, occlusion masking of the update, PaTS, protection cap, bands
     held = pats.hold_indices(state.prev_red, foreground, pp.hold_fraction)
     score_fg = foreground
@@ -542,13 +546,10 @@ def detect_step(
         detections=tuple(detections),
         warming_up=warming,
         timings_ms=timings,
-        # the masks are remade on access from what the result keeps anyway (same arrays); with
-        # faint echoes the Otsu mask cannot be remade from the threshold, so it is kept
+        # the masks are remade on access from what the result keeps anyway (same arrays)
         layers=LazyLayers(
-            otsu_mask=(lambda: preprocess.above(blurred, otsu_thr)) if with_faint is None else with_faint,
-            foreground=lambda: _foreground(
-                preprocess.above(blurred, otsu_thr) if with_faint is None else with_faint, keep_u8
-            ),
+            otsu_mask=otsu_layer,
+            foreground=lambda: _foreground(otsu_layer(), keep_u8),
             red_mask=lambda: pats.bands(scores, red_min, blue_min)[0],
             blue_mask=lambda: pats.bands(scores, red_min, blue_min)[1],
             candidate_mask=lambda: _flat_mask(cand_flat, shape),
