@@ -13,6 +13,8 @@ from collections.abc import Callable, Sequence
 
 from pydantic import ValidationError
 
+from pipeline.config import describe_validation
+
 # Modules that contribute sub-commands (each defines ``register(subparsers)``; the handler is
 # stored as ``func`` on the parsed namespace and returns an exit code).
 COMMAND_MODULES: tuple[str, ...] = (
@@ -43,7 +45,7 @@ def exit_code_of(run: Callable[[], int | None]) -> int:
     try:
         return int(run() or 0)
     except ValidationError as exc:
-        print(f"error: invalid parameters:\n{exc}", file=sys.stderr)
+        print(f"error: invalid parameters: {describe_validation(exc)}", file=sys.stderr)
         return 2
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -9,9 +9,9 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from pipeline.detect.params import DetectParams
 from pipeline.predict.params import PredictorParams
@@ -97,7 +97,7 @@ class SensorConfig(BaseModel):
     @classmethod
     def load(cls, path: str | Path) -> SensorConfig:
         """Load a sensor profile from a JSON or YAML file (errors name the file)."""
-        return cls.model_validate(load_mapping(Path(path)))
+        return validate_mapping(cls, load_mapping(Path(path)), path)
 
 
 class Params(BaseModel):
@@ -115,12 +115,38 @@ class Params(BaseModel):
 
     @classmethod
     def load(cls, path: str | Path) -> Params:
-        """Load params from a JSON or YAML file (errors name the file)."""
-        return cls.model_validate(load_mapping(Path(path)))
+        """Load params from a JSON or YAML file (errors name the file and the fields)."""
+        return validate_mapping(cls, load_mapping(Path(path)), path)
 
 
 class ConfigFileError(ValueError):
     """A profile or params file could not be read or parsed."""
+
+
+_M = TypeVar("_M", bound=BaseModel)
+
+
+def describe_validation(exc: ValidationError, prefix: str = "") -> str:
+    """A pydantic error as one line per field: ``field.path: message (got value)``; the value
+    is shown when it is a short scalar."""
+    parts = []
+    for e in exc.errors():
+        loc = ".".join(str(x) for x in (prefix, *e.get("loc", ())) if str(x)) or "(top level)"
+        val = e.get("input")
+        got = ""
+        if isinstance(val, (bool, int, float, str)) and len(repr(val)) <= 40:
+            got = f" (got {val!r})"
+        parts.append(f"{loc}: {e.get('msg', '')}{got}")
+    return "; ".join(parts)
+
+
+def validate_mapping(cls: type[_M], data: dict[str, Any], path: str | Path, prefix: str = "") -> _M:
+    """``cls.model_validate(data)``, a failure raised as `ConfigFileError` naming the file and
+    every bad field (``prefix``: where ``data`` sits in the root params, e.g. "detect")."""
+    try:
+        return cls.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigFileError(f"{path}: invalid parameters: {describe_validation(exc, prefix)}") from exc
 
 
 def load_mapping(path: Path) -> dict[str, Any]:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pipeline.config import ConfigFileError, Params, load_mapping
+from pipeline.config import ConfigFileError, Params, load_mapping, validate_mapping
 from pipeline.detect.params import DetectParams
 
 PROFILE_DIR = Path(__file__).resolve().parent.parent / "profiles"
@@ -23,8 +23,8 @@ def load_params_file(path: str | Path) -> Params:
     """Root `Params` from a JSON/YAML file holding the root model or only `DetectParams`."""
     data = load_mapping(Path(path))
     if data and set(data) <= {"detect", "tracker", "predictor"}:
-        return Params.model_validate(data)
-    return Params(detect=DetectParams.model_validate(data))
+        return validate_mapping(Params, data, path)
+    return Params(detect=validate_mapping(DetectParams, data, path, prefix="detect"))
 
 
 def load_profile(name: str) -> Params:

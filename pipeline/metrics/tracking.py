@@ -103,18 +103,63 @@ class TrackingScores:
 
 def load_tracks(path: str | Path) -> pd.DataFrame:
     """Read a pipeline tracks CSV (needs t, id, x, y; frame is optional)."""
-    df = pd.read_csv(path)
+    df = _read(path)
     _require(df, ("t", "id", "x", "y"), path)
-    return df
+    return _numeric(df, path, ("t", "x", "y"), ("frame",) if "frame" in df.columns else ())
 
 
 def load_ground_truth(path: str | Path) -> pd.DataFrame:
     """Read a simulator ground-truth CSV (needs frame, t, id, x, y; visible defaults to 1)."""
-    df = pd.read_csv(path)
+    df = _read(path)
     _require(df, ("frame", "t", "id", "x", "y"), path)
+    ints = ("frame", "visible") if "visible" in df.columns else ("frame",)
+    df = _numeric(df, path, ("t", "x", "y"), ints)
     if "visible" not in df.columns:
         df["visible"] = 1
+    elif not df["visible"].isin((0, 1)).all():
+        r = int(np.flatnonzero(~df["visible"].isin((0, 1)).to_numpy())[0])
+        raise ValueError(f"{path}: line {r + 2}: column 'visible' must be 0 or 1, got {df['visible'].iat[r]}")
     return df
+
+
+def _read(path: str | Path) -> pd.DataFrame:
+    """The CSV as text cells (nothing converted yet, so errors can quote the cell)."""
+    try:
+        return pd.read_csv(path, dtype=str, keep_default_na=False, skipinitialspace=True)
+    except FileNotFoundError:
+        raise ValueError(f"{path}: cannot read (No such file or directory)") from None
+    except pd.errors.EmptyDataError:
+        raise ValueError(f"{path}: empty file (expected a CSV header)") from None
+    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: not a readable CSV file ({exc})") from exc
+
+
+def _numeric(
+    df: pd.DataFrame, path: str | Path, floats: tuple[str, ...], ints: tuple[str, ...]
+) -> pd.DataFrame:
+    """Convert the named columns: finite floats / integers; the first bad cell is named by its
+    file line (header = line 1) and column. ``id`` must be non-empty and stays as read."""
+    out = df.copy()
+    ids = out["id"].str.strip()
+    if (ids == "").any():
+        r = int(np.flatnonzero((ids == "").to_numpy())[0])
+        raise ValueError(f"{path}: line {r + 2}: column 'id' is empty")
+    num_ids = pd.to_numeric(ids, errors="coerce")
+    out["id"] = num_ids.astype(np.int64) if num_ids.notna().all() and (num_ids % 1 == 0).all() else ids
+    for col in floats + ints:
+        v = pd.to_numeric(out[col], errors="coerce").to_numpy(dtype=np.float64)
+        bad = ~np.isfinite(v)
+        what = "a finite number"
+        if col in ints:
+            bad |= np.isfinite(v) & (v % 1 != 0)
+            what = "an integer"
+        if bad.any():
+            r = int(np.flatnonzero(bad)[0])
+            raise ValueError(
+                f"{path}: line {r + 2}: column '{col}': {df[col].iat[r]!r} is not {what}"
+            )
+        out[col] = v.astype(np.int64) if col in ints else v
+    return out
 
 
 def _require(df: pd.DataFrame, cols: tuple[str, ...], path: str | Path) -> None:

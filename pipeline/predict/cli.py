@@ -117,10 +117,6 @@ def _train(args: argparse.Namespace) -> int:
     from pipeline.predict.train import TrainConfig
 
     loss, mse_weight = init_loss(args.init, args.loss, args.mse_weight)
-    if args.patience < 1 or args.lr_patience < 0:
-        raise ValueError(
-            f"--patience {args.patience} / --lr-patience {args.lr_patience}: expected >= 1 / >= 0"
-        )
     cfg = TrainConfig(
         epochs=args.epochs, lr=args.lr, seed=args.seed, threads=args.threads,
         time_budget_s=args.time_budget, mirror=args.mirror, loss=loss,

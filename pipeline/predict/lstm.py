@@ -236,17 +236,31 @@ def load_checkpoint(path: str | Path) -> tuple[DisplacementLSTM, Norm, dict[str,
     """Read a checkpoint written by :func:`save_checkpoint` (weights only, no pickled code)."""
     p = str(path)
     try:
-        ck = torch.load(p, map_location="cpu", weights_only=True)
+        with open(p, "rb") as fh:
+            magic = fh.read(4)
     except FileNotFoundError:
         raise ValueError(f"{p}: model file not found") from None
-    except (RuntimeError, OSError, EOFError, pickle.UnpicklingError) as exc:
+    except OSError as exc:
+        raise ValueError(f"{p}: cannot read ({exc.strerror or exc})") from exc
+    if magic != b"PK\x03\x04":  # torch.save writes a zip archive
+        raise ValueError(
+            f"{p}: not a model checkpoint (expected a .pt file written by 'python -m pipeline "
+            "train', which is a zip archive)"
+        )
+    try:
+        ck = torch.load(p, map_location="cpu", weights_only=True)
+    except (RuntimeError, OSError, EOFError, pickle.UnpicklingError, IndexError, ValueError) as exc:
         raise ValueError(f"{p}: not a readable model checkpoint ({exc})") from exc
     if not isinstance(ck, dict) or ck.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"{p}: not an EchoTrack LSTM checkpoint (format {CHECKPOINT_FORMAT})")
-    model = DisplacementLSTM(Arch(**ck["arch"]))
-    model.load_state_dict(ck["state_dict"])
+    try:
+        model = DisplacementLSTM(Arch(**ck["arch"]))
+        model.load_state_dict(ck["state_dict"])
+        norm = Norm(**ck["norm"])
+    except (KeyError, TypeError, RuntimeError) as exc:
+        raise ValueError(f"{p}: damaged EchoTrack LSTM checkpoint ({exc})") from exc
     model.eval()
-    return model, Norm(**ck["norm"]), dict(ck.get("meta", {}))
+    return model, norm, dict(ck.get("meta", {}))
 
 
 # ---------------------------------------------------------------------------------------------

@@ -16,6 +16,7 @@ and ``softhit`` (a smooth count of misses) target the most likely future instead
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -59,6 +60,32 @@ class TrainConfig:
     loss: str = "mse"
     mse_weight: float = 0.0
     select: str = "loss"
+
+    def __post_init__(self) -> None:
+        checks: tuple[tuple[str, float | None, float, bool], ...] = (
+            # (field, value, bound, bound allowed)
+            ("epochs", self.epochs, 1, True),
+            ("batch_size", self.batch_size, 1, True),
+            ("lr", self.lr, 0.0, False),
+            ("weight_decay", self.weight_decay, 0.0, True),
+            ("grad_clip", self.grad_clip, 0.0, False),
+            ("patience", self.patience, 1, True),
+            ("lr_patience", self.lr_patience, 0, True),
+            ("max_len", self.max_len, 1, True),
+            ("threads", self.threads, 1, True),
+            ("time_budget_s", self.time_budget_s, 0.0, False),
+            ("mse_weight", self.mse_weight, 0.0, True),
+        )
+        for name, v, lo, closed in checks:
+            if v is None:
+                continue
+            if not math.isfinite(v) or v < lo or (v == lo and not closed):
+                flag = "--time-budget" if name == "time_budget_s" else "--" + name.replace("_", "-")
+                raise ValueError(
+                    f"training setting {name} ({flag}) = {v}: expected {'>=' if closed else '>'} {lo:g}"
+                )
+        if not 0.0 < self.lr_factor < 1.0:
+            raise ValueError(f"training setting lr_factor = {self.lr_factor}: expected between 0 and 1")
 
 
 DISTANCE_EPS_M = 0.01

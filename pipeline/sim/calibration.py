@@ -6,6 +6,8 @@ All statistics work on 8-bit (H, W) frames in the sensor's Cartesian layout.
 from __future__ import annotations
 
 import math
+import sys
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -107,13 +109,18 @@ def mean_stats(frames: list[NDArray[np.uint8]], sensor: SensorConfig) -> dict[st
 
 def calibration_table(real_dir: str, frames: int = 24, step_s: float = 5.0, seed: int = 1) -> list[tuple[str, float, float]]:
     """(statistic, real mean, rendered lab mean) rows; rendered as in tests/sim/test_calibration.py."""
-    from pathlib import Path
-
+    from pipeline.frames import decode_png
     from pipeline.sim.scenes import load_scene
     from pipeline.sim.session import SceneSimulator
 
     sensor = SensorConfig.model_validate({})
-    real = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in sorted(Path(real_dir).glob("*.png"))]
+    d = Path(real_dir)
+    if not d.is_dir():
+        raise ValueError(f"{d}: no such directory (expected the folder of real sensor PNG frames)")
+    paths = sorted(d.glob("*.png"))
+    if not paths:
+        raise ValueError(f"{d}: no .png files (expected real sensor frames)")
+    real = [decode_png(p.read_bytes(), str(p), sensor) for p in paths]
     sim = SceneSimulator(load_scene("lab"), sensor, frames * step_s, np.random.default_rng(seed))
     rendered = [sim.render(i, step_s * i).image for i in range(frames)]
     a, b = mean_stats([np.asarray(r, np.uint8) for r in real], sensor), mean_stats(rendered, sensor)
@@ -124,11 +131,22 @@ def main(argv: list[str] | None = None) -> int:
     import argparse
 
     ap = argparse.ArgumentParser(prog="python -m pipeline.sim.calibration", description="real vs rendered frame statistics")
-    ap.add_argument("--real", default="../shared/real_frames")
+    ap.add_argument(
+        "--real",
+        default="../shared/real_frames",
+        help="folder of real 600 x 350 sensor PNGs (the three frames of the spec live outside "
+        "the repository, in the workspace's shared/real_frames)",
+    )
     args = ap.parse_args(argv)
-    print("| statistic | real (mean of 3) | rendered lab (24 frames) |")
+    try:
+        rows = calibration_table(args.real)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    n = len(list(Path(args.real).glob("*.png")))
+    print(f"| statistic | real (mean of {n}) | rendered lab (24 frames) |")
     print("|---|---|---|")
-    for k, r, s in calibration_table(args.real):
+    for k, r, s in rows:
         print(f"| {k} | {r:.3f} | {s:.3f} |")
     return 0
 

@@ -124,10 +124,7 @@ def oracle_scores(
         gt_csv = Path(s) / "ground_truth.csv"
         if not gt_csv.is_file():
             raise FileNotFoundError(f"{s}: no ground_truth.csv (expected a rendered session directory)")
-        gt = load_ground_truth(gt_csv)
-        bad = [c for c in ("frame", "t", "x", "y", "visible") if gt[c].isna().any()]
-        if bad:
-            raise ValueError(f"{gt_csv}: empty or NaN values in column(s) {', '.join(bad)}")
+        gt = load_ground_truth(gt_csv)  # checks every cell it needs (file, line, column)
         found = None
         if detections_root is not None:
             dpath = Path(detections_root) / Path(s).name / "detections.csv"

@@ -56,6 +56,20 @@ def test_predict_bad_input_exit_code_2(
     assert str(src) in err and needle in err
 
 
+@pytest.mark.parametrize("content", [b"t,id,x,y\n0,1,0,0\n", b"PK\x03\x04 but not a zip"])
+def test_a_file_that_is_not_a_checkpoint_is_named_exit_code_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], content: bytes
+) -> None:
+    src = tmp_path / "tracks.csv"
+    src.write_text("t,id,x,y\n0,1,0,0\n0.25,1,0.25,0\n")
+    fake = tmp_path / "fake.pt"
+    fake.write_bytes(content)
+    assert main(["predict", str(src), "--out", str(tmp_path / "o.csv"), "--model", str(fake)]) == 2
+    err = capsys.readouterr().err
+    assert f"{fake}: not a" in err and "Traceback" not in err
+    assert not (tmp_path / "o.csv").exists()
+
+
 def test_train_then_evaluate_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     rng = np.random.default_rng(3)
     write_csv(str(tmp_path / "tr.csv"), curved_table(rng, 8, 20, noise=0.02), with_targets=True)
@@ -85,4 +99,4 @@ def test_train_then_evaluate_json(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert cfg2["patience"] == 9 and cfg2["lr_patience"] == 4
     capsys.readouterr()
     assert main(args + ["--out", str(tmp_path / "m3.pt"), "--patience", "0", "--no-progress"]) == 2
-    assert "--patience 0" in capsys.readouterr().err and not (tmp_path / "m3.pt").exists()
+    assert "(--patience) = 0: expected >= 1" in capsys.readouterr().err and not (tmp_path / "m3.pt").exists()

@@ -105,4 +105,4 @@ def test_cli_json_and_clear_errors(tmp_path: Path, capsys: pytest.CaptureFixture
     gt.loc[3, "visible"] = np.nan
     gt.to_csv(bad / "ground_truth.csv", index=False)
     assert main([str(bad)]) == 2
-    assert "NaN values in column(s) visible" in capsys.readouterr().err
+    assert "line 5: column 'visible': '' is not an integer" in capsys.readouterr().err
