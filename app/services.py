@@ -80,6 +80,7 @@ LABELS = ("pedestrian", "noise", "unsure")
 PRESET_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9 _.\-]{0,63}$")
 GT_COLUMNS = ("frame", "t", "id", "x", "y", "vx", "vy", "visible")
 HIT_RADIUS_M = 0.30
+ZIP_MAGIC = b"PK\x03\x04"  # a zip's first local file header
 
 PipelineFactory = Callable[[SensorConfig, Params], Any]
 
@@ -539,15 +540,22 @@ class Services:
             raise TooLarge(
                 f"upload of {total_bytes} bytes exceeds max_upload_bytes={self.settings.max_upload_bytes}"
             )
-        members: list[tuple[str, bytes]] = []
+        # (frame name, bytes, label naming it in messages: the file, or "<zip>:<member path>")
+        members: list[tuple[str, bytes, str]] = []
         gt_text: str | None = None
         zip_sensor: SensorConfig | None = None
-        if len(files) == 1 and files[0].data[:4] == b"PK\x03\x04":
+        zips = [f for f in files if f.data[:4] == ZIP_MAGIC]
+        if zips and len(files) > 1:
+            raise BadInput(
+                f"files: {zips[0].filename} is a zip; a zip must be uploaded alone "
+                f"(send one zip, or PNG files, in field 'files'; this upload has {len(files)} files)"
+            )
+        if zips:
             members, gt_text, zip_sensor = self._read_zip(files[0])
         else:
             for f in files:
                 base = PurePosixPath(f.filename.replace("\\", "/")).name or "unnamed.png"
-                members.append((base, f.data))
+                members.append((base, f.data, base))
         if not members:
             raise BadInput(f"{files[0].filename}: no .png frames found")
         if len(members) > self.settings.max_frames_per_session:
@@ -565,13 +573,13 @@ class Services:
             ts_clash = stamps[clash]
             when = ts_clash.isoformat() if ts_clash is not None else f"t={times[clash]} s"
             raise BadInput(f"duplicate frame timestamp {when}: {ordered[clash - 1]} and {ordered[clash]}")
-        by_name = dict(members)
+        by_name = {m[0]: m for m in members}
         decoded: list[tuple[str, float, datetime | None, bytes, NDArray[np.uint8]]] = []
         notes: list[str] = []
         n = len(ordered)
         for i, (fname, t, ts) in enumerate(zip(ordered, times, stamps, strict=True)):
-            data = by_name[fname]
-            img, w = self._decode(data, fname, cfg)
+            _, data, label = by_name[fname]
+            img, w = self._decode(data, label, cfg)
             if w:
                 notes.extend(w)
                 data = encode_png(img)
@@ -611,7 +619,9 @@ class Services:
         self.bus.emit("upload_progress", session_id=sid, upload_id=upload_id, stage="done", done=n, total=n)
         return UploadOut(upload_id=upload_id, session=out, warnings=notes[:100])
 
-    def _read_zip(self, f: UploadFile) -> tuple[list[tuple[str, bytes]], str | None, SensorConfig | None]:
+    def _read_zip(self, f: UploadFile) -> tuple[list[tuple[str, bytes, str]], str | None, SensorConfig | None]:
+        """PNG members as (base name, bytes, "<zip name>:<member path>" for messages, as the
+        CLI's `ZipSource` names them), ``ground_truth.csv`` text and ``session.json``'s sensor."""
         try:
             zf = zipfile.ZipFile(io.BytesIO(f.data))
         except zipfile.BadZipFile as exc:
@@ -628,7 +638,7 @@ class Services:
                     f"{f.filename}: {declared} bytes uncompressed exceed "
                     f"max_zip_uncompressed_bytes={self.settings.max_zip_uncompressed_bytes}"
                 )
-            members: list[tuple[str, bytes]] = []
+            members: list[tuple[str, bytes, str]] = []
             gt_text: str | None = None
             sensor: SensorConfig | None = None
             budget = self.settings.max_zip_uncompressed_bytes
@@ -646,7 +656,7 @@ class Services:
                 data = self._read_member(zf, info, budget, f.filename)
                 budget -= len(data)
                 if low.endswith(".png"):
-                    members.append((base, data))
+                    members.append((base, data, f"{f.filename}:{raw}"))
                 elif low == "ground_truth.csv":
                     gt_text = data.decode("utf-8", errors="replace")
                 else:

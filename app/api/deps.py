@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Annotated, Any
 
 from fastapi import FastAPI, Path, Request, WebSocket
@@ -54,9 +56,37 @@ def _field(loc: Any) -> str:
     return ".".join(parts)
 
 
+@contextmanager
+def params_in_body(*prefix: str) -> Iterator[None]:
+    """Prefix the fields of a `ParamsInvalid` raised inside with where the params sit in the
+    request body: a run body's ``{"params": {"predictor": {"model_path": ...}}}`` answers
+    ``params.predictor.model_path``, like the body's validation errors (``params.detect...``)."""
+    try:
+        yield
+    except ParamsInvalid as exc:
+        raise ParamsInvalid(
+            [
+                {**e, "field": ".".join([*prefix, str(e["field"])]), "loc": [*prefix, *e.get("loc", [])]}
+                for e in exc.errors
+            ]
+        ) from exc
+
+
+def error_message(exc: BaseException) -> str:
+    """The message of an exception for a ``detail`` field.
+
+    ``str()`` of a `KeyError` is the repr of its key (``"'x'"``), so an exception built with one
+    string argument gives that argument unchanged; anything else gives ``str(exc)``. Quotes
+    inside the message (``... sensor config 'calyo-pulse-lab'``) are kept as written.
+    """
+    if len(exc.args) == 1 and isinstance(exc.args[0], str):
+        return exc.args[0]
+    return str(exc)
+
+
 def install_error_handlers(app: FastAPI) -> None:
     async def simple(_: Request, exc: Exception) -> JSONResponse:
-        return JSONResponse({"detail": str(exc).strip("'\"")}, status_code=error_status(exc))
+        return JSONResponse({"detail": error_message(exc)}, status_code=error_status(exc))
 
     async def params_invalid(_: Request, exc: Exception) -> JSONResponse:
         assert isinstance(exc, ParamsInvalid)

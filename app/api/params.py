@@ -8,7 +8,7 @@ from fastapi import APIRouter, Body, Depends, Path, Response
 from pydantic import BaseModel, ConfigDict
 
 from app import app_version
-from app.api.deps import ERRORS, SessionId, get_services
+from app.api.deps import ERRORS, SessionId, get_services, params_in_body
 from app.schemas import Health, ParamsValid, PresetOut, PresetPut
 from app.services import Services
 from pipeline.config import Params
@@ -59,7 +59,8 @@ def get_preset(name: PresetName, svc: Svc) -> PresetOut:
 
 @router.put("/presets/{name}", response_model=PresetOut, tags=["presets"], responses=ERRORS)
 def put_preset(name: PresetName, body: PresetPut, svc: Svc) -> PresetOut:
-    return svc.put_preset(name, body.params)
+    with params_in_body("params"):
+        return svc.put_preset(name, body.params)
 
 
 @router.delete("/presets/{name}", status_code=204, tags=["presets"], responses=ERRORS)
@@ -72,5 +73,6 @@ def delete_preset(name: PresetName, svc: Svc) -> Response:
 def put_live_params(sid: SessionId, body: LiveParamsPut, svc: Svc) -> Response:
     """Params of the session's live pipeline (the next streamed frame starts a new live run)."""
     svc.get_session(sid)
-    svc.set_live_params(sid, body.params)
+    with params_in_body("params"):
+        svc.set_live_params(sid, body.params)
     return Response(status_code=204)

@@ -7,7 +7,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, Query
 from fastapi.responses import PlainTextResponse
 
-from app.api.deps import ERRORS, MAX_ID, RunId, SessionId, TrackId, get_services
+from app.api.deps import ERRORS, MAX_ID, RunId, SessionId, TrackId, get_services, params_in_body
 from app.schemas import (
     LabelOut,
     LabelPut,
@@ -29,7 +29,8 @@ CSV: dict[int | str, dict[str, Any]] = {200: {"content": {"text/csv": {}}, "desc
 @router.post("/sessions/{sid}/runs", response_model=RunOut, status_code=202, responses=ERRORS)
 def create_run(sid: SessionId, body: RunCreate, svc: Svc) -> RunOut:
     """Queue a batch run (progress in GET /api/runs/{rid} and run_progress events)."""
-    return svc.create_run(sid, body.params, body.preset, body.name)
+    with params_in_body("params"):
+        return svc.create_run(sid, body.params, body.preset, body.name)
 
 
 @router.get("/sessions/{sid}/runs", response_model=list[RunOut], responses=ERRORS)

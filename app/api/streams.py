@@ -32,7 +32,7 @@ from typing import Any
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 from fastapi.concurrency import run_in_threadpool
 
-from app.api.deps import error_status, ws_services
+from app.api.deps import error_message, error_status, ws_services
 from app.api.sessions import parse_frame_meta
 from app.events import AsyncQueueSubscriber, Event
 from app.live import result_json
@@ -140,7 +140,7 @@ async def stream(ws: WebSocket, sid: int) -> None:
                 status = storage.status if storage is not None else error_status(exc)
                 if status == 500:
                     log.exception("storing a streamed frame of session %d failed", sid)
-                detail = str(storage if storage is not None else exc).strip("'\"")
+                detail = error_message(storage if storage is not None else exc)
                 await out.put({"type": "error", "status": status, "seq": seq, "detail": detail})
             else:
                 await out.put(

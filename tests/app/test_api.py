@@ -123,7 +123,7 @@ def test_invalid_params_name_the_field(client: TestClient, session_zip: bytes) -
     r = client.post(
         f"/api/sessions/{sid}/runs", json={"params": {"detect": {"exclusion": {"mask_path": "/etc/passwd"}}}}
     )
-    assert r.status_code == 422 and r.json()["detail"][0]["field"] == "detect.exclusion.mask_path"
+    assert r.status_code == 422 and r.json()["detail"][0]["field"] == "params.detect.exclusion.mask_path"
     assert client.get(f"/api/sessions/{sid}/runs").json() == []
     assert client.get("/api/params/defaults").json()["detect"]["pats"]["red_min"] == 5
     assert "properties" in client.get("/api/params/schema").json()
@@ -192,3 +192,87 @@ def test_cancel_run(client: TestClient, session_zip: bytes) -> None:
     assert r.status_code == 200
     assert svc.wait_run(second.id).status == "cancelled"
     assert svc.wait_run(first.id).status == "done"
+
+
+def _png(width: int, height: int) -> bytes:
+    import numpy as np
+
+    from pipeline.frames import encode_png
+
+    return encode_png(np.zeros((height, width), np.uint8))
+
+
+def test_error_details_keep_their_quotes(client: TestClient, png_frames: list[bytes]) -> None:
+    """Messages that end in a quoted name keep the closing quote (it used to be stripped)."""
+    r = client.post("/api/sessions/upload", files=[("files", ("f000.png", _png(300, 200), "image/png"))],
+                    data={"name": "small"})
+    assert r.status_code == 422
+    assert r.json()["detail"] == (
+        "f000.png: image is 300 x 200 px, expected 600 x 350 px for sensor config 'calyo-pulse-lab'"
+    )
+    r = client.post("/api/sessions/upload", files=[("other", ("x.png", png_frames[0], "image/png"))],
+                    data={"name": "nofiles"})
+    assert r.status_code == 422
+    assert r.json()["detail"] == "files: no files uploaded; send one zip or PNG files in field 'files'"
+    # the same message over the stream websocket
+    sid = client.post("/api/sessions", json={"name": "ws-quotes"}).json()["id"]
+    with client.websocket_connect(f"/api/sessions/{sid}/stream") as ws:
+        ws.send_bytes(_png(300, 200))
+        err = ws.receive_json()
+    assert err["type"] == "error" and err["status"] == 422
+    assert err["detail"] == "frame: image is 300 x 200 px, expected 600 x 350 px for sensor config 'calyo-pulse-lab'"
+    # a message that is a KeyError's repr is still unwrapped, others are kept as written
+    from app.api.deps import error_message
+
+    assert error_message(KeyError("preset 'x' not found")) == "preset 'x' not found"
+    assert error_message(ValueError("'quoted' start and 'end'")) == "'quoted' start and 'end'"
+
+
+def test_upload_error_messages_name_the_right_file(client: TestClient, png_frames: list[bytes]) -> None:
+    """A zip uploaded with other files is refused as such (not "not a PNG"); a corrupt zip
+    member is named "<zip>:<member path>" like the CLI's ZipSource names it."""
+    corr = make_zip(png_frames[:3])
+    r = client.post(
+        "/api/sessions/upload",
+        files=[("files", ("corr.zip", corr, "application/zip")), ("files", ("f.png", png_frames[3], "image/png"))],
+        data={"name": "mixed"},
+    )
+    assert r.status_code == 422
+    assert r.json()["detail"] == (
+        "files: corr.zip is a zip; a zip must be uploaded alone "
+        "(send one zip, or PNG files, in field 'files'; this upload has 2 files)"
+    )
+    # PNG first, zip second: the same answer
+    r = client.post(
+        "/api/sessions/upload",
+        files=[("files", ("f.png", png_frames[3], "image/png")), ("files", ("corr.zip", corr, "application/zip"))],
+        data={"name": "mixed"},
+    )
+    assert r.status_code == 422 and r.json()["detail"].startswith("files: corr.zip is a zip; a zip must be uploaded alone")
+    members = {f"corrupt2/c{i:02d}.png": png_frames[i] for i in range(5)}
+    members["corrupt2/c05.png"] = png_frames[5][: len(png_frames[5]) // 2]
+    bad = make_zip([], extra=members)
+    r = client.post("/api/sessions/upload", files=[("files", ("corrupt.zip", bad, "application/zip"))],
+                    data={"name": "corrupt"})
+    assert r.status_code == 422
+    assert r.json()["detail"].startswith("corrupt.zip:corrupt2/c05.png: "), r.json()["detail"]
+    assert client.get("/api/sessions").json() == []
+
+
+def test_path_params_errors_name_the_body_field(client: TestClient, session_zip: bytes) -> None:
+    """Run, live and preset bodies hold the params under "params": the path-field errors say
+    "params.predictor.model_path" like the body's other errors; /api/params/validate (whose body
+    is the params) keeps "predictor.model_path"."""
+    sid = upload(client, session_zip)["session"]["id"]
+    body = {"params": {"predictor": {"model_path": "/etc/passwd"}}}
+    for method, path in (("POST", f"/api/sessions/{sid}/runs"), ("PUT", f"/api/sessions/{sid}/live"),
+                         ("PUT", "/api/presets/paths")):
+        r = client.request(method, path, json=body)
+        assert r.status_code == 422, (path, r.text)
+        err = r.json()["detail"][0]
+        assert (err["field"], err["loc"]) == ("params.predictor.model_path", ["params", "predictor", "model_path"]), path
+        assert r.json()["message"].startswith("params.predictor.model_path: file paths are not accepted")
+    r = client.post("/api/params/validate", json=body["params"])
+    assert r.status_code == 422 and r.json()["detail"][0]["field"] == "predictor.model_path"
+    assert client.get(f"/api/sessions/{sid}/runs").json() == [] and client.get("/api/presets").json() == []
+
