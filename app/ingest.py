@@ -2,10 +2,14 @@
 sensor software writes into and stream each new, fully written PNG to a running server.
 
 A file is sent once its size has been stable for one poll interval and it ends with the PNG
-``IEND`` chunk. Frames go out in name order (sensor names sort by time) through
-``POST /api/sessions/{id}/frames?name=<file name>``, so sensor-style names give the times.
-Connection failures are retried (the frame is kept) until the server answers; a 4xx answer is
-reported and the file skipped. The session is created when it does not exist.
+``IEND`` chunk. A file whose size stays the same for ``--incomplete-timeout`` seconds (default
+5) without that end chunk (a truncated or otherwise broken PNG) is logged as an ERROR naming
+the file and skipped; later frames are sent meanwhile. Frames go out in name order (sensor
+names sort by time) through ``POST /api/sessions/{id}/frames?name=<file name>``, so
+sensor-style names give the times. Connection failures are retried (the frame is kept) until
+the server answers; a 4xx answer (a PNG that does not decode, a wrong image size, a time not
+after the last frame's) is logged as an ERROR and the file skipped. The session is created
+when it does not exist.
 """
 
 from __future__ import annotations
@@ -14,7 +18,7 @@ import argparse
 import logging
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from threading import Event
@@ -28,6 +32,8 @@ from pipeline.frames import frame_times
 log = logging.getLogger(__name__)
 
 PNG_END = b"IEND\xaeB`\x82"
+#: seconds a file's size may stay unchanged without the PNG end chunk before it is given up
+INCOMPLETE_TIMEOUT_S = 5.0
 
 
 def is_complete_png(path: Path) -> bool:
@@ -56,10 +62,15 @@ class Ingester:
     client: httpx.Client
     include_existing: bool = False
     sensor: SensorConfig | None = None
+    #: a file whose size has not changed for this long but that still does not end with the
+    #: PNG end chunk is reported (log ERROR, ``failed``) and skipped
+    incomplete_timeout_s: float = INCOMPLETE_TIMEOUT_S
+    clock: Callable[[], float] = time.monotonic
     sent: set[str] = field(default_factory=set)
     failed: dict[str, str] = field(default_factory=dict)
     session_id: int | None = None
     _sizes: dict[str, int] = field(default_factory=dict)
+    _since: dict[str, float] = field(default_factory=dict)  # when the size last changed
     _started: bool = False
 
     def ensure_session(self) -> int:
@@ -102,9 +113,15 @@ class Ingester:
                 size = p.stat().st_size
             except OSError:
                 continue
-            if self._sizes.get(p.name) == size and is_complete_png(p):
+            now = self.clock()
+            if self._sizes.get(p.name) != size:
+                self._sizes[p.name] = size
+                self._since[p.name] = now
+                continue
+            if is_complete_png(p):
                 ready.append(p)
-            self._sizes[p.name] = size
+            elif now - self._since.get(p.name, now) >= self.incomplete_timeout_s:
+                self._give_up(p.name, size, now - self._since[p.name])
         if not ready:
             return []
         ordered, _, _ = frame_times([p.name for p in ready], self.sensor or SensorConfig.model_validate({}))
@@ -113,6 +130,16 @@ class Ingester:
             if self._send(self.folder / name):
                 out.append(name)
         return out
+
+    def _give_up(self, name: str, size: int, stable_s: float) -> None:
+        """Skip a file that stopped growing but is not a complete PNG (truncated / broken)."""
+        self._sizes.pop(name, None)
+        self._since.pop(name, None)
+        self.failed[name] = (
+            f"incomplete PNG: {size} bytes without the PNG end chunk (IEND), "
+            f"unchanged for {stable_s:.1f} s; not sent"
+        )
+        log.error("%s rejected: %s", name, self.failed[name])
 
     def _send(self, path: Path) -> bool:
         data = path.read_bytes()
@@ -133,6 +160,7 @@ class Ingester:
                 time.sleep(1.0)
                 continue
             self._sizes.pop(path.name, None)
+            self._since.pop(path.name, None)
             if r.status_code >= 400:
                 detail = r.json().get("detail", r.text) if r.headers.get("content-type", "").startswith("application/json") else r.text
                 self.failed[path.name] = f"{r.status_code}: {detail}"
@@ -156,6 +184,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--server", default="http://127.0.0.1:8000", help="server URL")
     p.add_argument("--existing", action="store_true", help="also send the PNGs already there")
     p.add_argument("--poll", type=float, default=0.1, help="poll interval (s)")
+    p.add_argument(
+        "--incomplete-timeout", type=float, default=INCOMPLETE_TIMEOUT_S,
+        help="seconds a PNG may stay the same size without its end chunk before it is reported and skipped",
+    )
     p.add_argument("--sensor", type=Path, default=None, help="sensor profile (JSON/YAML) for a new session")
     args = p.parse_args(argv)
     if not args.watch.is_dir():
@@ -168,7 +200,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     # the access token (ECHOTRACK_TOKEN / ECHOTRACK_TOKEN_FILE) when the server requires one
     with httpx.Client(base_url=args.server, timeout=30.0, headers=auth_headers(client_token())) as client:
-        ing = Ingester(args.watch, args.session, client, include_existing=args.existing, sensor=sensor)
+        ing = Ingester(
+            args.watch, args.session, client, include_existing=args.existing, sensor=sensor,
+            incomplete_timeout_s=args.incomplete_timeout,
+        )
         try:
             sid = ing.ensure_session()
         except httpx.HTTPError as exc:

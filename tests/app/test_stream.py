@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 import threading
 from pathlib import Path
 
@@ -116,6 +117,38 @@ def test_ingest_watches_a_folder(client: TestClient, png_frames: list[bytes], tm
     sid = ing.session_id
     assert client.get(f"/api/sessions/{sid}").json()["name"] == "robot"
     assert client.get(f"/api/sessions/{sid}/frames").json()["times"] == [0.0, 0.25, 0.5]
+
+
+def test_ingest_reports_a_truncated_png_and_keeps_going(
+    client: TestClient, png_frames: list[bytes], tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """A PNG that stops growing without its end chunk is logged as an error naming it and
+    skipped after ``incomplete_timeout_s`` (it used to wait forever, silently); good frames
+    written before and after it are sent meanwhile."""
+    watch = tmp_path / "sensor"
+    watch.mkdir()
+    now = [100.0]
+    ing = Ingester(watch, "trunc", client, incomplete_timeout_s=5.0, clock=lambda: now[0])
+    assert ing.scan_once() == []
+    names = [f"[2025-06-01 12-30-05-{ms:03d}].png" for ms in (0, 250, 500)]
+    (watch / names[0]).write_bytes(png_frames[0])
+    (watch / names[1]).write_bytes(png_frames[1][: len(png_frames[1]) // 2])  # truncated for good
+    assert ing.scan_once() == []
+    now[0] += 1.0
+    assert ing.scan_once() == names[:1]  # the good frame does not wait for the truncated one
+    (watch / names[2]).write_bytes(png_frames[2])
+    caplog.clear()
+    with caplog.at_level(logging.ERROR, logger="app.ingest"):
+        now[0] += 3.0  # 4 s unchanged: still given the benefit of the doubt
+        assert ing.scan_once() == [] and names[1] not in ing.failed
+        now[0] += 1.0  # 5 s: reported and skipped; the later frame goes out
+        assert ing.scan_once() == names[2:]
+        assert ing.scan_once() == []
+    assert names[1] in ing.failed and "incomplete PNG" in ing.failed[names[1]]
+    errors = [r.getMessage() for r in caplog.records if r.levelno == logging.ERROR]
+    assert errors == [f"{names[1]} rejected: {ing.failed[names[1]]}"]
+    assert f"{len(png_frames[1]) // 2} bytes without the PNG end chunk (IEND), unchanged for 5.0 s" in errors[0]
+    assert client.get(f"/api/sessions/{ing.session_id}/frames").json()["times"] == [0.0, 0.5]
 
 
 @pytest.mark.parametrize("kind", ["rgb", "16bit"])
