@@ -7,6 +7,7 @@
   listens on 127.0.0.1 on a free port (the subprotocol carries the viser version and is passed
   through).
 - ``GET /viser/s/{sid}/replay.html`` downloads a standalone offline HTML replay of the session.
+- ``GET /favicon.ico`` answers ``static/favicon.svg`` (the landing page links it as its icon).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ log = logging.getLogger(__name__)
 
 CLIENT_HTML = Path(viser.__file__).resolve().parent / "client" / "build" / "index.html"
 STATIC_DIR = Path(__file__).resolve().parents[2] / "static"
+FAVICON = "favicon.svg"
 STATIC_TYPES = {".html": "text/html", ".css": "text/css", ".js": "text/javascript", ".png": "image/png", ".svg": "image/svg+xml"}
 
 
@@ -54,6 +56,12 @@ def make_router() -> APIRouter:
     @router.get("/", include_in_schema=False)
     def landing() -> Response:
         return FileResponse(STATIC_DIR / "index.html", media_type="text/html", headers={"Cache-Control": "no-cache"})
+
+    @router.get("/favicon.ico", include_in_schema=False)
+    def favicon() -> Response:
+        # browsers ask for /favicon.ico on every page without a <link rel="icon"> (the viser
+        # client's page has none): answer the SVG icon instead of a 404 in the console
+        return FileResponse(STATIC_DIR / FAVICON, media_type="image/svg+xml", headers={"Cache-Control": "max-age=86400"})
 
     @router.get("/static/{name}", include_in_schema=False)
     def static_file(name: str) -> Response:

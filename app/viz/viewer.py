@@ -54,6 +54,14 @@ SERVER_PATH_PARAMS = frozenset({"detect.exclusion.mask_path", "predictor.model_p
 VIEW_ONLY_FIELDS = frozenset({"candidates", "red_clusters", "occlusion_boxes", "removed", "timings_ms"})
 
 
+def frame_info_text(index: int, count: int, t: float, detections: int, tracks: int) -> str:
+    """The View tab's header line. Frame numbers are the 0-based frame indices the *Frame*
+    slider, the REST API (``/frames/{index}``) and the CSV ``frame`` columns use, so the header
+    and the slider always show the same number: ``Frame 68 of 0-479`` (480 frames)."""
+    last = max(count - 1, 0)
+    return f"**Frame {index} of 0-{last}** · t = {t:.2f} s · {detections} detections · {tracks} tracks"
+
+
 def _slim(result: dict[str, Any]) -> dict[str, Any]:
     out = {k: v for k, v in result.items() if k not in VIEW_ONLY_FIELDS}
     # the tables only count the detections (their positions are in the FrameView)
@@ -450,10 +458,7 @@ class SessionViewer:
         )
         self.scene.update(sd, image)
         n = len(frame.tracks)
-        self.gui_frame_info.content = (
-            f"**Frame {index + 1}/{max(len(self.times), 1)}** · t = {t:.2f} s · "
-            f"{len(frame.detections)} detections · {n} tracks"
-        )
+        self.gui_frame_info.content = frame_info_text(index, len(self.times), t, len(frame.detections), n)
 
     def _position(self, index: int) -> int | None:
         """Position in ``self.views`` of frame ``index`` (results are in index order)."""

@@ -16,7 +16,7 @@ from tests.e2e.conftest import LiveServer, screenshot
 
 pytestmark = pytest.mark.e2e
 
-FRAME_INFO = re.compile(r"Frame \d+/\d+")
+FRAME_INFO = re.compile(r"Frame \d+ of 0-\d+")
 
 
 def wait_viewer(scope: Any) -> None:
@@ -69,6 +69,8 @@ def poll(fn: Callable[[], Any], timeout: float, what: str, step: float = 0.25) -
 
 def test_landing_page_embeds_viewer_and_canvas_renders_frame(live_server: LiveServer, open_browser: Callable[..., Any]) -> None:
     page = open_browser()
+    failed: list[str] = []  # no request of the page or the viewer fails (e.g. /favicon.ico 404)
+    page.on("response", lambda r: failed.append(f"{r.status} {r.url}") if r.status >= 400 else None)
     page.goto(live_server.url + "/")
     page.get_by_text("lab-e2e").first.wait_for()
     assert page.locator("#health").inner_text().startswith("server ok")
@@ -79,7 +81,7 @@ def test_landing_page_embeds_viewer_and_canvas_renders_frame(live_server: LiveSe
     # canvas pixels: the grayscale frame and the PaTS bands must be drawn.
     frame.locator(f'[id="{control_id(frame, "Frame")}"]').locator("xpath=../..").locator("input").last.fill("12")
     frame.locator(f'[id="{control_id(frame, "Frame")}"]').locator("xpath=../..").locator("input").last.press("Enter")
-    frame.get_by_text("Frame 13/").first.wait_for()
+    frame.get_by_text("Frame 12 of 0-").first.wait_for()  # the header shows the slider's 0-based index
     box = page.locator("#viewer").bounding_box()
     assert box is not None
     # The map occupies the part of the iframe left of the GUI panel (~410 px).
@@ -93,6 +95,7 @@ def test_landing_page_embeds_viewer_and_canvas_renders_frame(live_server: LiveSe
     assert shares["non_black"] > 0.02
     path = screenshot(page, "dashboard")
     assert path.stat().st_size > 10_000
+    assert failed == []
 
 
 def test_label_in_gui_reaches_rest_and_second_browser(live_server: LiveServer, open_browser: Callable[..., Any]) -> None:
