@@ -73,7 +73,31 @@ def _pct(v: Sequence[float]) -> dict[str, float]:
     }
 
 
-def bench_rerun(svc: Services, sid: int) -> dict[str, Any]:
+def serial_pass(svc: Services, sid: int, params: Params) -> tuple[float, float]:
+    """(wall s, process CPU s) of the session's cached frames run through a fresh pipeline of
+    the services' factory in a plain loop on this thread: no job pool, no threads, no JSON, no
+    SQLite (the reference the app's re-run is compared with)."""
+    frames = svc.session_frames(sid)
+    sensor = svc.get_session(sid).sensor
+    t0, c0 = time.perf_counter(), time.process_time()
+    pipe = svc._pipeline_factory(sensor, params)
+    for fr in frames:
+        pipe.process(fr)
+    return time.perf_counter() - t0, time.process_time() - c0
+
+
+def bench_rerun(svc: Services, sid: int, repeats: int = 3) -> dict[str, Any]:
+    """Cold run, then ``repeats`` re-runs with other params through the services, each
+    followed by a serial pass of the same pipeline over the same cached frames (interleaved,
+    so both see the same machine load); medians of each.
+
+    The app's overhead is measured in CPU time: the process CPU of a re-run (all its threads)
+    minus that of the serial pass. It is not "wall per frame minus the pipeline's own stage
+    times": the re-run runs the blur, detection + tracking and prediction + storing on three
+    threads that overlap, so its wall time is below the sum of the stage times and that
+    difference was negative (-2.35 ms/frame) without meaning anything. The wall time the
+    overlap saves is reported separately (``rerun_pipelining_saved_ms_per_frame``).
+    """
     out: dict[str, Any] = {}
     svc.cache.drop(sid)
     t0 = time.perf_counter()
@@ -81,27 +105,46 @@ def bench_rerun(svc: Services, sid: int) -> dict[str, Any]:
     out["cold_run_s"] = time.perf_counter() - t0
     out["cold_load_s"] = r.timings.get("load_s")
     p = Params.model_validate({"detect": {"pats": {"red_min": 6}}})
+    walls: list[float] = []
+    cpu: list[float] = []
+    serial_walls: list[float] = []
+    serial_cpu: list[float] = []
     best: tuple[float, Any] | None = None
-    cpu = []
-    for _ in range(2):
+    for _ in range(max(1, repeats)):
         t0, c0 = time.perf_counter(), time.process_time()
         r = svc.wait_run(svc.create_run(sid, params=p, name="rerun").id, timeout=600)
         dt = time.perf_counter() - t0
         cpu.append(time.process_time() - c0)
         if r.status != "done":
             raise RuntimeError(f"bench run failed: {r.error}")
+        walls.append(dt)
         if best is None or dt < best[0]:
             best = (dt, r)
+        sw, sc = serial_pass(svc, sid, p)
+        serial_walls.append(sw)
+        serial_cpu.append(sc)
     assert best is not None
     dt, r = best
-    out["rerun_s"] = dt
+    n = max(1, int(r.total))
+    out["rerun_s"] = dt  # best wall time (the figure tracked in docs/app.md)
+    out["rerun_median_s"] = float(np.median(walls))
+    out["rerun_repeats"] = len(walls)
     # CPU seconds the re-run used (all threads of this process): what it costs on an idle
     # machine, insensitive to other people's load
     out["rerun_cpu_s"] = min(cpu)
     out["rerun_fps"] = r.total / dt
-    pipe_ms = float(r.timings.get("mean_ms_total", 0.0))
-    out["rerun_pipeline_ms_per_frame"] = pipe_ms
-    out["rerun_app_overhead_ms_per_frame"] = dt * 1e3 / max(1, r.total) - pipe_ms
+    out["rerun_pipeline_ms_per_frame"] = float(r.timings.get("mean_ms_total", 0.0))
+    out["rerun_serial_s"] = float(np.median(serial_walls))
+    out["rerun_serial_cpu_s"] = float(np.median(serial_cpu))
+    # what the app adds (job pool, thread hand-offs, result dicts, JSON, SQLite, events), in CPU
+    # ms per frame; the raw difference of two medians can come out slightly below 0 from timing
+    # noise when the overhead is small, so the headline figure is clamped at 0 and the signed
+    # value kept beside it
+    raw = (float(np.median(cpu)) - out["rerun_serial_cpu_s"]) * 1e3 / n
+    out["rerun_app_overhead_raw_ms_per_frame"] = raw
+    out["rerun_app_overhead_ms_per_frame"] = max(0.0, raw)
+    # wall time per frame the overlapping stages save against the serial loop (> 0: faster)
+    out["rerun_pipelining_saved_ms_per_frame"] = (out["rerun_serial_s"] - out["rerun_median_s"]) * 1e3 / n
     out["rerun_frames"] = r.total
     # the two stages' CPU seconds (job thread: detect + track; writer thread: prediction, JSON,
     # SQLite): on an idle 2-core machine the wall time is about the larger one
@@ -179,7 +222,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             t0 = time.perf_counter()
             up = svc.import_upload("bench", files, sensor)
             figures["upload_import_s"] = time.perf_counter() - t0
-            figures.update(bench_rerun(svc, up.session.id))
+            figures.update(bench_rerun(svc, up.session.id, args.repeats))
         finally:
             svc.close()
         if args.stream_frames > 0:
@@ -192,7 +235,7 @@ def bench(args: argparse.Namespace) -> dict[str, Any]:
     """Entry point for a ``pipeline.bench`` SECTIONS row: figures under the "app" key."""
     ns = argparse.Namespace(
         frames=getattr(args, "frames", 480), seed=getattr(args, "seed", 7), session=None,
-        rate=10.0, stream_frames=120,
+        rate=10.0, stream_frames=120, repeats=3,
     )
     return {"app": run(ns)}
 
@@ -204,6 +247,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=7)
     p.add_argument("--rate", type=float, default=10.0, help="stream rate (Hz)")
     p.add_argument("--stream-frames", type=int, default=120, help="frames to stream (0 = skip)")
+    p.add_argument("--repeats", type=int, default=3, help="re-runs (each followed by a serial pass)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     args = p.parse_args(argv)
     figures = run(args)
