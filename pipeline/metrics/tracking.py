@@ -102,9 +102,12 @@ class TrackingScores:
 
 
 def load_tracks(path: str | Path) -> pd.DataFrame:
-    """Read a pipeline tracks CSV (needs t, id, x, y; frame is optional)."""
+    """Read a pipeline tracks CSV (needs t, id, x, y; frame is optional: without it, or with
+    an empty frame cell anywhere, rows are matched to ground-truth frames by time)."""
     df = _read(path)
     _require(df, ("t", "id", "x", "y"), path)
+    if "frame" in df.columns and (df["frame"].str.strip() == "").any():
+        df = df.drop(columns="frame")
     return _numeric(df, path, ("t", "x", "y"), ("frame",) if "frame" in df.columns else ())
 
 

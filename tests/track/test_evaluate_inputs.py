@@ -26,6 +26,13 @@ def test_good_files_score_a_perfect_track(tmp_path: Path, capsys: pytest.Capture
     assert rc == 0 and '"mota": 1.0' in out and '"idf1": 1.0' in out
 
 
+def test_tracks_without_frame_numbers_are_matched_by_time(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rc, out, _ = _run(tmp_path, TRACKS.replace("0.25,1,7", "0.25,,7"), GT, capsys)
+    assert rc == 0 and '"mota": 1.0' in out
+
+
 @pytest.mark.parametrize(
     ("tracks", "gt", "needle"),
     [
