@@ -141,7 +141,8 @@ def _numeric(
     df: pd.DataFrame, path: str | Path, floats: tuple[str, ...], ints: tuple[str, ...]
 ) -> pd.DataFrame:
     """Convert the named columns: finite floats / integers; the first bad cell is named by its
-    file line (header = line 1) and column. ``id`` must be non-empty and stays as read."""
+    file line (header = line 1) and column. ``id`` must be non-empty; it becomes int64 when
+    every id is a whole number, else it stays the text as read."""
     out = df.copy()
     ids = out["id"].str.strip()
     if (ids == "").any():
