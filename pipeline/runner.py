@@ -1,8 +1,8 @@
 """`Pipeline`: the one way to run detect -> track -> predict over frames.
 
 The CLI, the benchmarks and the app all use it. It holds the three stage states and calls the
-pure per-frame steps; the protection positions for the next frame come from the tracker.
-`run_session` runs it offline over a recorded session and collects the CSV rows that
+pure per-frame steps (`detect_step`, `track_step`, `predict_step`); the protection positions
+for the next frame come from the tracker. `run_session` runs it offline over a recorded session and collects the CSV rows that
 `write_session_outputs` writes (``detections.csv``, ``tracks.csv``, ``summary.json``).
 """
 
@@ -13,7 +13,7 @@ import json
 import sys
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -24,19 +24,11 @@ from pipeline.detect.step import DetectState, blur_image, detect_step, init_dete
 from pipeline.detect.types import DetectionResult
 from pipeline.frames import Frame, open_session
 from pipeline.predict.api import make_predictor
-from pipeline.predict.types import History, Predictor
+from pipeline.predict.step import PredictState, init_predict_state, predict_step
+from pipeline.predict.types import Predictor
 from pipeline.track.step import TrackState, init_track_state, track_step
 from pipeline.track.types import Track
-from pipeline.types import FrameResult, Prediction
-
-
-@dataclass
-class _TrackLog:
-    t: list[float] = field(default_factory=list)
-    x: list[float] = field(default_factory=list)
-    y: list[float] = field(default_factory=list)
-    vx: list[float] = field(default_factory=list)
-    vy: list[float] = field(default_factory=list)
+from pipeline.types import FrameResult
 
 
 @dataclass(frozen=True)
@@ -66,8 +58,7 @@ class Pipeline:
         )
         self._protected = np.zeros((0, 2), dtype=np.float64)
         self._protect_radius = params.tracker.protect_radius_m
-        self._logs: dict[int, _TrackLog] = {}
-        self._history_len = 64
+        self.predict_state: PredictState = init_predict_state()
 
     def process(self, frame: Frame) -> FrameResult:
         """Run one frame through detection, tracking and prediction."""
@@ -105,7 +96,7 @@ class Pipeline:
     def finish(self, part: PartialResult) -> FrameResult:
         """Prediction for a `detect_track` result (in frame order): the full `FrameResult`."""
         t2 = time.perf_counter()
-        predictions = self._predict(part.tracks)
+        self.predict_state, predictions = predict_step(self.predict_state, part.tracks, self.predictor)
         t3 = time.perf_counter()
         timings = dict(part.detection.timings_ms)
         predict_ms = (t3 - t2) * 1e3
@@ -128,41 +119,6 @@ class Pipeline:
         """Process frames in order, yielding one result per frame."""
         for frame in frames:
             yield self.process(frame)
-
-    def _predict(self, tracks: tuple[Track, ...]) -> dict[int, Prediction]:
-        live = {tr.id for tr in tracks}
-        for dead in [k for k in self._logs if k not in live]:
-            del self._logs[dead]
-        hit = [tr for tr in tracks if tr.status == "confirmed"]
-        for tr in hit:
-            log = self._logs.setdefault(tr.id, _TrackLog())
-            log.t.append(tr.t)
-            log.x.append(tr.x)
-            log.y.append(tr.y)
-            log.vx.append(tr.vx)
-            log.vy.append(tr.vy)
-            if len(log.t) > self._history_len:
-                for seq in (log.t, log.x, log.y, log.vx, log.vy):
-                    del seq[0]
-        if self.predictor is None or not hit:
-            return {}
-        histories = [
-            History(
-                t=np.asarray(self._logs[tr.id].t),
-                x=np.asarray(self._logs[tr.id].x),
-                y=np.asarray(self._logs[tr.id].y),
-                vx=np.asarray(self._logs[tr.id].vx),
-                vy=np.asarray(self._logs[tr.id].vy),
-            )
-            for tr in hit
-        ]
-        xy = self.predictor.predict(histories)
-        h = self.predictor.horizon_s
-        return {
-            tr.id: Prediction(track_id=tr.id, x=float(xy[i, 0]), y=float(xy[i, 1]), horizon_s=h)
-            for i, tr in enumerate(hit)
-        }
-
 
 DETECTION_COLUMNS: tuple[str, ...] = (
     "frame", "t", "band", "x", "y", "n_points", "extent_m", "x0", "y0", "x1", "y1", "liveness",

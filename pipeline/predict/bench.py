@@ -44,6 +44,7 @@ def frame_cost_ms(
                     y=y0[k] + v[k, 1] * t + noise[:, 1],
                     vx=np.full(t.shape[0], v[k, 0]),
                     vy=np.full(t.shape[0], v[k, 1]),
+                    key=k,
                 )
             )
         c0 = time.thread_time()

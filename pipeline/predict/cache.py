@@ -2,26 +2,42 @@
 
 The online interface is stateless (``predict(histories)``), but recomputing a filter or an LSTM
 over every track's whole history each frame is too slow. Predictors therefore remember the state
-reached after each history's last row, keyed by that row's exact ``(t, x, y)``; on the next frame a
-history that extends a remembered row only needs its new rows processed. Results are identical
-to processing the history from its start (up to float rounding), so the cache is an optimisation,
-not a behaviour. Entries not used for ``keep_calls`` calls are dropped, so memory stays bounded.
+reached after each history's last row, keyed by `state_key`: the history's ``key`` (its track)
+and that row's exact ``(t, x, y)``, or, for a history without a key, its whole content. On the
+next frame a history that extends a remembered row only needs its new rows processed. Two
+tracks never share an entry, even when their last rows coincide (two tracks reporting the
+same merged detection). Results are identical to processing the history from its start (up to
+float rounding), so the cache is an optimisation, not a behaviour. Entries not used for
+``keep_calls`` calls are dropped, so memory stays bounded.
 """
 
 from __future__ import annotations
 
+from collections.abc import Hashable
 from typing import Generic, TypeVar
 
 import numpy as np
-from numpy.typing import NDArray
+
+from pipeline.predict.types import History
 
 S = TypeVar("S")
-Key = tuple[float, float, float]
+Key = Hashable
 
 
-def row_key(t: NDArray[np.float64], x: NDArray[np.float64], y: NDArray[np.float64], i: int) -> Key:
-    """Cache key of row ``i`` of a history."""
-    return (float(t[i]), float(x[i]), float(y[i]))
+def state_key(hist: History, end: int) -> Key:
+    """Cache key of the state reached after rows ``0 .. end - 1`` of ``hist`` (1 <= end <= N).
+
+    With ``hist.key``: (key, t, x, y) of row ``end - 1``. Without: the exact bytes of those rows
+    of every array (t, x, y and, when present, vx, vy), so only the same history prefix matches.
+    """
+    i = end - 1
+    if hist.key is not None:
+        return (hist.key, float(hist.t[i]), float(hist.x[i]), float(hist.y[i]))
+    parts = [np.ascontiguousarray(a[:end], dtype=np.float64).tobytes() for a in (hist.t, hist.x, hist.y)]
+    if hist.vx is not None and hist.vy is not None:
+        parts.append(b"v")
+        parts.extend(np.ascontiguousarray(a[:end], dtype=np.float64).tobytes() for a in (hist.vx, hist.vy))
+    return b"".join(parts)
 
 
 class StateCache(Generic[S]):

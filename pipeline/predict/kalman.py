@@ -19,7 +19,7 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
-from pipeline.predict.cache import StateCache, row_key
+from pipeline.predict.cache import Key, StateCache, state_key
 from pipeline.predict.dataset import TrackTable, segment_starts
 from pipeline.predict.types import History
 
@@ -142,27 +142,26 @@ class KalmanPredictor:
         warm_i: list[int] = []
         warm_s: list[KState] = []
         warm_m: list[tuple[float, float, float]] = []
+        warm_k: list[Key] = []
         for i, hist in enumerate(histories):
-            t2 = hist.t[-2:].tolist()
-            x2 = hist.x[-2:].tolist()
-            y2 = hist.y[-2:].tolist()
-            key = (t2[-1], x2[-1], y2[-1])
+            n = hist.t.shape[0]
+            key = state_key(hist, n)
             s: KState | None = cache.get(key)
             if s is not None:
                 out[i, 0] = s[0] + s[1] * h
                 out[i, 1] = s[2] + s[3] * h
                 continue
-            if len(t2) == 2:
-                prev = cache.get((t2[0], x2[0], y2[0]))
+            if n >= 2:
+                prev = cache.get(state_key(hist, n - 1))
                 if prev is not None:
                     warm_i.append(i)
                     warm_s.append(prev)
-                    warm_m.append(key)
+                    warm_m.append((float(hist.t[-1]), float(hist.x[-1]), float(hist.y[-1])))
+                    warm_k.append(key)
                     continue
-            n = hist.t.shape[0]
             start = 0
             for back in range(n - 3, max(-1, n - 5), -1):
-                hit = cache.get(row_key(hist.t, hist.x, hist.y, back))
+                hit = cache.get(state_key(hist, back + 1))
                 if hit is not None:
                     s, start = hit, back + 1
                     break
@@ -189,7 +188,7 @@ class KalmanPredictor:
             wi = np.asarray(warm_i)
             out[wi, 0] = new[:, 0] + new[:, 1] * h
             out[wi, 1] = new[:, 2] + new[:, 3] * h
-            for key, row in zip(warm_m, new.tolist(), strict=True):
+            for key, row in zip(warm_k, new.tolist(), strict=True):
                 cache.put(key, tuple(row))  # type: ignore[arg-type]
         cache.tick()
         return out

@@ -31,6 +31,7 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
+from pipeline.predict.cache import Key, state_key
 from pipeline.predict.dataset import (
     DEFAULT_MAX_GAP_S,
     TrackSequence,
@@ -270,7 +271,8 @@ class _SlotCache:
     """Online LSTM states in preallocated pools, keyed by each history's last row.
 
     ``h``, ``c``: (layers, capacity, hidden) float32 pools; an entry is
-    ``key -> [generation, slot, x_pred, y_pred]`` with key = the row's exact (t, x, y). Entries
+    ``key -> [generation, slot, x_pred, y_pred]`` with key = `state_key` (the track's key and
+    the row's exact (t, x, y), or the history's content). Entries
     unused for ``keep_calls`` calls are evicted (their slots reused), so memory stays bounded;
     the pools double when full. Gather/scatter of a frame's states is one ``index_select`` /
     ``index_copy_`` each, never a tensor per track.
@@ -280,7 +282,7 @@ class _SlotCache:
         self.h = torch.zeros(layers, capacity, hidden)
         self.c = torch.zeros(layers, capacity, hidden)
         self.free: list[int] = list(range(capacity - 1, -1, -1))
-        self.d: dict[tuple[float, float, float], list[Any]] = {}
+        self.d: dict[Key, list[Any]] = {}
         self.gen = 0
         self.keep = keep_calls
 
@@ -404,12 +406,13 @@ class LSTMPredictor:
         warm_slot: list[int] = []
         warm_rows: list[list[float]] = []  # t1, x1, y1, t0, x0, y0, vx, vy
         cold_i: list[int] = []
-        keys: list[tuple[float, float, float]] = []
+        keys: list[Key] = []
         for i, hist in enumerate(histories):
             t2 = hist.t[-2:].tolist()
             x2 = hist.x[-2:].tolist()
             y2 = hist.y[-2:].tolist()
-            key = (t2[-1], x2[-1], y2[-1])
+            n_rows = len(hist.t)
+            key = state_key(hist, n_rows)
             keys.append(key)
             hit = d.get(key)
             if hit is not None:
@@ -420,7 +423,7 @@ class LSTMPredictor:
             if len(t2) == 2:
                 dt = t2[1] - t2[0]
                 if 0.0 < dt <= max_gap:
-                    prev = d.get((t2[0], x2[0], y2[0]))
+                    prev = d.get(state_key(hist, n_rows - 1))
                     if prev is not None:
                         prev[0] = gen
                         if hist.vx is not None and hist.vy is not None:
@@ -457,7 +460,7 @@ class LSTMPredictor:
         self,
         histories: Sequence[History],
         rows: list[int],
-        keys: list[tuple[float, float, float]],
+        keys: list[Key],
         out: NDArray[np.float64],
     ) -> None:
         """Whole-sequence forward (packed) over the last gap-free sequence of each history."""
@@ -479,8 +482,8 @@ class LSTMPredictor:
                     self.norm,
                 )
             )
-            lx[k] = keys[i][1]
-            ly[k] = keys[i][2]
+            lx[k] = float(x[-1])
+            ly[k] = float(y[-1])
         lens = [f.shape[0] for f in cold_f]
         b = len(rows)
         xb = np.zeros((b, max(lens), cold_f[0].shape[1]), dtype=np.float32)
@@ -503,7 +506,7 @@ class LSTMPredictor:
         d: NDArray[np.float32],
         hn: torch.Tensor,
         cn: torch.Tensor,
-        keys: list[tuple[float, float, float]],
+        keys: list[Key],
         out: NDArray[np.float64],
     ) -> None:
         """Write forecasts to ``out[rows]`` and scatter the new states into fresh pool slots."""
@@ -522,7 +525,7 @@ class LSTMPredictor:
         dct = cache.d
         for i, s, a, b in zip(rows, slots, px.tolist(), py.tolist(), strict=True):
             old = dct.get(keys[i])
-            if old is not None:  # same row twice in one call: keep one slot
+            if old is not None:  # the same history twice in one call: keep one slot
                 cache.free.append(old[1])
             dct[keys[i]] = [gen, s, a, b]
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Hashable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -17,6 +17,12 @@ class History:
     t: (N,) seconds, strictly increasing; x, y: (N,) metres; vx, vy: (N,) m/s or None when the
     source has no velocity estimate. Rows can be separated by time gaps (missed frames); the
     predictor decides how to treat them and must never treat a gap as continuous motion.
+
+    key: the track's identity across ``predict`` calls (e.g. its track ID), so an online
+    predictor can continue the state it reached for this track on the previous call instead of
+    re-running the whole history. Different tracks must have different keys. None: the history
+    is identified by its whole content (exact, but a history cut to a sliding window then starts
+    cold every call).
     """
 
     t: NDArray[np.float64] = field(repr=False)
@@ -24,6 +30,7 @@ class History:
     y: NDArray[np.float64] = field(repr=False)
     vx: NDArray[np.float64] | None = field(default=None, repr=False)
     vy: NDArray[np.float64] | None = field(default=None, repr=False)
+    key: Hashable | None = None
 
 
 class Predictor(Protocol):
