@@ -124,7 +124,9 @@ class Ingester:
                 self._give_up(p.name, size, now - self._since[p.name])
         if not ready:
             return []
-        ordered, _, _ = frame_times([p.name for p in ready], self.sensor or SensorConfig.model_validate({}))
+        ordered, _, _ = frame_times(
+            [p.name for p in ready], self.sensor or SensorConfig.model_validate({}), strict=False
+        )
         out = []
         for name in ordered:
             if self._send(self.folder / name):

@@ -567,7 +567,10 @@ class Services:
         if dupes:
             raise BadInput(f"duplicate frame names: {', '.join(dupes[:5])}")
         cfg = sensor or zip_sensor or default_sensor()
-        ordered, times, stamps = frame_times(names, cfg)
+        try:
+            ordered, times, stamps = frame_times(names, cfg)
+        except FrameError as exc:
+            raise BadInput(str(exc)) from exc
         clash = next((i for i in range(1, len(times)) if times[i] <= times[i - 1]), None)
         if clash is not None:  # issue 8: two frames at one time (names differing in case only)
             ts_clash = stamps[clash]

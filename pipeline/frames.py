@@ -160,14 +160,28 @@ def _natural_key(name: str) -> list[object]:
     return [int(p) if p.isdigit() else p.lower() for p in re.split(r"(\d+)", name)]
 
 
-def frame_times(names: Sequence[str], sensor: SensorConfig) -> tuple[list[str], list[float], list[datetime | None]]:
+def frame_times(
+    names: Sequence[str], sensor: SensorConfig, *, strict: bool = True
+) -> tuple[list[str], list[float], list[datetime | None]]:
     """Order frame names and give each its time in seconds from the first.
 
-    If every name is sensor style, frames are ordered by timestamp and t comes from it;
-    otherwise names are sorted naturally and spaced at the sensor's frame rate.
+    If every name is sensor style, frames are ordered by timestamp and t comes from it; if
+    none is, names are sorted naturally and spaced at the sensor's frame rate. A mix is an
+    error (`FrameError` naming the odd files) with ``strict``: spacing every frame at the frame
+    rate because of one stray file would silently remove the recording's real time gaps.
+    ``strict=False`` (ordering a batch only) sorts a mix naturally instead.
     """
     stamps = [parse_sensor_timestamp(n) for n in names]
-    if names and all(s is not None for s in stamps):
+    n_stamped = sum(s is not None for s in stamps)
+    if strict and 0 < n_stamped < len(names):
+        odd = sorted((n for n, s in zip(names, stamps, strict=True) if s is None), key=_natural_key)
+        more = f" and {len(odd) - 5} more" if len(odd) > 5 else ""
+        raise FrameError(
+            f"{len(odd)} of {len(names)} frame names are not the sensor's "
+            f"'[YYYY-MM-DD HH-MM-SS-mmm].png' while the others are: {', '.join(odd[:5])}{more}; "
+            "remove or rename them, so that the real timestamps (and gaps) are used"
+        )
+    if names and n_stamped == len(names):
         pairs = sorted(zip(stamps, names, strict=True), key=lambda p: (p[0], p[1]))
         t0 = pairs[0][0]
         assert t0 is not None
@@ -239,7 +253,15 @@ class ZipSource(FrameSource):
             raise FrameError(f"{self.path}: not a readable zip file ({exc})") from exc
         if not members:
             raise FrameError(f"{self.path}: zip holds no .png frames")
-        by_name = {Path(m.filename).name: m.filename for m in members}
+        by_name: dict[str, str] = {}
+        for m in members:
+            base = Path(m.filename).name
+            if base in by_name:
+                raise FrameError(
+                    f"{self.path}: two frames named {base} ({by_name[base]} and {m.filename}); "
+                    "frames are identified by their file names, so each must be unique"
+                )
+            by_name[base] = m.filename
         self.names, self.times, self.stamps = frame_times(list(by_name), sensor)
         self._members = [by_name[n] for n in self.names]
 

@@ -19,6 +19,7 @@ from pipeline.frames import (
     FolderSource,
     FrameConversionWarning,
     FrameDecodeError,
+    FrameError,
     FrameSizeError,
     ZipSource,
     decode_png,
@@ -107,6 +108,32 @@ def test_folder_source_other_names_natural_order(tmp_path: Path, sensor: SensorC
     assert [f.name for f in frames] == ["f1.png", "f2.png", "f10.png"]
     assert [f.t for f in frames] == pytest.approx([0.0, 0.25, 0.5])
     assert [int(f.image[0, 0]) for f in frames] == [1, 2, 10]
+
+
+def test_a_stray_name_among_sensor_frames_is_an_error_not_a_lost_gap(tmp_path: Path, sensor: SensorConfig) -> None:
+    """Frames at 0, 0.25 and 5.0 s plus one other PNG: spacing all of them at 0.25 s would hide
+    the 4.75 s dropout, so the folder is refused with the odd file named."""
+    img = np.zeros((350, 600), np.uint8)
+    for sec, ms in ((0, 0), (0, 250), (5, 0)):
+        _write(tmp_path / sensor_name(datetime(2025, 6, 1, 12, 0, sec, ms * 1000)), img)
+    _write(tmp_path / "notes.png", img)
+    with pytest.raises(FrameError, match=r"1 of 4 frame names are not the sensor's .*: notes.png; remove or rename"):
+        FolderSource(tmp_path, sensor)
+    (tmp_path / "notes.png").unlink()
+    assert [f.t for f in FolderSource(tmp_path, sensor)] == pytest.approx([0.0, 0.25, 5.0])
+    from pipeline.frames import frame_times
+
+    names = [sensor_name(datetime(2025, 6, 1, 12, 0, 0)), "a.png"]
+    assert frame_times(names, sensor, strict=False)[0] == sorted(names, key=str.lower)
+
+
+def test_zip_with_two_members_of_one_name_is_refused(tmp_path: Path, sensor: SensorConfig) -> None:
+    z = tmp_path / "s.zip"
+    with zipfile.ZipFile(z, "w") as zf:
+        zf.writestr("a/f0.png", encode_png(np.zeros((350, 600), np.uint8)))
+        zf.writestr("b/f0.png", encode_png(np.ones((350, 600), np.uint8)))
+    with pytest.raises(FrameError, match=r"s.zip: two frames named f0.png \(a/f0.png and b/f0.png\)"):
+        open_session(z)
 
 
 def test_zip_source(tmp_path: Path, sensor: SensorConfig) -> None:

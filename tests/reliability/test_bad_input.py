@@ -222,6 +222,10 @@ def test_duplicate_timestamps_in_an_upload(seeded: Seeded, frames: list[bytes]) 
     data = zip_of({"[2025-06-01 12-30-05-250].png": frames[0], "[2025-06-01 12-30-05-250].PNG": frames[1]})
     got, detail = post_files(seeded, [("dup2.zip", data)])
     assert got in (409, 422) and "2025-06-01" in detail and "12:30:05.25" in detail.replace("12-30-05-250", "12:30:05.25"), detail
+    # a stray name among sensor-named frames would space every frame evenly and hide the gap
+    data = zip_of({"[2025-06-01 12-30-05-250].png": frames[0], "[2025-06-01 12-30-09-000].png": frames[1], "x.png": frames[2]})
+    got, detail = post_files(seeded, [("mixed.zip", data)])
+    assert got == 422 and "1 of 3 frame names are not the sensor's" in detail and "x.png" in detail, detail
     assert_nothing_lost(seeded, before)
 
 
