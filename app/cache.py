@@ -23,6 +23,8 @@ class FrameCache:
         self._sizes: dict[int, int] = {}
         self._lock = threading.Lock()
         self._load_locks: dict[int, threading.Lock] = {}
+        # frames appended to a session that was not loaded: a load that overlapped one is stale
+        self._appends: dict[int, int] = {}
         self.hits = 0
         self.misses = 0
 
@@ -44,9 +46,16 @@ class FrameCache:
                     self.hits += 1
                     return list(self._entries[sid])
             self.misses += 1
-            frames = loader()
-            self.put(sid, frames)
-            return list(frames)
+            for _ in range(3):
+                with self._lock:
+                    seen = self._appends.get(sid, 0)
+                frames = loader()
+                with self._lock:
+                    fresh = self._appends.get(sid, 0) == seen
+                if fresh:  # no frame was stored while loading: the list is complete
+                    self.put(sid, frames)
+                    return list(frames)
+            return list(frames)  # frames keep arriving: serve the load, cache nothing
 
     def put(self, sid: int, frames: list[Frame]) -> None:
         size = self._nbytes(frames)
@@ -63,6 +72,8 @@ class FrameCache:
         """Add a newly stored frame to a loaded entry (ignored if not loaded or out of order)."""
         with self._lock:
             frames = self._entries.get(sid)
+            if frames is None:
+                self._appends[sid] = self._appends.get(sid, 0) + 1
             if frames is None or len(frames) != frame.index:
                 if frames is not None:
                     self._entries.pop(sid)  # out of step: drop it, next get reloads
@@ -76,6 +87,8 @@ class FrameCache:
         with self._lock:
             self._entries.pop(sid, None)
             self._sizes.pop(sid, None)
+            self._appends.pop(sid, None)
+            self._load_locks.pop(sid, None)
 
     def _evict(self) -> None:
         while self._entries and sum(self._sizes.values()) > self.max_bytes:

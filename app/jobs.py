@@ -101,11 +101,13 @@ class JobManager:
         with self._cond:
             return sorted(self._jobs)
 
-    def wait(self, run_id: int, timeout: float | None = None) -> None:
-        """Block until the job for ``run_id`` has finished (no-op when none)."""
+    def wait(self, run_id: int, timeout: float | None = None) -> BaseException | None:
+        """Block until the job for ``run_id`` has finished (no-op when none); returns the
+        exception it ended with, if any (`concurrent.futures.TimeoutError` after ``timeout``)."""
         job = self.get(run_id)
-        if job is not None:
-            job.future.result(timeout=timeout)
+        if job is None:
+            return None
+        return job.future.exception(timeout=timeout)
 
     def shutdown(self, timeout: float = 30.0) -> None:
         """Cancel every job; queued ones still run their (immediate) cancelled path."""
@@ -117,3 +119,5 @@ class JobManager:
             j.cancel_event.set()
         for t in self._threads:
             t.join(timeout=timeout)
+            if t.is_alive():
+                log.error("job thread %s still running %.0f s after cancel", t.name, timeout)

@@ -189,9 +189,28 @@ class LiveSession:
             del self.latencies_ms[:5_000]
             del self.cpu_ms[:5_000]
 
-    def stop(self, timeout: float = 10.0) -> None:
-        """Process what is queued, then stop the thread."""
+    def stop(self, drain: bool = True) -> None:
+        """Stop the thread and return once it has ended (nothing of this session's writes is
+        still running afterwards).
+
+        ``drain``: process what is queued first; else the queued frames are dropped from the
+        queue (they are stored; a batch run can process them) and only the batch in hand
+        (at most `BATCH_FRAMES` frames) is finished. Their waiters get an error.
+        """
+        if not drain:
+            dropped = 0
+            while True:
+                try:
+                    it = self._queue.get_nowait()
+                except queue.Empty:
+                    break
+                if it is not None:
+                    it.error = "live run stopped before this frame was processed; it is stored"
+                    it.done.set()
+                    dropped += 1
+            if dropped:
+                log.info("session %d: %d queued frames left for a batch run", self.session_id, dropped)
         self._queue.put(None)
-        self._thread.join(timeout=timeout)
+        self._thread.join()
         if self._on_stop is not None:
             self._on_stop(self)

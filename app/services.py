@@ -7,6 +7,7 @@ message naming the problem), `ParamsInvalid` (422 with field paths). See docs/ap
 
 from __future__ import annotations
 
+import concurrent.futures
 import csv
 import functools
 import io
@@ -41,7 +42,7 @@ from app.cache import FrameCache
 from app.db import Database
 from app.events import EventBus
 from app.jobs import BACKGROUND_PRIORITY, USER_PRIORITY, Job, JobManager
-from app.live import LiveQueueFull, LiveSession
+from app.live import LiveQueueFull, LiveSession, Pending
 from app.schemas import (
     FrameResultOut,
     FramesInfo,
@@ -409,8 +410,8 @@ class Services:
         with self._live_lock:
             lives = list(self._live.values())
             self._live.clear()
-        for live in lives:
-            live.stop()
+        for live in lives:  # each returns once its worker has ended
+            live.stop(drain=False)
             self.store.update_run(live.run_id, status="done", finished_at=time.time())
         self.jobs.shutdown()
         self.store.db.close()
@@ -494,24 +495,34 @@ class Services:
             raise BadInput("name: 1-200 printable characters expected")
         return name
 
-    def delete_session(self, sid: int) -> None:
-        """Delete a session, its frames (files), runs and labels; cancels its jobs first."""
+    def delete_session(self, sid: int, job_timeout_s: float = 30.0) -> None:
+        """Delete a session, its frames (files), runs and labels.
+
+        Holds the session's frame lock throughout, so no streamed frame is added and no live
+        run is started meanwhile; stops the live run and cancels the batch runs first. A batch
+        run that has not stopped within ``job_timeout_s`` -> `Conflict`, nothing deleted.
+        """
         self.store.session_row(sid)
-        with self._live_lock:
-            live = self._live.pop(sid, None)
-        if live is not None:
-            live.stop()
-        for row in self.store.run_rows(sid):
-            if self.jobs.cancel(int(row["id"])):
-                try:
-                    self.jobs.wait(int(row["id"]), timeout=30)
-                except Exception:  # noqa: BLE001 - the job records its own failure
-                    pass
-        with self._cursors_lock:
-            for rid in [r for r, c in self._cursors.items() if c.session_id == sid]:
-                self._cursors.pop(rid, None)
-        self.cache.drop(sid)
-        self.store.delete_session(sid)
+        with self.store.frame_lock(sid):
+            with self._live_lock:
+                live = self._live.pop(sid, None)
+            if live is not None:
+                live.stop(drain=False)
+            for row in self.store.run_rows(sid):
+                rid = int(row["id"])
+                if self.jobs.cancel(rid):
+                    try:
+                        self.jobs.wait(rid, timeout=job_timeout_s)  # a failure is the run's own record
+                    except concurrent.futures.TimeoutError as exc:
+                        raise Conflict(
+                            f"session {sid}: run {rid} did not stop within {job_timeout_s:g} s "
+                            "after cancel; nothing was deleted, try again"
+                        ) from exc
+            with self._cursors_lock:
+                for rid in [r for r, c in self._cursors.items() if c.session_id == sid]:
+                    self._cursors.pop(rid, None)
+            self.cache.drop(sid)
+            self.store.delete_session(sid)
         self.bus.emit("session_deleted", session_id=sid)
 
     # ---- uploads ----------------------------------------------------------------------------
@@ -962,13 +973,16 @@ class Services:
             )
             frame = Frame(index=index, t=t, image=img, name=fname, timestamp=ts)
             self.cache.append(sid, frame)
-        self.bus.emit("frame_stored", session_id=sid, index=index, t=t, name=fname)
+            self.bus.emit("frame_stored", session_id=sid, index=index, t=t, name=fname)
+            # queued under the frame lock, so two producers' frames reach the live pipeline in
+            # index order
+            pending: Pending | None = None
+            try:
+                pending = self._live_session(sid, sensor).submit(frame, arrived)
+            except (LiveUnavailable, LiveQueueFull) as exc:  # stored; a batch run can process it later
+                notes.append(str(exc))
         result = None
-        try:
-            pending = self._live_session(sid, sensor).submit(frame, arrived)
-        except (LiveUnavailable, LiveQueueFull) as exc:  # stored; a batch run can process it later
-            notes.append(str(exc))
-        else:
+        if pending is not None:
             if wait:
                 if not pending.done.wait(timeout):
                     notes.append(f"frame {index}: not processed within {timeout:g} s (live backlog)")
@@ -1052,8 +1066,8 @@ class Services:
         self.store.set_session_field(sid, "live_params", params.model_dump_json())
         with self._live_lock:
             live = self._live.pop(sid, None)
-        if live is not None:
-            live.stop()
+        if live is not None:  # returns once its worker has ended: no write after "done"
+            live.stop(drain=False)
             self.store.update_run(live.run_id, status="done", finished_at=time.time())
             self.bus.emit("run_done", session_id=sid, run_id=live.run_id, run=self.get_run(live.run_id).model_dump(mode="json"))
 

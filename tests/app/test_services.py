@@ -170,3 +170,93 @@ def test_bundled_profiles_become_presets_once(settings: Settings) -> None:
         assert [p.name for p in svc.list_presets()] == [n for n in names if n != "tracking_tuned"]
     finally:
         svc.close()
+
+
+def test_frame_cache_load_overlapping_a_stored_frame_is_not_kept() -> None:
+    """A frame stored while the session's frames load (its append finds no entry) must not be
+    missing from the cached list: the overlapping load is redone."""
+    cache = FrameCache(max_bytes=10_000)
+    img = np.zeros((10, 10), np.uint8)
+    calls: list[int] = []
+
+    def load() -> list[Frame]:
+        calls.append(1)
+        n = 2 + len(calls)  # what the store holds at this load
+        if len(calls) == 1:  # a streamed frame is stored during the first load
+            cache.append(1, Frame(index=3, t=0.75, image=img))
+        return [Frame(index=i, t=0.25 * i, image=img) for i in range(n)]
+
+    assert len(cache.get(1, load)) == 4 and len(calls) == 2
+    assert len(cache.get(1, load)) == 4 and len(calls) == 2  # now a hit
+
+
+def test_two_producers_reach_the_live_pipeline_in_index_order(settings: Settings, png_frames: list[bytes]) -> None:
+    """Frames posted from two threads at once: every frame is processed, in index order, and
+    none fails with an out-of-order time."""
+    import threading
+
+    svc = Services.open(settings)
+    svc.start()
+    try:
+        sid = svc.create_session("two-producers").id
+        failed: list[Event] = []
+        svc.bus.subscribe(failed.append, kinds={"frame_failed"})
+        order: list[int] = []
+        svc.subscribe_live_results(sid, lambda rid, frame, res: order.append(res.index))
+        barrier = threading.Barrier(2)
+
+        def produce(k: int) -> None:
+            barrier.wait()
+            for i in range(k, 16, 2):
+                svc.add_frame(sid, png_frames[i])
+
+        threads = [threading.Thread(target=produce, args=(k,)) for k in (0, 1)]
+        for th in threads:
+            th.start()
+        for th in threads:
+            th.join()
+        deadline = time.monotonic() + 30.0
+        while len(order) < 16 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert failed == []
+        assert order == list(range(16))
+    finally:
+        svc.close()
+
+
+def test_delete_while_streaming_leaves_no_live_run_behind(settings: Settings, png_frames: list[bytes]) -> None:
+    """A session deleted while a producer still streams: no live pipeline survives for it and
+    the producer gets not-found, never a frame stored into a deleted session."""
+    import threading
+
+    from app.services import NotFound
+
+    svc = Services.open(settings)
+    svc.start()
+    try:
+        sid = svc.create_session("deleted").id
+        svc.add_frame(sid, png_frames[0], wait=True)
+        errors: list[str] = []
+        stop = threading.Event()
+
+        def produce() -> None:
+            i = 1
+            while not stop.is_set() and i < N_FRAMES:
+                try:
+                    svc.add_frame(sid, png_frames[i])
+                except NotFound as exc:
+                    errors.append(str(exc))
+                    return
+                i += 1
+
+        th = threading.Thread(target=produce)
+        th.start()
+        time.sleep(0.05)
+        svc.delete_session(sid)
+        stop.set()
+        th.join()
+        assert svc.live_run_id(sid) is None
+        assert sid not in [s.id for s in svc.list_sessions()]
+        assert not svc.store.frames_dir(sid).exists()
+    finally:
+        svc.close()
