@@ -104,8 +104,17 @@ async def stream(ws: WebSocket, sid: int) -> None:
     )
 
     async def forward() -> None:
+        reported = 0
         while True:
             ev = await sub.get()
+            if sub.dropped > reported:  # this client fell behind: say how many answers it lost
+                n = sub.dropped - reported
+                reported = sub.dropped
+                await out.put({
+                    "type": "lagged", "dropped": n,
+                    "detail": f"{n} processed/failed answers dropped: this socket read too slowly "
+                    "(the results are stored; GET /api/runs/{rid}/results has them)",
+                })
             if ev.kind == "frame_processed":
                 await out.put(processed_text(ev))
             else:

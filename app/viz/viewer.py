@@ -107,6 +107,7 @@ class SessionViewer:
         self.params: dict[str, Any] = backend.session_params(sid) or backend.default_params()
         self.layer_cache: LayerCache | None = None
         self._layer_run_id: int | None = None
+        self._show_gen = 0  # bumped by every show_run; only the latest one commits
         self.exclusion_threshold = 0.5
         self.presenter = False
         self._raw_cache: OrderedDict[int, NDArray[np.uint8]] = OrderedDict()
@@ -191,7 +192,12 @@ class SessionViewer:
         """Load a run's stored results and show them (keeps the current frame position).
 
         A live run's image layers come from the live pipeline (`_on_live_result`); the cache is
-        made before the results are read so that no frame processed meanwhile is missed."""
+        made before the results are read so that no frame processed meanwhile is missed.
+        Selections can overlap (each runs on its own thread): only the latest one is shown;
+        an older one that finishes later changes nothing."""
+        with self._lock:
+            self._show_gen += 1
+            gen = self._show_gen
         run = self.backend.run(rid)
         live = run.get("kind") == "live"
         params = run.get("params") or self.params
@@ -206,7 +212,12 @@ class SessionViewer:
             busy=self._live_busy,
         )
         with self._lock:
-            old, self.layer_cache, self._layer_run_id = self.layer_cache, cache, rid
+            current = gen == self._show_gen
+            if current:
+                old, self.layer_cache, self._layer_run_id = self.layer_cache, cache, rid
+        if not current:  # a later selection is being shown
+            cache.stop()
+            return
         if old is not None:
             old.stop()
         results = self.backend.results(rid)
@@ -215,6 +226,8 @@ class SessionViewer:
             first = int(results[0]["index"]) if results else 0
             cache.set_backfill(first, int(results[-1]["index"]) + 1 if results else first)
         with self._lock:
+            if gen != self._show_gen:  # a later selection replaced the layers too
+                return
             if self.run_id is not None and self.run_id != rid:
                 self.prev_run_id = self.run_id
             self.run_id = rid
