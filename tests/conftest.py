@@ -48,7 +48,7 @@ def playwright_sync() -> Iterator[Any]:
     """One Playwright driver for the whole run (a second sync driver cannot start while one
     runs: both would own the main thread's event loop)."""
     if not Path(CHROMIUM).exists():
-        if os.environ.get("CI"):
+        if os.environ.get("CI") or os.environ.get("ECHOTRACK_REQUIRE_BROWSER"):
             pytest.fail(f"{CHROMIUM} is missing (apt-get install -y chromium)")
         pytest.skip(f"{CHROMIUM} is not installed")
     from playwright.sync_api import sync_playwright

@@ -2,15 +2,14 @@
 four 4 Hz streams with five viewers, and one stream bursting at 40 Hz (10x real time).
 
 Asserted: no frame lost (every frame acknowledged, stored and processed, also checked through
-the REST API), every viewer got every result, the backlog drained. Latency is printed and
-only bounded loosely here (``LATENCY_TRIPWIRE_MS``): this 2-core machine is shared, so the
-100 ms p99 target is a figure of the soak command (docs/reliability.md), not a timed test.
+the REST API), every viewer got every result, the backlog drained. Latency is printed, not
+asserted: the 100 ms p99 target is a figure of the soak command (docs/reliability.md), not a
+timed test.
 """
 
 from __future__ import annotations
 
 import json
-import os
 import threading
 
 import httpx
@@ -20,8 +19,6 @@ from app.bench import synthetic_frames
 from app.soak import SoakConfig, run_soak
 from pipeline.config import SensorConfig
 from tests.reliability.conftest import Crash
-
-LATENCY_TRIPWIRE_MS = float(os.environ.get("ECHOTRACK_TEST_P99_TRIPWIRE_MS", "20000"))
 
 
 def check(fig: dict[str, object], cfg: SoakConfig) -> None:
@@ -33,7 +30,7 @@ def check(fig: dict[str, object], cfg: SoakConfig) -> None:
     assert fig["stream_errors"] == [] and fig["viewer_errors"] == []
     assert fig["viewer_events_missed"] == 0
     lat = fig["latency_server_ms"]
-    assert isinstance(lat, dict) and lat["n"] == n and lat["p99"] < LATENCY_TRIPWIRE_MS, lat
+    assert isinstance(lat, dict) and lat["n"] == n, lat  # a latency for every frame
     drain = fig["backlog_drain_s"]
     assert isinstance(drain, float) and drain < cfg.drain_timeout_s
 

@@ -53,6 +53,26 @@ def test_rendered_lab_frames_match_real_statistics(stat: str, rendered: dict[str
     )
 
 
+# the rendered statistics themselves (deterministic: scene lab, seed 1; docs/simulator.md
+# section 3): a regression check, so a renderer change that moves them is seen and re-documented
+RENDERED: dict[str, tuple[float, float]] = {
+    "nonzero_share": (0.072, 0.002),
+    "p10": (3.25, 0.5),
+    "p25": (12.47, 0.5),
+    "p50": (41.33, 0.5),
+    "p75": (90.46, 0.5),
+    "p90": (136.58, 0.5),
+    "arc_width_median_deg": (11.95, 0.3),
+    "arc_width_p90_deg": (25.52, 0.3),
+}
+
+
+@pytest.mark.parametrize("stat", sorted(RENDERED))
+def test_rendered_lab_statistics_are_the_documented_ones(stat: str, rendered: dict[str, float]) -> None:
+    want, tol = RENDERED[stat]
+    assert rendered[stat] == pytest.approx(want, abs=tol), f"{stat}: rendered {rendered[stat]:.3f}"
+
+
 def test_each_rendered_frame_is_mostly_black() -> None:
     sensor = SensorConfig()
     sim = SceneSimulator(load_scene("lab"), sensor, 30.0, np.random.default_rng(2))

@@ -59,7 +59,13 @@ def test_track_cli_writes_csvs_and_summary(
     assert main(["evaluate-tracking", "--tracks", str(out / "tracks.csv"), "--gt", str(gt), "--json"]) == 0
     scores = json.loads(capsys.readouterr().out)
     assert scores["num_frames"] == 16
-    assert -1.0 <= scores["mota"] <= 1.0 and 0.0 <= scores["idf1"] <= 1.0
+    from pipeline.metrics.tracking import evaluate_files
+
+    want = evaluate_files(out / "tracks.csv", gt).as_dict()  # the CLI prints the library's scores
+    for key in ("mota", "idf1", "hota", "recall", "precision"):
+        assert scores[key] == pytest.approx(want[key], abs=1e-4), key
+    assert scores["id_switches"] == want["id_switches"] and scores["n_track_ids"] == want["n_track_ids"]
+    assert scores["n_track_ids"] == len(ids)
 
 
 def test_bench_tracking_table_on_given_sessions_and_params(session: Path, tmp_path: Path) -> None:
