@@ -103,7 +103,9 @@ class SensorConfig(BaseModel):
 class Params(BaseModel):
     """Root parameter model of the pipeline: one sub-model per stage.
 
-    Defaults are the dissertation's values. ``Params.model_validate_json`` /
+    Defaults are the dissertation's values, except ``tracker.kind``: ``kalman`` (issue 4: the
+    default tracker is the one that scores best; ``nearest`` is the dissertation's). Each
+    stage model checks its own cross-field rules. ``Params.model_validate_json`` /
     ``model_dump_json`` round-trip exactly; unknown fields are rejected.
     """
 

@@ -71,7 +71,9 @@ class PatsParams(_Stage):
         "red and its rim and occlusion box then hide the walker); 0 = the tracker's radius",
     )
     protect_cap: int = Field(
-        default=4, ge=0, le=255, description="score cap inside protection discs"
+        default=4, ge=0, le=255,
+        description="score cap inside protection discs; at red_min or above, protection no longer "
+        "keeps tracked people out of the red band (allowed, so red_min can be tuned alone)",
     )
     warmup_frames: int = Field(default=4, ge=0, le=1000)
 

@@ -42,6 +42,12 @@ def make_predictor(params: PredictorParams) -> Predictor | None:
                 f"model {params.model_path or 'default'} forecasts {pred.horizon_s} s ahead, "
                 f"params ask for {params.horizon_s} s"
             )
+        if abs(pred.max_gap_s - params.max_gap_s) > 1e-9:
+            raise ValueError(
+                f"model {params.model_path or 'default'} was trained with time gaps at steps > "
+                f"{pred.max_gap_s} s and uses that; params ask for max_gap_s {params.max_gap_s} s "
+                f"(set predictor.max_gap_s to {pred.max_gap_s})"
+            )
         return pred
     raise ValueError(f"unknown predictor kind {params.kind!r}")
 

@@ -22,7 +22,8 @@ class PredictorParams(BaseModel):
     (constant-velocity Kalman filter over the history) or "none" (no prediction).
     max_gap_s: a step longer than this between two rows of a track is a time gap (missed
     frames); 0.375 s = 1.5 frames at 4 Hz. Sequences are split there and never treated as
-    continuous. kalman_accel_std (m/s^2) and kalman_meas_std (m) are the baseline filter's
+    continuous. An LSTM checkpoint carries the value it was trained with, and ``lstm`` refuses
+    a different one (like a different ``horizon_s``). kalman_accel_std (m/s^2) and kalman_meas_std (m) are the baseline filter's
     white-acceleration process noise and centroid measurement noise; kalman_reset_gap_s: a gap
     longer than this restarts the filter.
     """

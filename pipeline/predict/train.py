@@ -292,7 +292,31 @@ def train_model(
     """Train (or fine-tune ``init``) and return the best-validation-loss model.
 
     train_seqs / val_seqs: labelled sequences (rows without a +1 s target carry no loss).
+    Seeded by ``cfg.seed``: torch's global generator (weight initialisation, dropout) is
+    seeded inside a fork of it and torch's thread count set to ``cfg.threads``; both are
+    restored on return, so the caller's torch state is untouched.
     """
+    threads = torch.get_num_threads()
+    try:
+        with torch.random.fork_rng(devices=[]):
+            return _train_model(
+                train_seqs, val_seqs, cfg, arch=arch, norm=norm, init=init, progress=progress, log=log
+            )
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _train_model(
+    train_seqs: Sequence[TrackSequence],
+    val_seqs: Sequence[TrackSequence],
+    cfg: TrainConfig | None,
+    *,
+    arch: Arch | None,
+    norm: Norm | None,
+    init: DisplacementLSTM | None,
+    progress: bool,
+    log: Callable[[str], Any] | None,
+) -> TrainResult:
     cfg = cfg or TrainConfig()
     if cfg.loss not in LOSSES:
         raise ValueError(f"unknown loss {cfg.loss!r} (one of {', '.join(LOSSES)})")

@@ -42,6 +42,21 @@ def test_tiny_lstm_overfits_tiny_dataset(rng: np.random.Generator) -> None:
     assert res.best_epoch > 0
 
 
+def test_training_is_seeded_and_leaves_torch_global_state_alone(rng: np.random.Generator) -> None:
+    seqs = build_sequences(curved_table(rng, n_tracks=3, n=12), label="self")
+    arch = Arch(hidden=8, layers=1, dropout=0.1, residual=False)
+    cfg = TrainConfig(epochs=2, batch_size=4, patience=10, seed=4, threads=1)
+    torch.manual_seed(123)
+    threads = torch.get_num_threads()
+    state = torch.random.get_rng_state()
+    a = train_model(seqs, seqs, cfg, arch=arch, progress=False, log=lambda s: None)
+    assert torch.equal(torch.random.get_rng_state(), state) and torch.get_num_threads() == threads
+    torch.manual_seed(999)  # another global state: the same seeded result
+    b = train_model(seqs, seqs, cfg, arch=arch, progress=False, log=lambda s: None)
+    for pa, pb in zip(a.model.parameters(), b.model.parameters(), strict=True):
+        assert torch.equal(pa, pb)
+
+
 def test_checkpoint_round_trip_reproduces_predictions(tmp_path: Path, rng: np.random.Generator) -> None:
     pred = _random_lstm()
     table = curved_table(rng, n_tracks=3, n=20, noise=0.02)
