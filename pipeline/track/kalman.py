@@ -51,6 +51,7 @@ class KalmanState:
     taken. live: (N,) running mean (weight 0.3 per hit) of their liveness (NaN until one was
     measured). lost_ids: (L,) retired confirmed IDs still remembered for revival (``revive_s``),
     lost_xy: (L, 2) their last positions (m), lost_t: (L,) their retirement times (s).
+    seen_t: (N,) time (s) of each track's latest hit.
     next_id: the next ID to hand out; frames: frames seen.
     """
 
@@ -68,6 +69,7 @@ class KalmanState:
     lost_ids: _I64 = field(default_factory=lambda: _ro(np.zeros(0, np.int64)), repr=False)
     lost_xy: F64 = field(default_factory=lambda: _ro(np.zeros((0, 2))), repr=False)
     lost_t: F64 = field(default_factory=lambda: _ro(np.zeros(0)), repr=False)
+    seen_t: F64 = field(default_factory=lambda: _ro(np.zeros(0)), repr=False)
     next_id: int = 1
     frames: int = 0
     t: float | None = None
@@ -244,6 +246,8 @@ def kalman_step(
     valid = np.zeros((n, n_det), dtype=bool)
     if n and n_det:
         cost, valid = _gate_costs(X, P, det_xy, r2, p, (ids > 0) & (state.misses > 0))
+        # tracks unseen for longer than max_coast_s (a time gap) take nothing: they retire
+        valid &= ((t - state.seen_t) <= p.max_coast_s)[:, None]
         if p.red_for_tentatives_only:
             red = np.array([d.band == "red" for d in detections], dtype=bool)
             if red.any():
@@ -286,6 +290,7 @@ def kalman_step(
     streak = np.where(m, state.streak + 1, 0)
     hits = state.hits + m
     misses = np.where(m, 0, state.misses + 1)
+    seen_t = np.where(m, t, state.seen_t)
     age = state.age + 1
     ids = ids.copy()
     tentative = ids == 0
@@ -321,6 +326,7 @@ def kalman_step(
             ids[i] = next_id
             next_id += 1
     keep = np.where(ids > 0, misses <= p.max_misses, misses <= p.tentative_max_misses)
+    keep &= (t - seen_t) <= p.max_coast_s  # a time gap in the recording counts by its length
     keep &= ~((ids == 0) & (age >= p.tentative_max_age))
     keep &= ~handed
     pts = np.where(m, 0.7 * state.pts + 0.3 * det_pts[np.maximum(det_of, 0)] if n_det else 0.0, state.pts)
@@ -370,6 +376,7 @@ def kalman_step(
         lost_ids=_ro(lost_ids),
         lost_xy=_ro(lost_xy.reshape(-1, 2)),
         lost_t=_ro(lost_t),
+        seen_t=_ro(np.concatenate([seen_t[keep], np.full(nb, t)])),
         next_id=next_id,
         frames=state.frames + 1,
         t=t,

@@ -70,6 +70,9 @@ def nearest_step(
     # detections (detect.liveness.red_detections) are for the kalman tracker's tentatives
     blue = np.array([d.band == "blue" for d in detections], dtype=bool)
     valid = (dist >= p.gate_min_m) & (dist <= p.gate_m) & blue[None, :]
+    # tracks unseen for longer than max_coast_s (a time gap) take nothing: they retire
+    fresh = np.array([t - tr.t_seen <= p.max_coast_s for tr in tracks], dtype=bool)
+    valid &= fresh[:, None]
     pairs = greedy_nearest(dist, valid)
     match = dict(pairs)
     next_id = state.next_id
@@ -82,8 +85,8 @@ def nearest_step(
         if j is None:
             if tr.id == 0:
                 continue  # a candidate needs consecutive hits: a miss drops it
-            if tr.misses + 1 > p.max_misses:
-                continue  # retired
+            if tr.misses + 1 > p.max_misses or t - tr.t_seen > p.max_coast_s:
+                continue  # retired (too many missed frames, or a time gap)
             new_tracks.append(dataclasses.replace(tr, streak=0, misses=tr.misses + 1))
             det_of.append(-1)
             continue

@@ -29,6 +29,11 @@ class NearestParams(_Kind):
     max_misses: int = Field(
         default=4, ge=0, le=100, description="consecutive misses tolerated; the next one retires"
     )
+    max_coast_s: float = Field(
+        default=3.0, gt=0.0, le=600.0,
+        description="a track not seen for longer than this (s) is retired, however few frames "
+        "that was (a time gap in the recording)",
+    )
     protect_radius_m: float = Field(
         default=0.5, ge=0.0, le=5.0, description="PaTS protection disc (m)"
     )
@@ -103,6 +108,14 @@ class KalmanParams(_Kind):
         ge=0,
         le=100,
         description="consecutive misses a confirmed track coasts; the next retires",
+    )
+    max_coast_s: float = Field(
+        default=3.0,
+        gt=0.0,
+        le=600.0,
+        description="a track not hit for longer than this (s) is retired, however few frames "
+        "that was: a time gap in the recording (frames missing for seconds) ends the tracks "
+        "instead of coasting them far off on their last velocity",
     )
     report_max_misses: int = Field(
         default=2,

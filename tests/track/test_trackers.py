@@ -56,6 +56,25 @@ def test_nearest_swaps_ids_at_the_same_crossing() -> None:
 
 
 @pytest.mark.parametrize("params", [NEAREST, KALMAN_SHORT], ids=["nearest", "kalman"])
+def test_a_time_gap_longer_than_max_coast_ends_the_track(params: TrackerParams) -> None:
+    """Frames missing for 60 s (one step in the recording, no missed frames counted): the
+    track is retired instead of coasting 60 s on its last velocity, and the walker seen again
+    gets a new ID. A 2 s gap (under max_coast_s = 3 s) keeps the ID."""
+    path = walker(12, x0=-1.0, vx=0.5)
+    times = [0.25 * k for k in range(8)] + [60.0 + 0.25 * k for k in range(4)]
+    frames = [[path[k]] for k in range(8)] + [[path[7]] for _ in range(4)]
+    outs = run(frames, params, times)
+    assert {tr.id for tr in outs[7].tracks} == {1}
+    after = [tr for o in outs[8:] for tr in o.tracks]
+    assert 1 not in {tr.id for tr in after}
+    assert all(-3.0 <= tr.x <= 3.0 and 0.0 <= tr.y <= 4.0 for tr in after)
+    times = [0.25 * k for k in range(8)] + [2.0 + 1.75 + 0.25 * k for k in range(4)]
+    frames = [[path[k]] for k in range(8)] + [[path[7]] for _ in range(4)]
+    outs = run(frames, params, times)
+    assert {tr.id for o in outs[8:] for tr in o.tracks} == {1}
+
+
+@pytest.mark.parametrize("params", [NEAREST, KALMAN_SHORT], ids=["nearest", "kalman"])
 def test_gap_of_three_keeps_id_and_fifth_miss_retires(params: TrackerParams) -> None:
     path = walker(30)
     frames: list[list[tuple[float, float]]] = [[path[k]] for k in range(10)]
