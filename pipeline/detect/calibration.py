@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 
 from pipeline.config import SensorConfig
 from pipeline.frames import FrameError, decode_png, encode_png
+from pipeline.geometry import px_to_m
 
 
 def noise_share(counts: NDArray[np.integer], n_frames: int) -> NDArray[np.float64]:
@@ -46,9 +47,8 @@ def polygons_mask(
     """Pixels whose centres lie inside any polygon ((x, y) vertices in metres; even-odd rule),
     bool (H, W)."""
     out = np.zeros((sensor.height, sensor.width), dtype=bool)
-    px = sensor.pixel_size
-    cx = sensor.fov_x[0] + (np.arange(sensor.width) + 0.5) * px
-    cy = sensor.fov_y[0] + (np.arange(sensor.height) + 0.5) * px
+    cx, _ = px_to_m(0, np.arange(sensor.width), sensor)  # (W,) pixel-centre x (m)
+    _, cy = px_to_m(np.arange(sensor.height), 0, sensor)  # (H,) pixel-centre y (m)
     for k, poly in enumerate(polygons_m):
         pts = np.asarray(poly, dtype=np.float64).reshape(-1, 2)
         if pts.shape[0] < 3:

@@ -10,6 +10,7 @@ from numpy.typing import NDArray
 from pipeline.config import SensorConfig
 from pipeline.detect.dbscan import DbscanResult
 from pipeline.detect.types import Band, Cluster, MetreBox, PixelBox, Removal
+from pipeline.geometry import px_to_m
 
 
 def oriented_extent(x: NDArray[np.float64], y: NDArray[np.float64]) -> float:
@@ -43,9 +44,7 @@ def make_cluster(
     band: Band, rows: NDArray[np.int32], cols: NDArray[np.int32], sensor: SensorConfig
 ) -> Cluster:
     """A `Cluster` of the given pixels (int32 (N,) each, N >= 1)."""
-    px = sensor.pixel_size
-    x = sensor.fov_x[0] + (cols.astype(np.float64) + 0.5) * px
-    y = sensor.fov_y[0] + (rows.astype(np.float64) + 0.5) * px
+    x, y = px_to_m(rows, cols, sensor)
     box = PixelBox(int(cols.min()), int(rows.min()), int(cols.max()), int(rows.max()))
     return Cluster(
         band=band,
@@ -91,9 +90,7 @@ def clusters_from_dbscan(res: DbscanResult, band: Band, sensor: SensorConfig) ->
 
     starts = bounds[:-1]
     counts = np.diff(bounds).astype(np.float64)
-    px = sensor.pixel_size
-    x = sensor.fov_x[0] + (cols + 0.5) * px
-    y = sensor.fov_y[0] + (rows + 0.5) * px
+    x, y = px_to_m(rows, cols, sensor)
     mx = np.add.reduceat(x, starts) / counts
     my = np.add.reduceat(y, starts) / counts
     dx = x - per_point(mx)

@@ -57,7 +57,7 @@ from pipeline.detect.types import (
     Removal,
 )
 from pipeline.frames import Frame, FrameSizeError
-from pipeline.geometry import bearing_span
+from pipeline.geometry import bearing_span, px_to_m
 
 
 @dataclass(frozen=True)
@@ -150,10 +150,9 @@ def _geometry_key(sensor: SensorConfig, params: DetectParams) -> tuple[object, .
 def make_geometry(sensor: SensorConfig, params: DetectParams) -> DetectGeometry:
     """Compute the cached per-sensor constants (near-field mask, exclusion mask, coordinates)."""
     pre = params.preprocess
-    px = sensor.pixel_size
     near = preprocess.near_field_mask(sensor, pre.near_field_m, pre.near_field_mode)
-    col_x = (sensor.fov_x[0] + (np.arange(sensor.width) + 0.5) * px).astype(np.float64)
-    row_y = (sensor.fov_y[0] + (np.arange(sensor.height) + 0.5) * px).astype(np.float64)
+    col_x, _ = px_to_m(0, np.arange(sensor.width), sensor)  # (W,) pixel-centre x (m)
+    _, row_y = px_to_m(np.arange(sensor.height), 0, sensor)  # (H,) pixel-centre y (m)
     return DetectGeometry(
         key=_geometry_key(sensor, params),
         near_field=near,
@@ -209,10 +208,8 @@ def cluster_position(
     tot = float(wts.sum())
     if tot <= 0.0:
         return cl.x, cl.y
-    px = sensor.pixel_size
-    x = sensor.fov_x[0] + (float(np.dot(wts, cl.cols)) / tot + 0.5) * px
-    y = sensor.fov_y[0] + (float(np.dot(wts, cl.rows)) / tot + 0.5) * px
-    return x, y
+    x, y = px_to_m(float(np.dot(wts, cl.rows)) / tot, float(np.dot(wts, cl.cols)) / tot, sensor)
+    return float(x), float(y)
 
 
 def range_offset(x: float, y: float, offset_m: float) -> tuple[float, float]:
