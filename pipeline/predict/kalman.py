@@ -15,6 +15,7 @@ owned there); the model is the same constant-velocity one.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,13 +24,29 @@ from pipeline.predict.cache import Key, StateCache, state_key
 from pipeline.predict.dataset import TrackTable, segment_starts
 from pipeline.predict.types import History
 
-# state: (px, vx, py, vy, P00, P01, P11, t)
-KState = tuple[float, float, float, float, float, float, float, float]
+
+class KState(NamedTuple):
+    """One filter's state: position px, py (m), velocity vx, vy (m/s), the per-axis covariance
+    [[p00, p01], [p01, p11]] (m^2, m^2/s, m^2/s^2; shared by both axes) and its time t (s).
+    A (B, 8) array of states (`kf_step_arrays`) has these fields as columns, in this order."""
+
+    px: float
+    vx: float
+    py: float
+    vy: float
+    p00: float
+    p01: float
+    p11: float
+    t: float
+
+
+# column of each field in the (B, 8) array form
+C_PX, C_VX, C_PY, C_VY, C_P00, C_P01, C_P11, C_T = range(8)
 
 
 def kf_init(t: float, x: float, y: float, meas_std: float, vel_std0: float) -> KState:
     """Filter state after the first measurement: velocity 0 with std ``vel_std0``."""
-    return (x, 0.0, y, 0.0, meas_std**2, 0.0, vel_std0**2, t)
+    return KState(x, 0.0, y, 0.0, meas_std**2, 0.0, vel_std0**2, t)
 
 
 def kf_step(
@@ -57,7 +74,7 @@ def kf_step(
     p11 = p11 - k1 * p01
     p01 = (1.0 - k0) * p01
     p00 = (1.0 - k0) * p00
-    return (px, vx, py, vy, p00, p01, p11, t)
+    return KState(px, vx, py, vy, p00, p01, p11, t)
 
 
 def kf_step_arrays(
@@ -73,7 +90,7 @@ def kf_step_arrays(
     The float operations are the same as :func:`kf_step`'s, in the same order, so results are
     identical.
     """
-    px, vx, py, vy, p00, p01, p11, t0 = (s[:, k] for k in range(8))
+    px, vx, py, vy, p00, p01, p11, t0 = (s[:, k] for k in range(8))  # the KState columns
     dt = t - t0
     q = accel_std * accel_std
     dt2 = dt * dt
@@ -88,14 +105,14 @@ def kf_step_arrays(
     ex = x - px
     ey = y - py
     out = np.empty_like(s)
-    out[:, 0] = px + k0 * ex
-    out[:, 1] = vx + k1 * ex
-    out[:, 2] = py + k0 * ey
-    out[:, 3] = vy + k1 * ey
-    out[:, 6] = p11 - k1 * p01
-    out[:, 5] = (1.0 - k0) * p01
-    out[:, 4] = (1.0 - k0) * p00
-    out[:, 7] = t
+    out[:, C_PX] = px + k0 * ex
+    out[:, C_VX] = vx + k1 * ex
+    out[:, C_PY] = py + k0 * ey
+    out[:, C_VY] = vy + k1 * ey
+    out[:, C_P11] = p11 - k1 * p01
+    out[:, C_P01] = (1.0 - k0) * p01
+    out[:, C_P00] = (1.0 - k0) * p00
+    out[:, C_T] = t
     return out
 
 
@@ -124,7 +141,7 @@ class KalmanPredictor:
         self._cache: StateCache[KState] = StateCache()
 
     def _advance(self, s: KState | None, t: float, x: float, y: float) -> KState:
-        if s is None or t - s[7] > self.reset_gap_s or t <= s[7]:
+        if s is None or t - s.t > self.reset_gap_s or t <= s.t:
             return kf_init(t, x, y, self.meas_std, self.vel_std0)
         return kf_step(s, t, x, y, self.accel_std, self.meas_std)
 
@@ -148,8 +165,8 @@ class KalmanPredictor:
             key = state_key(hist, n)
             s: KState | None = cache.get(key)
             if s is not None:
-                out[i, 0] = s[0] + s[1] * h
-                out[i, 1] = s[2] + s[3] * h
+                out[i, 0] = s.px + s.vx * h
+                out[i, 1] = s.py + s.vy * h
                 continue
             if n >= 2:
                 prev = cache.get(state_key(hist, n - 1))
@@ -169,27 +186,28 @@ class KalmanPredictor:
                 s = self._advance(s, float(hist.t[j]), float(hist.x[j]), float(hist.y[j]))
             assert s is not None
             cache.put(key, s)
-            out[i, 0] = s[0] + s[1] * h
-            out[i, 1] = s[2] + s[3] * h
+            out[i, 0] = s.px + s.vx * h
+            out[i, 1] = s.py + s.vy * h
         if warm_i:
             st = np.array(warm_s)
             m = np.array(warm_m)
             new = kf_step_arrays(st, m[:, 0], m[:, 1], m[:, 2], self.accel_std, self.meas_std)
-            reset = (m[:, 0] - st[:, 7] > self.reset_gap_s) | (m[:, 0] <= st[:, 7])
-            if reset.any():
-                new[reset, 0] = m[reset, 1]
-                new[reset, 1] = 0.0
-                new[reset, 2] = m[reset, 2]
-                new[reset, 3] = 0.0
-                new[reset, 4] = self.meas_std**2
-                new[reset, 5] = 0.0
-                new[reset, 6] = self.vel_std0**2
-                new[reset, 7] = m[reset, 0]
+            mt, mx, my = m[:, 0], m[:, 1], m[:, 2]  # this row's time and measurement
+            reset = (mt - st[:, C_T] > self.reset_gap_s) | (mt <= st[:, C_T])
+            if reset.any():  # the same restart as kf_init
+                new[reset, C_PX] = mx[reset]
+                new[reset, C_VX] = 0.0
+                new[reset, C_PY] = my[reset]
+                new[reset, C_VY] = 0.0
+                new[reset, C_P00] = self.meas_std**2
+                new[reset, C_P01] = 0.0
+                new[reset, C_P11] = self.vel_std0**2
+                new[reset, C_T] = mt[reset]
             wi = np.asarray(warm_i)
-            out[wi, 0] = new[:, 0] + new[:, 1] * h
-            out[wi, 1] = new[:, 2] + new[:, 3] * h
+            out[wi, 0] = new[:, C_PX] + new[:, C_VX] * h
+            out[wi, 1] = new[:, C_PY] + new[:, C_VY] * h
             for key, row in zip(warm_k, new.tolist(), strict=True):
-                cache.put(key, tuple(row))  # type: ignore[arg-type]
+                cache.put(key, KState(*row))
         cache.tick()
         return out
 
@@ -205,6 +223,6 @@ class KalmanPredictor:
             if new_id[k]:
                 s = None
             s = self._advance(s, t[k], x[k], y[k])
-            out[k, 0] = s[0] + s[1] * h
-            out[k, 1] = s[2] + s[3] * h
+            out[k, 0] = s.px + s.vx * h
+            out[k, 1] = s.py + s.vy * h
         return out
