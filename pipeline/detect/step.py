@@ -515,6 +515,9 @@ def detect_step(
         )
     lap("consolidate")
 
+    # the result and the next state share these arrays: read-only, so neither can change the other
+    scores.setflags(write=False)
+    blurred.setflags(write=False)
     new_state = DetectState(
         scores=scores,
         prev_red=tuple(red_clusters),

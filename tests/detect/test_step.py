@@ -186,6 +186,9 @@ def test_pure_step_and_wrapper_agree_and_state_is_not_mutated(sensor: SensorConf
         wres = det.step(f, prot, 0.5)
         assert res.detections == wres.detections
         assert np.array_equal(res.scores, wres.scores)
+        # the result shares its score and blur arrays with the next state: both read-only
+        assert not res.scores.flags.writeable and not res.blurred.flags.writeable
+        assert res.scores is new_state.scores
         assert [c.box_px for c in res.red_clusters] == [c.box_px for c in wres.red_clusters]
         if live and f.index >= params.pats.warmup_frames:
             assert res.detections and all(d.liveness is not None for d in res.detections)
