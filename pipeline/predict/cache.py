@@ -40,6 +40,20 @@ def state_key(hist: History, end: int) -> Key:
     return b"".join(parts)
 
 
+def tail_keys(hist: History) -> tuple[Key, Key | None]:
+    """`state_key` of the whole history and of all but its last row (None for one row), built
+    from one ``tolist`` of the last two rows when the history has a key (the online hot path)."""
+    n = hist.t.shape[0]
+    if hist.key is None:
+        return state_key(hist, n), (state_key(hist, n - 1) if n >= 2 else None)
+    k = hist.key
+    t2 = hist.t[-2:].tolist()
+    x2 = hist.x[-2:].tolist()
+    y2 = hist.y[-2:].tolist()
+    last = (k, t2[-1], x2[-1], y2[-1])
+    return last, ((k, t2[0], x2[0], y2[0]) if n >= 2 else None)
+
+
 class StateCache(Generic[S]):
     """A small generational dict: key -> state, evicting entries unused for ``keep_calls`` calls."""
 

@@ -20,7 +20,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from pipeline.predict.cache import Key, StateCache, state_key
+from pipeline.predict.cache import Key, StateCache, state_key, tail_keys
 from pipeline.predict.dataset import TrackTable, segment_starts
 from pipeline.predict.types import History
 
@@ -162,14 +162,14 @@ class KalmanPredictor:
         warm_k: list[Key] = []
         for i, hist in enumerate(histories):
             n = hist.t.shape[0]
-            key = state_key(hist, n)
+            key, prev_key = tail_keys(hist)
             s: KState | None = cache.get(key)
             if s is not None:
                 out[i, 0] = s.px + s.vx * h
                 out[i, 1] = s.py + s.vy * h
                 continue
-            if n >= 2:
-                prev = cache.get(state_key(hist, n - 1))
+            if prev_key is not None:
+                prev = cache.get(prev_key)
                 if prev is not None:
                     warm_i.append(i)
                     warm_s.append(prev)
@@ -206,8 +206,9 @@ class KalmanPredictor:
             wi = np.asarray(warm_i)
             out[wi, 0] = new[:, C_PX] + new[:, C_VX] * h
             out[wi, 1] = new[:, C_PY] + new[:, C_VY] * h
+            make = tuple.__new__  # KState from a row without the named constructor's overhead
             for key, row in zip(warm_k, new.tolist(), strict=True):
-                cache.put(key, KState(*row))
+                cache.put(key, make(KState, row))
         cache.tick()
         return out
 

@@ -31,7 +31,7 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
-from pipeline.predict.cache import Key, state_key
+from pipeline.predict.cache import Key, tail_keys
 from pipeline.predict.dataset import (
     DEFAULT_MAX_GAP_S,
     TrackSequence,
@@ -411,8 +411,7 @@ class LSTMPredictor:
             t2 = hist.t[-2:].tolist()
             x2 = hist.x[-2:].tolist()
             y2 = hist.y[-2:].tolist()
-            n_rows = len(hist.t)
-            key = state_key(hist, n_rows)
+            key, prev_key = tail_keys(hist)
             keys.append(key)
             hit = d.get(key)
             if hit is not None:
@@ -423,7 +422,7 @@ class LSTMPredictor:
             if len(t2) == 2:
                 dt = t2[1] - t2[0]
                 if 0.0 < dt <= max_gap:
-                    prev = d.get(state_key(hist, n_rows - 1))
+                    prev = d.get(prev_key) if prev_key is not None else None
                     if prev is not None:
                         prev[0] = gen
                         if hist.vx is not None and hist.vy is not None:
