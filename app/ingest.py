@@ -9,7 +9,11 @@ names sort by time) through ``POST /api/sessions/{id}/frames?name=<file name>``,
 sensor-style names give the times. Connection failures are retried (the frame is kept) until
 the server answers; a 4xx answer (a PNG that does not decode, a wrong image size, a time not
 after the last frame's) is logged as an ERROR and the file skipped. The session is created
-when it does not exist.
+when it does not exist, and again when it is deleted on the server while the watcher runs (a
+404 for the session: the frame is resent to the new session, logged as a WARNING; if the
+session cannot be made again the watcher stops with `SessionLost`, never dropping frames
+silently). Files whose names the session already holds (``GET /frames`` ``names``: e.g.
+``--existing`` after a restart of the watcher) are not sent again: one INFO line says how many.
 """
 
 from __future__ import annotations
@@ -30,6 +34,10 @@ from pipeline.config import SensorConfig
 from pipeline.frames import frame_times
 
 log = logging.getLogger(__name__)
+
+
+class SessionLost(RuntimeError):
+    """The session went away on the server and could not be made again (the watcher stops)."""
 
 PNG_END = b"IEND\xaeB`\x82"
 #: seconds a file's size may stay unchanged without the PNG end chunk before it is given up
@@ -72,13 +80,20 @@ class Ingester:
     _sizes: dict[str, int] = field(default_factory=dict)
     _since: dict[str, float] = field(default_factory=dict)  # when the size last changed
     _started: bool = False
+    #: file names of the frames the session already holds on the server (not sent again)
+    _stored: set[str] = field(default_factory=set)
 
     def ensure_session(self) -> int:
+        """The id of the session named ``session`` (created when missing); also reads the names
+        of the frames it already holds."""
         r = self.client.get("/api/sessions")
         r.raise_for_status()
         for s in r.json():
             if s["name"] == self.session:
                 self.session_id = int(s["id"])
+                info = self.client.get(f"/api/sessions/{self.session_id}/frames")
+                info.raise_for_status()
+                self._stored = set(info.json().get("names") or ())
                 return self.session_id
         body: dict[str, Any] = {"name": self.session}
         if self.sensor is not None:
@@ -86,6 +101,7 @@ class Ingester:
         r = self.client.post("/api/sessions", json=body)
         r.raise_for_status()
         self.session_id = int(r.json()["id"])
+        self._stored = set()
         return self.session_id
 
     def _candidates(self) -> list[Path]:
@@ -105,6 +121,14 @@ class Ingester:
             if not self.include_existing:
                 self.sent.update(p.name for p in paths)
                 return []
+        known = [p.name for p in paths if p.name in self._stored and p.name not in self.sent]
+        if known:
+            self.sent.update(known)
+            log.info(
+                "%d PNG(s) in %s are already stored in session %r (id %s), not sent again: %s",
+                len(known), self.folder, self.session, self.session_id, ", ".join(sorted(known)[:5])
+                + (", ..." if len(known) > 5 else ""),
+            )
         ready: list[Path] = []
         for p in paths:
             if p.name in self.sent or p.name in self.failed:
@@ -145,6 +169,7 @@ class Ingester:
 
     def _send(self, path: Path) -> bool:
         data = path.read_bytes()
+        recreated = False
         while True:
             try:
                 r = self.client.post(
@@ -161,15 +186,45 @@ class Ingester:
                 log.warning("server error %d on %s; retrying", r.status_code, path.name)
                 time.sleep(1.0)
                 continue
+            if r.status_code == 404 and self._session_gone(r):
+                lost = self.session_id
+                if recreated:
+                    raise SessionLost(
+                        f"session {self.session!r} (id {lost}) was made again but the server still "
+                        f"answers {self._detail(r)!r}; {path.name} and later frames are not sent"
+                    )
+                recreated = True
+                try:
+                    self.ensure_session()
+                except httpx.HTTPError as exc:
+                    raise SessionLost(
+                        f"session {self.session!r} (id {lost}) is gone on the server and could not "
+                        f"be created again ({exc}); {path.name} and later frames are not sent"
+                    ) from exc
+                log.warning(
+                    "session %r (id %s) is gone on the server (%s); sending %s and later frames to "
+                    "session id %s", self.session, lost, self._detail(r), path.name, self.session_id,
+                )
+                continue
             self._sizes.pop(path.name, None)
             self._since.pop(path.name, None)
             if r.status_code >= 400:
-                detail = r.json().get("detail", r.text) if r.headers.get("content-type", "").startswith("application/json") else r.text
-                self.failed[path.name] = f"{r.status_code}: {detail}"
+                self.failed[path.name] = f"{r.status_code}: {self._detail(r)}"
                 log.error("%s rejected: %s", path.name, self.failed[path.name])
                 return False
             self.sent.add(path.name)
             return True
+
+    @staticmethod
+    def _detail(r: httpx.Response) -> str:
+        if r.headers.get("content-type", "").startswith("application/json"):
+            body = r.json()
+            return str(body.get("detail", r.text)) if isinstance(body, dict) else r.text
+        return r.text
+
+    def _session_gone(self, r: httpx.Response) -> bool:
+        """A 404 about the session itself (``session N not found``), not about something else."""
+        return f"session {self.session_id} not found" in self._detail(r)
 
     def run(self, stop: Event, poll_s: float = 0.1) -> None:
         """Poll until ``stop`` is set."""
@@ -216,4 +271,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             ing.run(Event(), args.poll)
         except KeyboardInterrupt:
             pass
+        except SessionLost as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 1
     return 0

@@ -80,6 +80,7 @@ class LiveSession:
         self.store = store
         self.bus = bus
         self.processed = 0
+        self.received = 0  # frames submitted to this run (its ``total``)
         self.last_index = -1
         self.latencies_ms: list[float] = []
         self.cpu_ms: list[float] = []  # CPU time of this thread per frame (process + store)
@@ -102,6 +103,7 @@ class LiveSession:
                 f"session {self.session_id}: live backlog full ({self._queue.maxsize} frames); "
                 "the frame is stored and will be processed by a batch run"
             ) from exc
+        self.received += 1
         return item
 
     @property
@@ -153,7 +155,7 @@ class LiveSession:
         try:
             self.store.add_run_frames(
                 self.run_id, [(d["index"], d["t"], d.json) for _, d, _, _ in done],
-                done=self.processed + len(done),
+                done=self.processed + len(done), total=max(self.received, self.processed + len(done)),
             )
         except Exception as exc:  # noqa: BLE001 - e.g. disk full: tell viewers, keep streaming
             log.exception("storing live results failed on session %d", self.session_id)

@@ -35,7 +35,10 @@ class SessionOut(_Out):
     has_ground_truth: bool
     run_count: int
     latest_run_id: int | None = Field(None, description="most recent batch run, if any")
-    live_run_id: int | None = Field(None, description="live run of the stream, if any")
+    live_run_id: int | None = Field(
+        None, description="the live run still receiving this session's stream (status running), if any"
+    )
+    last_run_id: int | None = Field(None, description="most recent run of any kind (batch or live), if any")
 
 
 class SessionCreate(BaseModel):
@@ -65,6 +68,9 @@ class FramesInfo(_Out):
     session_id: int
     count: int
     times: list[float] = Field(description="t of each frame (s), index order")
+    names: list[str] = Field(
+        default_factory=list, description="stored file name of each frame (index order; a stream's ?name=)"
+    )
 
 
 class BoxM(_Out):

@@ -82,6 +82,9 @@ PRESET_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9 _.\-]{0,63}$")
 GT_COLUMNS = ("frame", "t", "id", "x", "y", "vx", "vy", "visible")
 HIT_RADIUS_M = 0.30
 ZIP_MAGIC = b"PK\x03\x04"  # a zip's first local file header
+# what a zip file starts with: a local file header, or (a zip with no members) the end of the
+# central directory, or a spanned-archive marker
+ZIP_STARTS = (ZIP_MAGIC, b"PK\x05\x06", b"PK\x07\x08")
 
 PipelineFactory = Callable[[SensorConfig, Params], Any]
 
@@ -123,6 +126,20 @@ def _default_pipeline_factory(sensor: SensorConfig, params: Params) -> Any:
     from pipeline.runner import Pipeline
 
     return Pipeline(sensor, params)
+
+
+def validation_text(exc: ValidationError, prefix: str) -> str:
+    """The first error of ``exc`` as ``<prefix>.<field>: <msg> (got <value>)``: the field path
+    and the value that was refused (``sensor.frame_rate_hz: Input should be greater than 0
+    (got 0)``); a whole-document error (invalid JSON) is ``<prefix>: <msg>``."""
+    first = exc.errors()[0]
+    loc = ".".join(str(p) for p in first.get("loc", ()))
+    field = f"{prefix}.{loc}" if loc else prefix
+    got = ""
+    if loc and "input" in first and not isinstance(first["input"], dict | list):
+        got = f" (got {first['input']!r})"
+    more = f" (and {len(exc.errors()) - 1} more)" if len(exc.errors()) > 1 else ""
+    return f"{field}: {first.get('msg')}{got}{more}"
 
 
 def params_errors(exc: ValidationError, prefix: Sequence[str | int] = ()) -> list[dict[str, Any]]:
@@ -554,20 +571,31 @@ class Services:
         # (frame name, bytes, label naming it in messages: the file, or "<zip>:<member path>")
         members: list[tuple[str, bytes, str]] = []
         gt_text: str | None = None
+        gt_label = "ground_truth.csv"
         zip_sensor: SensorConfig | None = None
-        zips = [f for f in files if f.data[:4] == ZIP_MAGIC]
+        zips = [f for f in files if f.data[:4] in ZIP_STARTS]
+        fake = next(
+            (f for f in files if f.filename.lower().endswith(".zip") and all(f is not z for z in zips)), None
+        )
+        if fake is not None:
+            raise BadInput(
+                f"{fake.filename}: not a zip file (it does not start with a zip header, first bytes "
+                f"{fake.data[:8]!r}); upload a zip of PNG frames or the PNG files themselves"
+            )
         if zips and len(files) > 1:
             raise BadInput(
                 f"files: {zips[0].filename} is a zip; a zip must be uploaded alone "
                 f"(send one zip, or PNG files, in field 'files'; this upload has {len(files)} files)"
             )
         if zips:
-            members, gt_text, zip_sensor = self._read_zip(files[0])
+            members, gt_text, zip_sensor, gt_label = self._read_zip(files[0])
         else:
             for f in files:
                 base = PurePosixPath(f.filename.replace("\\", "/")).name or "unnamed.png"
                 members.append((base, f.data, base))
         if not members:
+            if zips:
+                raise BadInput(f"{files[0].filename}: the zip holds no .png frames (a session needs at least one)")
             raise BadInput(f"{files[0].filename}: no .png frames found")
         if len(members) > self.settings.max_frames_per_session:
             raise TooLarge(
@@ -600,7 +628,7 @@ class Services:
             decoded.append((fname, t, ts, data, img))
             if i % 25 == 0 or i == n - 1:
                 self.bus.emit("upload_progress", upload_id=upload_id, stage="validating", done=i + 1, total=n)
-        gt_rows = self._parse_ground_truth(gt_text) if gt_text is not None else []
+        gt_rows = self._parse_ground_truth(gt_text, gt_label) if gt_text is not None else []
 
         sid = self.store.create_session(name, cfg.model_dump_json(), "upload")
         lock = self.store.frame_lock(sid)
@@ -633,9 +661,12 @@ class Services:
         self.bus.emit("upload_progress", session_id=sid, upload_id=upload_id, stage="done", done=n, total=n)
         return UploadOut(upload_id=upload_id, session=out, warnings=notes[:100])
 
-    def _read_zip(self, f: UploadFile) -> tuple[list[tuple[str, bytes, str]], str | None, SensorConfig | None]:
+    def _read_zip(
+        self, f: UploadFile
+    ) -> tuple[list[tuple[str, bytes, str]], str | None, SensorConfig | None, str]:
         """PNG members as (base name, bytes, "<zip name>:<member path>" for messages, as the
-        CLI's `ZipSource` names them), ``ground_truth.csv`` text and ``session.json``'s sensor."""
+        CLI's `ZipSource` names them), ``ground_truth.csv`` text, ``session.json``'s sensor and
+        the ground truth's label for messages (``<zip name>:<member path>``)."""
         try:
             zf = zipfile.ZipFile(io.BytesIO(f.data))
         except zipfile.BadZipFile as exc:
@@ -654,6 +685,7 @@ class Services:
                 )
             members: list[tuple[str, bytes, str]] = []
             gt_text: str | None = None
+            gt_label = f"{f.filename}:ground_truth.csv"
             sensor: SensorConfig | None = None
             budget = self.settings.max_zip_uncompressed_bytes
             for info in infos:
@@ -673,9 +705,10 @@ class Services:
                     members.append((base, data, f"{f.filename}:{raw}"))
                 elif low == "ground_truth.csv":
                     gt_text = data.decode("utf-8", errors="replace")
+                    gt_label = f"{f.filename}:{raw}"
                 else:
                     sensor = self._sensor_from_json(data, f"{f.filename}:{raw}")
-            return members, gt_text, sensor
+            return members, gt_text, sensor, gt_label
 
     def _read_member(self, zf: zipfile.ZipFile, info: zipfile.ZipInfo, budget: int, label: str) -> bytes:
         limit = min(budget, self.settings.max_frame_bytes * 4)
@@ -706,14 +739,18 @@ class Services:
         except ArithmeticError as exc:
             raise BadInput(f"{label}: invalid sensor: geometry out of range ({exc})") from exc
         except ValidationError as exc:
-            raise BadInput(f"{label}: invalid sensor: {exc.errors()[0].get('msg')}") from exc
+            raise BadInput(f"{label}: invalid {validation_text(exc, 'sensor')}") from exc
 
     @staticmethod
-    def _parse_ground_truth(text: str) -> list[tuple[int, float, int, float, float, float, float, int]]:
+    def _parse_ground_truth(
+        text: str, label: str = "ground_truth.csv"
+    ) -> list[tuple[int, float, int, float, float, float, float, int]]:
+        """Rows of a ground-truth CSV; errors name ``label`` (the file: ``<zip>:<member>`` in an
+        upload, the path of a sample's file) and the line."""
         reader = csv.DictReader(io.StringIO(text))
         missing = [c for c in GT_COLUMNS if c not in (reader.fieldnames or [])]
         if missing:
-            raise BadInput(f"ground_truth.csv: missing columns {', '.join(missing)}")
+            raise BadInput(f"{label}: missing columns {', '.join(missing)} (expected {','.join(GT_COLUMNS)})")
         rows = []
         for n, r in enumerate(reader, start=2):
             try:
@@ -722,9 +759,9 @@ class Services:
                     float(r["vx"]), float(r["vy"]), int(float(r["visible"])),
                 )
             except (TypeError, ValueError) as exc:
-                raise BadInput(f"ground_truth.csv line {n}: {exc}") from exc
+                raise BadInput(f"{label} line {n}: {exc}") from exc
             if not all(math.isfinite(v) for v in vals):
-                raise BadInput(f"ground_truth.csv line {n}: non-finite value")
+                raise BadInput(f"{label} line {n}: non-finite value")
             rows.append(vals)
         return rows
 
@@ -840,7 +877,7 @@ class Services:
         if (w, h) != (sensor.width, sensor.height):
             raise BadInput(f"{folder}: frames are {w} x {h}, sensor expects {sensor.width} x {sensor.height}")
         gt = folder / "ground_truth.csv"
-        gt_rows = self._parse_ground_truth(gt.read_text(encoding="utf-8")) if gt.is_file() else []
+        gt_rows = self._parse_ground_truth(gt.read_text(encoding="utf-8"), str(gt)) if gt.is_file() else []
         name = folder.name
         if self.store.session_id_by_name(name) is not None:
             name = f"{folder.name} (sample)"
@@ -871,10 +908,10 @@ class Services:
 
     # ---- frames -----------------------------------------------------------------------------
     def frames_info(self, sid: int) -> FramesInfo:
-        """Count and times (s) of a session's frames."""
+        """Count, times (s) and stored file names of a session's frames."""
         self.store.session_row(sid)
         rows = self.store.frame_rows(sid)
-        return FramesInfo(session_id=sid, count=len(rows), times=[r.t for r in rows])
+        return FramesInfo(session_id=sid, count=len(rows), times=[r.t for r in rows], names=[r.name for r in rows])
 
     def ground_truth(self, sid: int) -> list[dict[str, Any]]:
         """The session's ground-truth rows {frame, t, id, x, y, vx, vy, visible} ([] if none)."""
@@ -1013,9 +1050,10 @@ class Services:
                 raise LiveUnavailable(
                     f"live processing unavailable ({type(exc).__name__}: {exc}); the frame is stored"
                 ) from exc
-            count = self.store.frame_count(sid)
+            # total = frames this live run has received (it grows with the stream: the live
+            # worker writes it with each commit), done = those processed
             rid = self.store.create_run(
-                sid, "live", params.model_dump_json(), total=count, name="live", status="running"
+                sid, "live", params.model_dump_json(), total=0, name="live", status="running"
             )
             self.store.update_run(rid, started_at=time.time())
             live = LiveSession(
@@ -1142,11 +1180,22 @@ class Services:
         name: str | None = None,
         priority: int = USER_PRIORITY,
     ) -> RunOut:
-        """Queue a batch run of the session's frames (params, else the preset's, else defaults).
+        """Queue a batch run of the session's frames with ``params``, else the preset's params,
+        else the defaults. With both, the fields set in ``params`` (a partial body: the fields
+        the request gave, `pydantic.BaseModel.model_fields_set`) are laid over the preset's
+        params (deep merge) and the run is named after the preset unless ``name`` is given.
         Lower ``priority`` numbers start first (sample default runs use BACKGROUND_PRIORITY)."""
         self.store.session_row(sid)
-        if params is None and preset is not None:
-            params = Params.model_validate_json(self.store.preset_row(preset)["params"])
+        if preset is not None:
+            base = json.loads(self.store.preset_row(preset)["params"])
+            if params is not None:
+                merged = _deep_merge(base, params.model_dump(mode="json", exclude_unset=True))
+                try:
+                    params = Params.model_validate(merged)
+                except ValidationError as exc:  # e.g. a combination the model refuses
+                    raise ParamsInvalid(params_errors(exc)) from exc
+            else:
+                params = Params.model_validate(base)
         params = check_api_params(params or Params())
         total = self.store.frame_count(sid)
         rid = self.store.create_run(sid, "batch", params.model_dump_json(), total, name or preset)
@@ -1225,8 +1274,8 @@ class Services:
             self.store.update_run(
                 rid, status=status, error=error, timings=json.dumps(dict(timings)), finished_at=time.time()
             )
-        except Exception:  # noqa: BLE001 - the session may have been deleted meanwhile
-            log.warning("could not record the end of run %d", rid)
+        except Exception:  # noqa: BLE001 - e.g. the session deleted / the database closed meanwhile
+            log.warning("could not record the end of run %d (%s)", rid, status, exc_info=True)
             return
         kind = {"done": "run_done", "failed": "run_failed", "cancelled": "run_cancelled"}[status]
         try:
@@ -1472,6 +1521,16 @@ class Services:
             except ImportError as exc:
                 note = f"baselines unavailable: {exc}"
         return out, note
+
+
+def _deep_merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    """``base`` with ``over`` laid on top: nested mappings merge key by key, anything else in
+    ``over`` replaces ``base``'s value."""
+    out = dict(base)
+    for k, v in over.items():
+        cur = out.get(k)
+        out[k] = _deep_merge(cur, v) if isinstance(cur, Mapping) and isinstance(v, Mapping) else v
+    return out
 
 
 def _score(errors: Sequence[float]) -> PredictionScore:

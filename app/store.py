@@ -106,7 +106,9 @@ class Store:
         return self.db.query("SELECT * FROM sessions ORDER BY id")
 
     def session_stats(self, sid: int) -> dict[str, Any]:
-        """frame_count, duration_s, has_ground_truth, run_count, latest_run_id, live_run_id."""
+        """frame_count, duration_s, has_ground_truth, run_count, latest_run_id (newest batch
+        run), live_run_id (the live run still receiving the stream: status running) and
+        last_run_id (newest run of any kind)."""
         with self.db.lock:
             f = self.db.query_one(
                 "SELECT COUNT(*) AS n, MAX(t) AS tmax FROM frames WHERE session_id = ?", (sid,)
@@ -117,9 +119,11 @@ class Store:
                 "SELECT MAX(id) AS id FROM runs WHERE session_id = ? AND kind = 'batch'", (sid,)
             )
             ll = self.db.query_one(
-                "SELECT MAX(id) AS id FROM runs WHERE session_id = ? AND kind = 'live'", (sid,)
+                "SELECT MAX(id) AS id FROM runs WHERE session_id = ? AND kind = 'live' AND status = 'running'",
+                (sid,),
             )
-        assert f is not None and r is not None and lb is not None and ll is not None
+            la = self.db.query_one("SELECT MAX(id) AS id FROM runs WHERE session_id = ?", (sid,))
+        assert f is not None and r is not None and lb is not None and ll is not None and la is not None
         return {
             "frame_count": int(f["n"]),
             "duration_s": float(f["tmax"] or 0.0),
@@ -127,6 +131,7 @@ class Store:
             "run_count": int(r["n"]),
             "latest_run_id": lb["id"],
             "live_run_id": ll["id"],
+            "last_run_id": la["id"],
         }
 
     def set_session_field(self, sid: int, field: str, value: str | None) -> None:
@@ -290,9 +295,11 @@ class Store:
         self.db.execute(f"UPDATE runs SET {cols} WHERE id = ?", (*fields.values(), rid))
 
     def add_run_frames(
-        self, rid: int, rows: Sequence[tuple[int, float, str]], done: int | None = None
+        self, rid: int, rows: Sequence[tuple[int, float, str]], done: int | None = None,
+        total: int | None = None,
     ) -> None:
-        """Results (index, t, result JSON) in one transaction, with the run's progress."""
+        """Results (index, t, result JSON) in one transaction, with the run's progress (and
+        its ``total``, for a live run whose frame count grows)."""
         with self.db.transaction() as c:
             c.executemany(
                 "INSERT OR REPLACE INTO run_frames(run_id, idx, t, result) VALUES(?, ?, ?, ?)",
@@ -300,6 +307,8 @@ class Store:
             )
             if done is not None:
                 c.execute("UPDATE runs SET done = ? WHERE id = ?", (done, rid))
+            if total is not None:
+                c.execute("UPDATE runs SET total = ? WHERE id = ?", (total, rid))
 
     def run_frames(self, rid: int, start: int = 0, stop: int | None = None) -> list[dict[str, Any]]:
         if stop is None:

@@ -34,6 +34,14 @@ def ws_services(ws: WebSocket) -> Services:
     return ws.app.state.services  # type: ignore[no-any-return]
 
 
+async def ws_close_not_found(ws: WebSocket, reason: str, subprotocol: str | None = None) -> None:
+    """Answer a websocket for an unknown id: accept the handshake, then close with code 4404
+    and ``reason`` (e.g. ``session 9999 not found``). Closing before the accept would make the
+    server answer the handshake with a bare HTTP 403, and the client would never see why."""
+    await ws.accept(subprotocol=subprotocol)
+    await ws.close(code=4404, reason=reason[:120])
+
+
 def error_status(exc: BaseException) -> int:
     """HTTP status for a services exception (500 for anything unexpected)."""
     if isinstance(exc, NotFound):

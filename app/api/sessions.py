@@ -16,7 +16,7 @@ from starlette.datastructures import UploadFile as StarletteUpload
 from app.api.deps import ERRORS, FrameIndex, SessionId, get_services
 from app.schemas import FramesInfo, FrameStored, SessionCreate, SessionOut, UploadOut
 from app.security import require_free_space
-from app.services import BadInput, Services, TooLarge, UploadFile
+from app.services import BadInput, Services, TooLarge, UploadFile, validation_text
 from pipeline.config import SensorConfig
 
 router = APIRouter(tags=["sessions"])
@@ -93,9 +93,7 @@ async def upload_session(request: Request, svc: Svc) -> UploadOut:
             except ArithmeticError as exc:
                 raise BadInput(f"sensor: geometry out of range ({exc})") from exc
             except ValidationError as exc:
-                first = exc.errors()[0]
-                loc = ".".join(str(p) for p in first.get("loc", ()))
-                raise BadInput(f"sensor.{loc}: {first.get('msg')}") from exc
+                raise BadInput(validation_text(exc, "sensor")) from exc
         upload_id = form.get("upload_id")
         files: list[UploadFile] = []
         total = 0

@@ -32,7 +32,7 @@ from typing import Any
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 from fastapi.concurrency import run_in_threadpool
 
-from app.api.deps import error_message, error_status, ws_services
+from app.api.deps import error_message, error_status, ws_close_not_found, ws_services
 from app.api.sessions import parse_frame_meta
 from app.events import AsyncQueueSubscriber, Event
 from app.live import result_json
@@ -93,7 +93,7 @@ async def stream(ws: WebSocket, sid: int) -> None:
     try:
         await run_in_threadpool(svc.get_session, sid)
     except NotFound as exc:
-        await ws.close(code=4404, reason=str(exc)[:120])
+        await ws_close_not_found(ws, error_message(exc))
         return
     await ws.accept()
     loop = asyncio.get_running_loop()
@@ -206,13 +206,22 @@ async def stream(ws: WebSocket, sid: int) -> None:
         # frames already read are stored (not acknowledged if the socket is gone: a client
         # resending them gets 409 "not after the last frame" for those already stored)
         await inbox.put(None)
-        with contextlib.suppress(Exception):
+        try:
             await asyncio.wait_for(asyncio.shield(storer), timeout=60.0)
+        except TimeoutError:
+            log.warning(
+                "session %d: frames read off a closed stream are still being stored after 60 s", sid
+            )
+        except Exception:  # noqa: BLE001 - the storer task crashed: say so with its traceback
+            log.exception("session %d: storing the frames of a stream failed", sid)
         sub.close()
         forwarder.cancel()
         await out.put(None)
-        with contextlib.suppress(Exception):
+        try:
             await asyncio.wait_for(sender, timeout=2.0)
+        except (TimeoutError, WebSocketDisconnect, RuntimeError, OSError) as exc:
+            # the client is gone (or too slow to take the last answers): nothing left to tell it
+            log.debug("session %d: last stream answers not sent (%s)", sid, type(exc).__name__)
         sender.cancel()
 
 
@@ -254,7 +263,7 @@ async def session_events(ws: WebSocket, sid: int) -> None:
     try:
         session = await run_in_threadpool(svc.get_session, sid)
     except NotFound as exc:
-        await ws.close(code=4404, reason=str(exc)[:120])
+        await ws_close_not_found(ws, error_message(exc))
         return
     await ws.accept()
     sub = AsyncQueueSubscriber(svc.bus, asyncio.get_running_loop(), maxsize=svc.settings.event_queue, session_id=sid)

@@ -207,7 +207,7 @@ class LayerCache:
                 self._store(k, res)
             except Exception as exc:  # noqa: BLE001 - a bad frame must not kill the viewer
                 self.error = f"frame {k}: {exc}"
-                log.warning("layer recompute failed at frame %s: %s", k, exc)
+                log.warning("layer recompute failed at frame %s: %s", k, exc, exc_info=True)
                 if pipe is None and not self.live:
                     return
             k += 1

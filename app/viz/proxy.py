@@ -16,14 +16,17 @@ import asyncio
 import contextlib
 import logging
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Annotated
 
 import viser
 import websockets
 import websockets.asyncio.client
-from fastapi import APIRouter, HTTPException, Request, WebSocket, WebSocketDisconnect
+from fastapi import APIRouter, HTTPException, Query, Request, WebSocket, WebSocketDisconnect
 from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse, Response
 from starlette.concurrency import run_in_threadpool
+
+from app.api.deps import MAX_ID, ws_close_not_found
+from app.services import BadInput
 
 if TYPE_CHECKING:
     from app.viz.hub import VizHub
@@ -72,11 +75,13 @@ def make_router() -> APIRouter:
 
     @router.get("/viser", include_in_schema=False)
     @router.get("/viser/", include_in_schema=False)
-    def viser_root(request: Request, session: int | None = None) -> Response:
+    async def viser_root(request: Request, session: int | None = None) -> Response:
         hub = _hub(request)
         sid = session if session is not None else hub.default_session()
         if sid is None:
             return HTMLResponse("<p>No sessions yet: upload one on the <a href='/'>start page</a>.</p>")
+        if session is not None and not await run_in_threadpool(hub.session_exists, session):
+            raise HTTPException(404, f"session {session} not found")
         return RedirectResponse(f"/viser/s/{sid}/", status_code=307)
 
     @router.get("/viser/s/{sid}", include_in_schema=False)
@@ -95,10 +100,20 @@ def make_router() -> APIRouter:
 
     @router.get(
         "/viser/s/{sid}/replay.html", summary="Standalone offline HTML replay of a session",
-        responses={404: {"description": "Unknown session"}},
+        responses={404: {"description": "Unknown session"}, 422: {"description": "Bad start / stop / max_width"}},
     )
-    async def viser_replay(request: Request, sid: int, start: int = 0, stop: int | None = None, max_width: int = 300) -> Response:
+    async def viser_replay(
+        request: Request,
+        sid: int,
+        start: Annotated[int, Query(ge=0, le=MAX_ID)] = 0,
+        stop: Annotated[int | None, Query(ge=0, le=MAX_ID)] = None,
+        max_width: Annotated[int, Query(ge=16, le=4096)] = 300,
+    ) -> Response:
+        """Frames ``start <= index < stop`` (``stop`` past the end = the last frame) of the run
+        shown; 422 when ``stop < start``, as ``/api/runs/{rid}/results`` answers."""
         hub = _hub(request)
+        if stop is not None and stop < start:
+            raise BadInput(f"start={start}, stop={stop}: need 0 <= start <= stop")
         if not await run_in_threadpool(hub.session_exists, sid):
             raise HTTPException(404, f"session {sid} not found")
         html = await run_in_threadpool(hub.replay_html, sid, start, stop, max_width)
@@ -114,12 +129,12 @@ def make_router() -> APIRouter:
         if hub is None:
             await websocket.close(code=1011)
             return
-        if not await run_in_threadpool(hub.session_exists, sid):
-            await websocket.close(code=4404)
-            return
-        viewer = await run_in_threadpool(hub.viewer, sid)
         protocols = list(websocket.scope.get("subprotocols") or [])
         chosen = next((p for p in protocols if p.startswith("viser-v")), None)
+        if not await run_in_threadpool(hub.session_exists, sid):
+            await ws_close_not_found(websocket, f"session {sid} not found", subprotocol=chosen)
+            return
+        viewer = await run_in_threadpool(hub.viewer, sid)
         url = f"ws://127.0.0.1:{viewer.port}/"
         try:
             upstream = await websockets.asyncio.client.connect(

@@ -117,6 +117,7 @@ class SessionViewer:
         self._run_kinds: dict[int, str] = {}
         self.run: dict[str, Any] = {}
         self._param_timer: threading.Timer | None = None
+        self._backlog_failed = False
         self._load_ground_truth()
 
         server = self.server
@@ -143,7 +144,8 @@ class SessionViewer:
         self._play_thread = threading.Thread(target=self._play_loop, name=f"viz-play-{sid}", daemon=True)
         self._play_thread.start()
 
-        rid = info.get("live_run_id") or info.get("latest_run_id")
+        # the stream's live run, else the newest batch run, else the newest run (a finished live run)
+        rid = info.get("live_run_id") or info.get("latest_run_id") or info.get("last_run_id")
         if rid is not None:
             self.show_run(int(rid))
         else:
@@ -386,9 +388,14 @@ class SessionViewer:
     # ------------------------------------------------------------------ rendering
     def _live_busy(self) -> bool:
         try:
-            return self.backend.live_backlog() > 0
-        except Exception:  # noqa: BLE001 - never let this stop the drawing
+            busy = self.backend.live_backlog() > 0
+        except Exception:  # noqa: BLE001 - never let this stop the drawing; but say why
+            if not self._backlog_failed:  # once (this is asked several times a second), with the traceback
+                log.exception("viewer %s: reading the live backlog failed; drawing without waiting", self.sid)
+            self._backlog_failed = True
             return False
+        self._backlog_failed = False
+        return busy
 
     def request_render(self, within_s: float = 0.0) -> None:
         """Ask for a redraw of the current state within ``within_s`` seconds (requests

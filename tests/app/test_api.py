@@ -276,3 +276,42 @@ def test_path_params_errors_name_the_body_field(client: TestClient, session_zip:
     assert r.status_code == 422 and r.json()["detail"][0]["field"] == "predictor.model_path"
     assert client.get(f"/api/sessions/{sid}/runs").json() == [] and client.get("/api/presets").json() == []
 
+
+
+def test_run_with_a_preset_and_partial_params_lays_the_params_over_the_preset(client: TestClient, session_zip: bytes) -> None:
+    """Both given: the preset's params with the body's fields on top (deep merge), named after
+    the preset; it used to take the defaults + the body and only borrow the preset's name."""
+    preset = {"detect": {"preprocess": {"faint_ratio": 0.6, "faint_min_pixels": 300}, "pats": {"red_min": 5, "score_max": 12}}}
+    assert client.put("/api/presets/tuned", json={"params": preset}).status_code == 200
+    sid = upload(client, session_zip)["session"]["id"]
+    r = client.post(f"/api/sessions/{sid}/runs", json={"preset": "tuned", "params": {"detect": {"pats": {"red_min": 6}}}})
+    assert r.status_code == 202, r.text
+    run = r.json()
+    assert run["name"] == "tuned"
+    pats, pre = run["params"]["detect"]["pats"], run["params"]["detect"]["preprocess"]
+    assert (pats["red_min"], pats["score_max"]) == (6, 12)  # the body's field, the preset's other one
+    assert (pre["faint_ratio"], pre["faint_min_pixels"]) == (0.6, 300)  # the preset's, not the defaults (0, 200)
+    svc = client.app.state.services  # type: ignore[attr-defined]
+    svc.wait_run(run["id"])
+    # a name of its own; the merged values are validated like any params
+    r = client.post(f"/api/sessions/{sid}/runs", json={"preset": "tuned", "params": {"tracker": {"kind": "nearest"}}, "name": "mine"})
+    assert r.status_code == 202 and r.json()["name"] == "mine" and r.json()["params"]["detect"]["pats"]["score_max"] == 12
+    assert r.json()["params"]["tracker"]["kind"] == "nearest"
+    svc.wait_run(r.json()["id"])
+    r = client.post(f"/api/sessions/{sid}/runs", json={"preset": "tuned", "params": {"detect": {"pats": {"red_min": -1}}}})
+    assert r.status_code == 422 and r.json()["detail"][0]["field"] == "params.detect.pats.red_min"
+    assert client.post(f"/api/sessions/{sid}/runs", json={"preset": "nope", "params": {}}).status_code == 404
+
+
+def test_replay_checks_its_range_and_the_viewer_redirect_its_session(client: TestClient, session_zip: bytes) -> None:
+    sid = upload(client, session_zip)["session"]["id"]
+    r = client.get(f"/viser/s/{sid}/replay.html", params={"start": 30, "stop": 10})
+    assert r.status_code == 422 and r.json()["detail"] == "start=30, stop=10: need 0 <= start <= stop"
+    r = client.get(f"/viser/s/{sid}/replay.html", params={"start": -1})
+    assert r.status_code == 422 and r.json()["detail"][0]["field"] == "start"
+    r = client.get("/viser/s/9999/replay.html")
+    assert r.status_code == 404 and r.json()["detail"] == "session 9999 not found"
+    r = client.get("/viser/", params={"session": 9999}, follow_redirects=False)
+    assert r.status_code == 404 and r.json()["detail"] == "session 9999 not found"
+    r = client.get("/viser/", params={"session": sid}, follow_redirects=False)
+    assert r.status_code == 307 and r.headers["location"] == f"/viser/s/{sid}/"

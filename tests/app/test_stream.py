@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import logging
 import threading
+import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -13,6 +15,9 @@ from starlette.websockets import WebSocketDisconnect
 
 from app.events import Event
 from app.ingest import Ingester, is_complete_png
+from app.main import create_app
+from app.settings import Settings
+from tests.app.conftest import upload
 
 
 def _session(client: TestClient, name: str = "live") -> int:
@@ -180,3 +185,125 @@ def test_global_events_socket(client: TestClient, png_frames: list[bytes]) -> No
         with client.websocket_connect("/api/sessions/999/events") as ws:
             ws.receive_json()
     assert info.value.code == 4404
+
+
+def test_ingest_recreates_its_session_when_it_is_deleted(
+    client: TestClient, png_frames: list[bytes], tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """The session deleted on the server while the watcher runs: the next frame goes to a new
+    session of the same name (a WARNING says so) instead of every later frame being rejected
+    with "404: session N not found" for good."""
+    watch = tmp_path / "sensor"
+    watch.mkdir()
+    ing = Ingester(watch, "robot", client)
+    assert ing.scan_once() == []
+    names = [f"[2025-06-01 12-30-05-{ms:03d}].png" for ms in (0, 250, 500)]
+    (watch / names[0]).write_bytes(png_frames[0])
+    ing.scan_once()
+    assert ing.scan_once() == names[:1]
+    old = ing.session_id
+    assert client.delete(f"/api/sessions/{old}").status_code == 204
+    for n, data in zip(names[1:], png_frames[1:3], strict=True):
+        (watch / n).write_bytes(data)
+    ing.scan_once()
+    with caplog.at_level(logging.WARNING, logger="app.ingest"):
+        assert ing.scan_once() == names[1:]
+    assert ing.failed == {}
+    assert ing.session_id is not None and ing.session_id != old
+    warnings = [r.getMessage() for r in caplog.records if r.levelno >= logging.WARNING]
+    assert len(warnings) == 1 and f"session 'robot' (id {old}) is gone on the server (session {old} not found)" in warnings[0]
+    new = client.get(f"/api/sessions/{ing.session_id}").json()
+    assert new["name"] == "robot" and new["frame_count"] == 2
+    assert client.get(f"/api/sessions/{ing.session_id}/frames").json()["names"] == names[1:]
+
+
+def test_ingest_existing_skips_frames_the_session_already_holds(
+    client: TestClient, png_frames: list[bytes], tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """``--existing`` again (the watcher restarted): the frames already stored are recognised
+    by name and skipped at INFO, not each logged as ``ERROR ... rejected: 409``; new ones go."""
+    watch = tmp_path / "sensor"
+    watch.mkdir()
+    names = [f"[2025-06-01 12-30-05-{ms:03d}].png" for ms in (0, 250, 500, 750)]
+    for n, data in zip(names[:3], png_frames[:3], strict=True):
+        (watch / n).write_bytes(data)
+    first = Ingester(watch, "catchup", client, include_existing=True)
+    first.scan_once()
+    assert first.scan_once() == names[:3]
+    again = Ingester(watch, "catchup", client, include_existing=True)
+    (watch / names[3]).write_bytes(png_frames[3])
+    caplog.clear()
+    with caplog.at_level(logging.INFO, logger="app.ingest"):
+        again.scan_once()
+        assert again.scan_once() == names[3:]
+    assert again.failed == {} and again.session_id == first.session_id
+    assert [r.getMessage() for r in caplog.records if r.levelno >= logging.WARNING] == []
+    infos = [r.getMessage() for r in caplog.records if r.levelno == logging.INFO]
+    assert len(infos) == 1 and infos[0].startswith(f"3 PNG(s) in {watch} are already stored in session 'catchup'")
+    assert client.get(f"/api/sessions/{again.session_id}/frames").json()["times"] == [0.0, 0.25, 0.5, 0.75]
+
+
+def test_live_run_counts_the_frames_it_received(client: TestClient, png_frames: list[bytes], session_zip: bytes) -> None:
+    """A live run's total is the frames streamed to it (it grew with the stream: "done 7, total
+    1" made the landing page show 700 %); live_run_id is the live run still receiving the
+    stream, not a finished one that hides a newer batch run."""
+    sid = _session(client, "streamed")
+    for i in range(5):
+        assert client.post(f"/api/sessions/{sid}/frames", content=png_frames[i], params={"wait": True}).status_code == 201
+    info = client.get(f"/api/sessions/{sid}").json()
+    live = info["live_run_id"]
+    run = client.get(f"/api/runs/{live}").json()
+    assert (run["kind"], run["status"], run["done"], run["total"], run["progress"]) == ("live", "running", 5, 5, 1.0)
+    assert info["last_run_id"] == live and info["latest_run_id"] is None
+    # new live params finish this live run: it is no longer "the live run of the stream"
+    assert client.put(f"/api/sessions/{sid}/live", json={"params": {}}).status_code == 204
+    info = client.get(f"/api/sessions/{sid}").json()
+    assert info["live_run_id"] is None and info["last_run_id"] == live
+    assert client.get(f"/api/runs/{live}").json()["status"] == "done"
+    r = client.post(f"/api/sessions/{sid}/runs", json={})
+    client.app.state.services.wait_run(r.json()["id"])  # type: ignore[attr-defined]
+    info = client.get(f"/api/sessions/{sid}").json()
+    assert info["live_run_id"] is None and info["latest_run_id"] == info["last_run_id"] == r.json()["id"]
+    # a stored session streamed to later: its live run counts the streamed frames only
+    up = upload(client, session_zip, name="stored")["session"]["id"]
+    assert client.post(f"/api/sessions/{up}/frames", content=png_frames[0], params={"t": 60, "wait": True}).status_code == 201
+    run = client.get(f"/api/runs/{client.get(f'/api/sessions/{up}').json()['live_run_id']}").json()
+    assert (run["done"], run["total"]) == (1, 1)
+
+
+@pytest.fixture
+def real_server(settings: Settings) -> Iterator[str]:
+    """The app under uvicorn on a free loopback port (the TestClient fakes the handshake)."""
+    import socket
+
+    import uvicorn
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = int(s.getsockname()[1])
+    server = uvicorn.Server(uvicorn.Config(create_app(settings), host="127.0.0.1", port=port, log_level="warning"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 60
+    while not server.started:
+        assert thread.is_alive() and time.monotonic() < deadline, "uvicorn did not start"
+        time.sleep(0.05)
+    try:
+        yield f"127.0.0.1:{port}"
+    finally:
+        server.should_exit = True
+        thread.join(timeout=30)
+
+
+def test_unknown_session_websockets_close_with_4404_on_a_real_server(real_server: str) -> None:
+    """uvicorn answers a close before the accept with a bare HTTP 403; the client now sees the
+    handshake accepted, then close code 4404 with the reason naming the session."""
+    from websockets.exceptions import ConnectionClosed
+    from websockets.sync.client import connect
+
+    for path in ("/api/sessions/9999/stream", "/api/sessions/9999/events", "/viser/s/9999/"):
+        with connect(f"ws://{real_server}{path}", open_timeout=10) as ws:
+            with pytest.raises(ConnectionClosed) as closed:
+                ws.recv(timeout=10)
+        assert closed.value.rcvd is not None, path
+        assert (closed.value.rcvd.code, closed.value.rcvd.reason) == (4404, "session 9999 not found"), path

@@ -394,8 +394,9 @@ def test_unknown_ids(seeded: Seeded) -> None:
     for path in (f"/api/sessions/{2**63}", "/api/sessions/abc", "/api/runs/-1"):
         r = c.get(path)
         assert r.status_code == 422 and r.json()["detail"][0]["field"] in ("sid", "rid"), (path, r.text)
-    with pytest.raises(WebSocketDisconnect) as closed, c.websocket_connect("/api/sessions/999/stream"):
-        pass
+    # accepted, then closed with 4404 and the reason (a close before the accept is a bare 403)
+    with pytest.raises(WebSocketDisconnect) as closed, c.websocket_connect("/api/sessions/999/stream") as ws:
+        ws.receive_text()
     assert closed.value.code == 4404 and "session 999 not found" in closed.value.reason
     assert_nothing_lost(seeded, before)
 
@@ -423,3 +424,36 @@ def test_bad_stream_messages_keep_the_socket(seeded: Seeded, frames: list[bytes]
         stored = [m for m in seen if m["type"] == "stored"]
         assert [m["index"] for m in stored] == [0]
     assert c.get(f"/api/sessions/{sid}").json()["frame_count"] == 1
+
+
+def test_upload_errors_say_what_the_file_is_and_name_the_field(seeded: Seeded, frames: list[bytes]) -> None:
+    """An empty zip is a zip without frames (not "not a PNG"); a text file named .zip is "not a
+    zip"; the zip's ground_truth.csv / session.json are named ``<zip>:<member>`` and the sensor
+    field with the refused value; a form sensor that is not JSON has no dangling dot."""
+    before = snapshot(seeded.settings.data_dir)
+    empty = io.BytesIO()
+    zipfile.ZipFile(empty, "w").close()
+    assert empty.getvalue()[:4] == b"PK\x05\x06"  # an empty zip is only its end record
+    bad_gt = make_zip(frames[:2], extra={"ground_truth.csv": b"frame,t,id\n0,0,1\n"})
+    bad_sj = make_zip(frames[:2], extra={"session.json": b'{"sensor": {"frame_rate_hz": 0}}'})
+    cases = [
+        ("empty.zip", empty.getvalue(), "empty.zip: the zip holds no .png frames"),
+        ("fake.zip", b"just some text\n", "fake.zip: not a zip file"),
+        ("gt.zip", bad_gt, "gt.zip:ground_truth.csv: missing columns x, y, vx, vy, visible"),
+        ("sj.zip", bad_sj, "sj.zip:session.json: invalid sensor.frame_rate_hz: Input should be greater than 0 (got 0)"),
+    ]
+    for fname, data, message in cases:
+        got, detail = post_files(seeded, [(fname, data)])
+        assert got == 422 and message in detail, (fname, got, detail)
+        assert "not a PNG" not in detail
+    r = seeded.client.post(
+        "/api/sessions/upload", files=[("files", ("a.png", frames[0], "image/png"))],
+        data={"name": "s", "sensor": "{bad"},
+    )
+    assert r.status_code == 422 and r.json()["detail"].startswith("sensor: Invalid JSON"), r.text
+    r = seeded.client.post(
+        "/api/sessions/upload", files=[("files", ("a.png", frames[0], "image/png"))],
+        data={"name": "s", "sensor": '{"frame_rate_hz": -1}'},
+    )
+    assert r.status_code == 422 and r.json()["detail"] == "sensor.frame_rate_hz: Input should be greater than 0 (got -1)", r.text
+    assert_nothing_lost(seeded, before)
