@@ -110,6 +110,8 @@ class SessionViewer:
         self._show_gen = 0  # bumped by every show_run; only the latest one commits
         self.exclusion_threshold = 0.5
         self.presenter = False
+        self._before_presenter: tuple[bool, bool] | None = None  # (playing, loop) to restore
+        self._label_counts: dict[int, int] = {}  # run id -> tracks labelled (runs of this session)
         self._raw_cache: OrderedDict[int, NDArray[np.uint8]] = OrderedDict()
         self._gt_by_frame: dict[int, NDArray[np.float64]] = {}
         self._gt_tracks: dict[int, NDArray[np.float64]] = {}
@@ -224,6 +226,7 @@ class SessionViewer:
             old.stop()
         results = self.backend.results(rid)
         labels = self.backend.labels(rid)
+        label_counts = self._labelled_runs()
         if live:
             first = int(results[0]["index"]) if results else 0
             cache.set_backfill(first, int(results[-1]["index"]) + 1 if results else first)
@@ -237,9 +240,16 @@ class SessionViewer:
             self.views = [self._view(r) for r in results]
             self.results = [_slim(r) for r in results]
             self.labels = labels
+            self._label_counts = label_counts
             self.rows = tables.track_rows(results, labels)
-            self.params = params
+            # the Tune controls show the params of the run shown, unless edits of the user are
+            # still on their way to a re-run (then they stay; that run is shown when it is done)
+            keep_edits = self._edits_pending()
+            if not keep_edits:
+                self.params = json.loads(json.dumps(params))
             self.times = self.backend.frame_times(self.sid)
+        if not keep_edits:
+            self._sync_param_controls()
         self._load_metrics(rid, results)
         self._refresh_panels()
         self.request_render()
@@ -361,6 +371,9 @@ class SessionViewer:
                 self.gui_run_status.content = f"Run {ev.run_id}: {kind.replace('run_', '')} {err if kind == 'run_failed' else ''}"
         elif kind == "run_created":
             self._refresh_run_dropdown()
+        elif kind == "label_changed" and ev.run_id != self.run_id:
+            self._label_counts = self._labelled_runs()  # another run's labels: for the note
+            self._refresh_label_panel()
         elif kind == "label_changed" and ev.run_id == self.run_id:
             tid = int(ev.payload["track_id"])
             lab = ev.payload.get("label")
@@ -676,6 +689,8 @@ class SessionViewer:
 
         # ---- Label tab
         with tabs.add_tab("Label", viser.Icon.TAG):
+            self.gui_label_run = gui.add_markdown("")
+            self.gui_show_labelled = gui.add_button("Show the run with labels", icon=viser.Icon.TAG, visible=False)
             self.gui_counts = gui.add_markdown("")
             self.gui_track = gui.add_dropdown("Track", (NONE_OPT,), initial_value=NONE_OPT)
             self.gui_unlabelled = gui.add_checkbox("Only unlabelled", initial_value=False)
@@ -687,6 +702,12 @@ class SessionViewer:
             self.gui_export = gui.add_markdown("")
             with gui.add_folder("All tracks", expand_by_default=True):
                 self.gui_track_table = gui.add_markdown("")
+
+        @self.gui_show_labelled.on_click
+        def _(ev: viser.GuiEvent) -> None:
+            rid = self._labelled_elsewhere()
+            if rid is not None:
+                threading.Thread(target=self.show_run, args=(rid,), daemon=True).start()
 
         @self.gui_track.on_update
         def _(ev: viser.GuiEvent) -> None:
@@ -788,7 +809,9 @@ class SessionViewer:
             h = gui.add_text(spec.name, initial_value="" if value is None else str(value), hint=hint)
 
         def on_change(ev: viser.GuiEvent, spec: params_ui.ParamSpec = spec, h: Any = h) -> None:
-            if self._suppress:
+            # only a user's change (viser calls this synchronously with client=None when the
+            # server assigns the value: showing a run's params never re-runs)
+            if self._suppress or ev.client is None:
                 return
             self.params = params_ui.set_path(self.params, spec.path, params_ui.coerce(spec, h.value))
             if self.gui_auto.value:
@@ -846,16 +869,32 @@ class SessionViewer:
         self._refresh_label_panel()
         self.request_render()
 
+    @staticmethod
+    def _control_value(spec: params_ui.ParamSpec, value: Any) -> Any:
+        """A params value as its control holds it."""
+        if spec.kind == "text":
+            return "" if value is None else str(value)
+        if spec.kind in ("int", "float"):
+            return float(value)
+        if spec.kind == "bool":
+            return bool(value)
+        return str(value)
+
+    def _sync_param_controls(self) -> None:
+        """Show ``self.params`` in the Tune controls (a field the params lack shows its default).
+        Server-side assignments: the controls' callbacks ignore them, so nothing re-runs."""
+        for spec, h in self.gui_params.values():
+            value = params_ui.get_path(self.params, spec.path) if self._has_path(spec.path) else spec.default
+            h.value = self._control_value(spec, value)
+
+    def _edits_pending(self) -> bool:
+        """A change of the user waits for its re-run (the 0.6 s timer) or its re-run is running."""
+        timer = self._param_timer
+        return (timer is not None and timer.is_alive()) or self.pending_run_id is not None
+
     def set_params(self, params: dict[str, Any], rerun: bool) -> None:
         self.params = json.loads(json.dumps(params))
-        self._suppress = True
-        try:
-            for spec, h in self.gui_params.values():
-                if self._has_path(spec.path):
-                    v = params_ui.get_path(self.params, spec.path)
-                    h.value = ("" if v is None else str(v)) if spec.kind == "text" else (float(v) if spec.kind in ("int", "float") else v)
-        finally:
-            self._suppress = False
+        self._sync_param_controls()
         if rerun:
             self.start_rerun()
 
@@ -911,6 +950,10 @@ class SessionViewer:
             self.gui_mask_status.content = f"{n} px ({100 * n / noise.size:.1f} %) above the threshold."
 
     def set_presenter(self, on: bool) -> None:
+        """Presenter layers, large labels and autoplay with loop; turning it off restores the
+        layers and the playing / loop state from before."""
+        if on and not self.presenter:
+            self._before_presenter = (self.playing, self.loop)
         self.presenter = on
         vis = draw.PRESENTER_ON if on else draw.DEFAULT_ON
         self._suppress = True
@@ -925,6 +968,10 @@ class SessionViewer:
             self.loop = True
             self.playing = True
             self._suppress_set(self.gui_loop, True)
+        elif self._before_presenter is not None:
+            self.playing, self.loop = self._before_presenter
+            self._before_presenter = None
+            self._suppress_set(self.gui_loop, self.loop)
         self.request_render()
 
     # ------------------------------------------------------------------ panels
@@ -991,11 +1038,60 @@ class SessionViewer:
             + (f"  \n+1 s RMSE / hit rate (pedestrians): {pm}" if pm else "")
         )
         self.gui_track_table.content = tables.track_table_md(rows, self.selected)
-        if self.run_id is not None:
-            self.gui_export.content = (
-                f"[Export labelled dataset (CSV)](/api/runs/{self.run_id}/export.csv) · "
-                f"[tracks.csv](/api/runs/{self.run_id}/tracks.csv)"
+        self._refresh_label_run(counts["pedestrian"])
+
+    def _labelled_runs(self) -> dict[int, int]:
+        """Tracks labelled in each run of the session that has labels (run id -> count)."""
+        try:
+            runs = self.backend.runs(self.sid)
+        except LookupError:
+            return {}
+        out: dict[int, int] = {}
+        for r in runs:
+            try:
+                n = len(self.backend.labels(int(r["id"])))
+            except LookupError:  # deleted meanwhile
+                continue
+            if n:
+                out[int(r["id"])] = n
+        return out
+
+    def _labelled_elsewhere(self) -> int | None:
+        """The run to offer when the run shown has no labels: the run shown before it if that
+        one has labels, else the newest run with labels."""
+        counts = {k: v for k, v in self._label_counts.items() if k != self.run_id}
+        if self.labels or not counts:
+            return None
+        if self.prev_run_id in counts:
+            return self.prev_run_id
+        return max(counts)
+
+    def _refresh_label_run(self, pedestrians: int) -> None:
+        """Which run the labels and the export belong to; a way back to a run with labels."""
+        rid = self.run_id
+        if rid is None:
+            self.gui_label_run.content = "_No run shown yet: labels belong to a run._"
+            self.gui_show_labelled.visible = False
+            return
+        name = self.run.get("name")
+        head = f"**Labels of run {rid}**" + (f" ({name})" if name else "") + f": {len(self.labels)} tracks labelled."
+        other = self._labelled_elsewhere()
+        if other is None:
+            self.gui_label_run.content = head + " Labels belong to one run: a re-run has new track IDs and starts unlabelled."
+            self.gui_show_labelled.visible = False
+        else:
+            n = self._label_counts.get(other, 0)
+            self.gui_label_run.content = (
+                f"{head}  \n**Run {other} has {n} labelled track{'s' if n != 1 else ''}**: labels belong to one "
+                "run (track IDs differ between runs), so they are not carried over to this one."
             )
+            self.gui_show_labelled.label = f"Show run {other} (its {n} label{'s' if n != 1 else ''})"
+            self.gui_show_labelled.visible = True
+        note = "" if pedestrians else " (no pedestrian labels in this run yet: the dataset CSV has only its header)"
+        self.gui_export.content = (
+            f"[Export labelled dataset of run {rid} (CSV)](/api/runs/{rid}/export.csv) · "
+            f"[tracks.csv](/api/runs/{rid}/tracks.csv){note}"
+        )
 
     def _pedestrian_prediction_metrics(self) -> str:
         """+1 s RMSE / hit rate on pedestrian-labelled tracks: the backend's scores (this run and

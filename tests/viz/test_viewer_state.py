@@ -1,0 +1,110 @@
+"""The session viewer's Tune controls, Label-tab run note and presenter mode against a real
+`Services` (SQLite, the real pipeline) and a real viser server."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from app.services import Services, UploadFile
+from app.settings import Settings
+from app.viz.hub import ServicesBackend
+from app.viz.viewer import SessionViewer
+from pipeline.config import Params
+from tests.app.conftest import png_frames  # noqa: F401 - the fixture
+
+TUNED = {
+    "detect": {
+        "preprocess": {"faint_ratio": 0.6, "faint_min_pixels": 300},
+        "split": {"enabled": True},
+        "pats": {"red_min": 4},
+    }
+}
+
+
+@pytest.fixture
+def two_runs(tmp_path: Path, png_frames: list[bytes]) -> Iterator[tuple[Services, int, int, int]]:  # noqa: F811
+    """A session with a default run and a newer run of other params (detection + split)."""
+    svc = Services.open(Settings(data_dir=tmp_path / "data", samples_dir=None, workers=1))
+    svc.start()
+    try:
+        sid = svc.import_upload("s", [UploadFile(f"{i}.png", d) for i, d in enumerate(png_frames)]).session.id
+        plain = svc.wait_run(svc.create_run(sid).id).id
+        tuned = svc.wait_run(svc.create_run(sid, params=Params.model_validate(TUNED)).id).id
+        yield svc, sid, plain, tuned
+    finally:
+        svc.close()
+
+
+def control(viewer: SessionViewer, key: str) -> Any:
+    return viewer.gui_params[key][1].value
+
+
+def test_tune_controls_show_the_params_of_the_run_shown_without_rerunning(two_runs: tuple[Services, int, int, int]) -> None:
+    svc, sid, plain, tuned = two_runs
+    viewer = SessionViewer(ServicesBackend(svc), sid)
+    try:
+        assert viewer.run_id == tuned  # the newest batch run
+        # the controls used to show the defaults (0, 200, unticked, 5) for this run
+        assert control(viewer, "detect.preprocess.faint_ratio") == pytest.approx(0.6)
+        assert control(viewer, "detect.preprocess.faint_min_pixels") == 300
+        assert control(viewer, "detect.split.enabled") is True
+        assert control(viewer, "detect.pats.red_min") == 4
+        viewer.show_run(plain)  # "Run shown": another run
+        assert control(viewer, "detect.preprocess.faint_ratio") == 0.0
+        assert control(viewer, "detect.preprocess.faint_min_pixels") == 200
+        assert control(viewer, "detect.split.enabled") is False
+        assert control(viewer, "detect.pats.red_min") == 5
+        viewer.show_run(tuned)
+        assert viewer.params == svc.get_run(tuned).params
+        time.sleep(0.8)  # past the 0.6 s re-run timer: showing params started nothing
+        assert viewer._param_timer is None and viewer.pending_run_id is None
+        assert [r.id for r in svc.list_runs(sid)] == [plain, tuned]
+    finally:
+        viewer.close()
+
+
+def test_label_tab_names_the_run_and_offers_the_run_with_labels(two_runs: tuple[Services, int, int, int]) -> None:
+    svc, sid, plain, tuned = two_runs
+    tid = svc.tracks(plain, points=False).tracks[0].id
+    svc.set_label(plain, tid, "pedestrian")
+    viewer = SessionViewer(ServicesBackend(svc), sid)
+    try:
+        assert viewer.run_id == tuned and viewer.labels == {}
+        note = viewer.gui_label_run.content
+        assert note.startswith(f"**Labels of run {tuned}**: 0 tracks labelled.")
+        assert f"**Run {plain} has 1 labelled track**" in note
+        assert viewer.gui_show_labelled.visible and viewer.gui_show_labelled.label == f"Show run {plain} (its 1 label)"
+        assert f"Export labelled dataset of run {tuned} (CSV)](/api/runs/{tuned}/export.csv)" in viewer.gui_export.content
+        assert "only its header" in viewer.gui_export.content
+        viewer.show_run(plain)
+        assert viewer.labels == {tid: "pedestrian"}
+        assert viewer.gui_label_run.content.startswith(f"**Labels of run {plain}**: 1 tracks labelled.")
+        assert not viewer.gui_show_labelled.visible
+        assert viewer.gui_export.content.startswith(f"[Export labelled dataset of run {plain} (CSV)](/api/runs/{plain}/export.csv)")
+        assert "only its header" not in viewer.gui_export.content
+    finally:
+        viewer.close()
+
+
+def test_presenter_mode_off_restores_playback_and_loop(two_runs: tuple[Services, int, int, int]) -> None:
+    svc, sid, _, _ = two_runs
+    viewer = SessionViewer(ServicesBackend(svc), sid)
+    try:
+        viewer.playing = False
+        viewer.gui_loop.value = False
+        assert viewer.loop is False
+        viewer.set_presenter(True)
+        assert viewer.playing and viewer.loop and viewer.gui_loop.value
+        viewer.set_presenter(False)
+        assert viewer.playing is False and viewer.loop is False and viewer.gui_loop.value is False
+        viewer.playing = True  # playing before: still playing after
+        viewer.set_presenter(True)
+        viewer.set_presenter(False)
+        assert viewer.playing is True
+    finally:
+        viewer.close()
