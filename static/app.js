@@ -44,7 +44,8 @@ async function refreshSessions() {
   }
   state.sessions = sessions;
   await Promise.all(sessions.map(async (s) => {
-    const rid = s.live_run_id || s.latest_run_id;
+    // the live run still receiving the stream, else the newest run of any kind
+    const rid = s.live_run_id ?? s.last_run_id ?? s.latest_run_id;
     if (rid == null) { state.runStatus[s.id] = null; return; }
     const prev = state.runStatus[s.id];
     if (prev && prev.id === rid && (prev.status === "done" || prev.status === "failed")) return;
@@ -67,8 +68,14 @@ function renderSessions() {
   }
   tbody.innerHTML = state.sessions.map((s) => {
     const run = state.runStatus[s.id];
-    let status = run ? `<span class="badge ${esc(run.status)}">${esc(run.kind === "live" ? "live" : run.status)}` +
-      (run.status === "running" && run.total ? ` ${Math.round(100 * run.done / run.total)}%` : "") + "</span>" : "—";
+    let status = "—";
+    if (run && run.kind === "live" && run.status === "running") {
+      // a live run has no end: its count of processed frames, not a share
+      status = `<span class="badge live">live · ${run.done} frames</span>`;
+    } else if (run) {
+      const pct = run.status === "running" && run.total ? ` ${Math.min(100, Math.round(100 * run.done / run.total))}%` : "";
+      status = `<span class="badge ${esc(run.status)}">${esc(run.status)}${pct}</span>`;
+    }
     if (state.live && state.live.target === s.id) status = '<span class="badge live">streaming</span>';
     return `<tr class="session${s.id === state.selected ? " selected" : ""}" data-id="${s.id}" title="${esc(s.source)}">` +
       `<td>${esc(s.name)}</td><td class="num">${s.frame_count}</td><td>${s.has_ground_truth ? "yes" : ""}</td>` +
@@ -167,33 +174,43 @@ async function startLive() {
   if (!source) return;
   try {
     const stamp = new Date().toISOString().replace(/[-:]/g, "").slice(0, 15);
+    // the source's own frame times (and names): a gap in the recording stays a gap; the rate
+    // only paces the sending
+    const frames = await api(`/api/sessions/${src}/frames`);
     const created = await api("/api/sessions", {
       method: "POST", headers: { "Content-Type": "application/json" },
       body: JSON.stringify({ name: `live-${source.name}-${stamp}`, sensor: source.sensor }),
     });
-    state.live = { source: src, target: created.id, next: 0, total: source.frame_count, timer: null, busy: false, sent: 0 };
+    state.live = {
+      source: src, target: created.id, next: 0, total: frames.count, times: frames.times, names: frames.names || [],
+      timer: null, busy: false, sent: 0, stopped: null,
+    };
     $("#live-start").disabled = true;
     $("#live-stop").disabled = false;
     await refreshSessions();
     const tick = async () => {
       const live = state.live;
-      if (!live || live.busy) return;
+      if (!live || live.busy || live.stopped) return;
       if (live.next >= live.total) { stopLive("stream finished"); return; }
       live.busy = true;
       try {
         const i = live.next;
         const png = await (await api(`/api/sessions/${live.source}/frames/${i}`)).blob();
-        await api(`/api/sessions/${live.target}/frames?t=${(i / rate).toFixed(3)}&name=${i}.png`, {
+        if (live.stopped) return; // stopped while the frame was read: not sent
+        const query = new URLSearchParams({ t: String(live.times[i]), name: live.names[i] || `${i}.png` });
+        await api(`/api/sessions/${live.target}/frames?${query}`, {
           method: "POST", headers: { "Content-Type": "image/png" }, body: png,
         });
         live.next += 1;
         live.sent += 1;
+        if (live.stopped) return; // stopped while the frame was sent: the final count says so
         status.textContent = `Streaming to session ${live.target}: ${live.sent}/${live.total} frames`;
         if (live.sent === 1) selectSession(live.target);
       } catch (e) {
-        stopLive(`stream stopped: ${e.message}`, true);
+        if (!live.stopped) stopLive(`stream stopped: ${e.message}`, true);
       } finally {
-        if (state.live) state.live.busy = false;
+        live.busy = false;
+        if (live.stopped) showStopped(live);
       }
     };
     state.live.timer = setInterval(tick, 1000 / rate);
@@ -204,16 +221,29 @@ async function startLive() {
   }
 }
 
+// Stop the stream. A frame in flight (read or being posted) finishes first; the status line then
+// gives the final count (showStopped, from the tick), so nothing overwrites it afterwards.
 function stopLive(msg = "stopped", isError = false) {
   const live = state.live;
   if (live && live.timer) clearInterval(live.timer);
   state.live = null;
   $("#live-start").disabled = false;
   $("#live-stop").disabled = true;
-  const status = $("#live-status");
-  status.classList.toggle("err", isError);
-  status.textContent = live ? `Session ${live.target}: ${msg} after ${live.sent} frames.` : msg;
+  if (live) {
+    live.stopped = { msg, isError };
+    if (!live.busy) showStopped(live);
+  } else {
+    const status = $("#live-status");
+    status.classList.toggle("err", isError);
+    status.textContent = msg;
+  }
   refreshSessions();
+}
+
+function showStopped(live) {
+  const status = $("#live-status");
+  status.classList.toggle("err", live.stopped.isError);
+  status.textContent = `Session ${live.target}: ${live.stopped.msg} after ${live.sent} frames.`;
 }
 
 $("#live-start").addEventListener("click", startLive);

@@ -138,6 +138,12 @@ def test_threshold_slider_changes_params_and_starts_rerun(live_server: LiveServe
     wait_viewer(page)
     dismiss_notice(page)
     open_tab(page, "Tune")
+    # the controls show the params of the run shown: the sample's default run is the
+    # tracking_tuned profile (faint_min_pixels 300, faint_ratio 0.6; the defaults are 200 / 0)
+    page.get_by_text("detect.preprocess", exact=True).first.click()
+    faint = page.locator(f'[id="{control_id(page, "faint_min_pixels")}"] [role=slider]')
+    poll(lambda: faint.get_attribute("aria-valuenow") == "300", 15, "faint_min_pixels showing the run's 300")
+    assert page.locator(f'[id="{control_id(page, "faint_ratio")}"] [role=slider]').get_attribute("aria-valuenow") == "0.6"
     thumb = page.locator(f'[id="{control_id(page, "red_min")}"] [role=slider]')
     assert thumb.get_attribute("aria-valuenow") == "5"
     thumb.focus()
@@ -151,6 +157,10 @@ def test_threshold_slider_changes_params_and_starts_rerun(live_server: LiveServe
     run = poll(new_run, 15, "a re-run after moving the slider")
     assert run["params"]["detect"]["pats"]["red_min"] == 6
     assert run["params"]["detect"]["pats"]["score_max"] == 10  # the rest unchanged
+    shown = live_server.get(f"/api/runs/{live_server.run_id}")["params"]
+    assert {k: v for k, v in run["params"].items() if k != "detect"} == {k: v for k, v in shown.items() if k != "detect"}
+    assert run["params"]["detect"]["preprocess"] == shown["detect"]["preprocess"]  # what the controls showed
+    assert run["params"]["detect"]["split"]["enabled"] is True
 
     def finished() -> bool:
         return live_server.get(f"/api/runs/{run['id']}")["status"] == "done"
@@ -158,3 +168,44 @@ def test_threshold_slider_changes_params_and_starts_rerun(live_server: LiveServe
     poll(finished, 30, "the re-run to finish")
     page.get_by_text(f"Run {run['id']} done.").first.wait_for(timeout=15_000)
     screenshot(page, "tune_rerun")
+
+
+def start_stream(page: Any, source: int, rate: float) -> None:
+    page.locator("#live-source").select_option(str(source))
+    page.locator("#live-rate").fill(str(rate))
+    page.locator("#live-start").click()
+
+
+def test_live_stream_sends_the_source_times_and_says_when_it_stopped(live_server: LiveServer, open_browser: Callable[..., Any]) -> None:
+    """The landing page's *Live stream* posts the source's own frame times (a 2.5 s gap stays;
+    it used to post index / rate), and Stop pressed while a frame is in flight ends with
+    "Session N: stopped after K frames." (a late tick used to overwrite it with "Streaming ...")."""
+    src = live_server.session_id
+    times = [0.0, 0.25, 0.5, 3.0, 3.25]
+    gappy = int(live_server.client.post(live_server.url + "/api/sessions", json={"name": "gappy"}).json()["id"])
+    for i, t in enumerate(times):
+        png = live_server.client.get(f"{live_server.url}/api/sessions/{src}/frames/{i}").content
+        r = live_server.client.post(f"{live_server.url}/api/sessions/{gappy}/frames", params={"t": t}, content=png)
+        assert r.status_code == 201, r.text
+    page = open_browser()
+    page.goto(live_server.url + "/")
+    page.locator(f'#live-source option[value="{gappy}"]').wait_for(state="attached")
+    start_stream(page, gappy, 8)
+    status = page.locator("#live-status")
+    done = poll(lambda: re.fullmatch(r"Session (\d+): stream finished after 5 frames\.", status.inner_text()), 30, "the stream to finish")
+    target = int(done.group(1))
+    assert live_server.get(f"/api/sessions/{target}/frames")["times"] == times  # at 8 Hz it was 0, 0.125, ...
+
+    start_stream(page, src, 4)
+    poll(lambda: status.inner_text().startswith("Streaming to session"), 30, "the stream to start")
+    # Stop exactly while a frame is in flight (read or being posted)
+    page.evaluate(
+        """() => new Promise((resolve) => {
+            const check = () => { if (state.live && state.live.busy) { stopLive(); resolve(true); } else setTimeout(check, 1); };
+            check();
+        })"""
+    )
+    time.sleep(1.5)  # the frame in flight lands; nothing may write the status afterwards
+    got = re.fullmatch(r"Session (\d+): stopped after (\d+) frames\.", status.inner_text())
+    assert got, status.inner_text()
+    assert int(got.group(2)) == live_server.get(f"/api/sessions/{got.group(1)}")["frame_count"]
