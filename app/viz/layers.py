@@ -145,9 +145,13 @@ class LayerCache:
         """New frames may be available (live sessions)."""
         self._wake.set()
 
-    def stop(self) -> None:
+    def stop(self, join_timeout_s: float | None = None) -> None:
+        """Ask the worker to stop after its current frame; with ``join_timeout_s``, also wait
+        that long for it (on close, so that no frame is mid-computation at interpreter exit)."""
         self._stop.set()
         self._wake.set()
+        if join_timeout_s is not None and self._thread is not threading.current_thread():
+            self._thread.join(join_timeout_s)
 
     def get_code(self, index: int) -> NDArray[np.uint8] | None:
         """Frame ``index``'s layer code (H, W) uint8 (`app.viz.adapt` bits), None if not ready."""

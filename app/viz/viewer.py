@@ -1155,7 +1155,7 @@ class SessionViewer:
         self._sub.close()
         self._unsub_live()
         if self.layer_cache is not None:
-            self.layer_cache.stop()
+            self.layer_cache.stop(join_timeout_s=5.0)
         with self._render_cv:
             self._render_cv.notify_all()
         self._render_thread.join(timeout=5.0)  # let a frame being drawn finish first
