@@ -53,6 +53,11 @@ def exit_code_of(run: Callable[[], int | None]) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Parse ``argv`` and run the command. Frame conversions (colour or 16-bit PNGs) are
+    reported as one ``note: ...`` line per kind on stderr at the end, not one warning a frame."""
+    from pipeline.frames import conversion_notes
+
     parser = build_parser()
     args = parser.parse_args(argv)
-    return exit_code_of(lambda: args.func(args))
+    with conversion_notes():
+        return exit_code_of(lambda: args.func(args))

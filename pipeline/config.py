@@ -151,21 +151,45 @@ def validate_mapping(cls: type[_M], data: dict[str, Any], path: str | Path, pref
         raise ConfigFileError(f"{path}: invalid parameters: {describe_validation(exc, prefix)}") from exc
 
 
-def load_mapping(path: Path) -> dict[str, Any]:
-    """The top-level mapping of a JSON or YAML file; errors name the file."""
+def check_file_fields(params: Params, source: str | Path) -> Params:
+    """Refuse params whose file fields name missing files: ``predictor.model_path`` (when the
+    predictor is lstm) and ``detect.exclusion.mask_path``. Relative paths are resolved from
+    the working directory (not from the params file); the `ConfigFileError` names ``source``
+    (the params file), the field and the directory. Returns ``params``."""
+    fields: list[tuple[str, str | None]] = [("detect.exclusion.mask_path", params.detect.exclusion.mask_path)]
+    if params.predictor.kind == "lstm":
+        fields.append(("predictor.model_path", params.predictor.model_path))
+    for name, value in fields:
+        if value is not None and not Path(value).is_file():
+            raise ConfigFileError(
+                f"{source}: {name}: file {value!r} not found (relative paths are resolved from "
+                f"the working directory, {Path.cwd()})"
+            )
+    return params
+
+
+def load_mapping(path: Path, kind: str | None = None) -> dict[str, Any]:
+    """The top-level mapping of a JSON or YAML file; errors name the file.
+
+    ``kind``: "JSON" or "YAML"; by default YAML for ``.yaml``/``.yml`` files, else JSON.
+    """
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigFileError(f"{path}: cannot read ({exc.strerror})") from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigFileError(
+            f"{path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start}); "
+            "expected a JSON or YAML file"
+        ) from exc
     import yaml
 
+    if kind is None:
+        kind = "YAML" if path.suffix.lower() in (".yaml", ".yml") else "JSON"
     try:
-        if path.suffix.lower() in (".yaml", ".yml"):
-            data = yaml.safe_load(text)
-        else:
-            data = json.loads(text)
+        data = yaml.safe_load(text) if kind == "YAML" else json.loads(text)
     except (ValueError, yaml.YAMLError) as exc:
-        raise ConfigFileError(f"{path}: not valid {path.suffix.lstrip('.') or 'JSON'}: {exc}") from exc
+        raise ConfigFileError(f"{path}: not valid {kind}: {exc}") from exc
     if not isinstance(data, dict):
         raise ConfigFileError(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
     return data

@@ -8,18 +8,22 @@ from __future__ import annotations
 
 import re
 import struct
+import sys
 import warnings
 import zipfile
+import zlib
 from collections.abc import Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
+from typing import TextIO
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from pipeline.config import SensorConfig
+from pipeline.config import ConfigFileError, SensorConfig, load_mapping, validate_mapping
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 DEFAULT_MAX_PIXELS = 4_000_000
@@ -41,7 +45,26 @@ class FrameSizeError(FrameError):
 
 
 class FrameConversionWarning(UserWarning):
-    """A frame was converted (RGB/RGBA to gray, 16-bit to 8-bit) on load."""
+    """A frame was converted (colour to gray, 16-bit to 8-bit) on load.
+
+    ``kind`` names the source format ("RGB", "RGBA", "palette", "gray+alpha", "colour
+    (3-channel)", "colour (4-channel)" or "16-bit") and ``name`` the frame; ``str()`` is the
+    full message, e.g. "f.png: RGB image converted to grayscale".
+    """
+
+    def __init__(self, message: str, kind: str = "", name: str = ""):
+        super().__init__(message)
+        self.kind = kind
+        self.name = name
+
+    @property
+    def summary(self) -> str:
+        """What the conversion did, without the frame name: "RGB, converted to grayscale"."""
+        return f"{self.kind}, converted to {'8-bit' if self.kind == '16-bit' else 'grayscale'}"
+
+
+# PNG IHDR colour types (what a frame was before decoding) -> the words used in notes
+PNG_COLOUR_KINDS = {2: "RGB", 3: "palette", 4: "gray+alpha", 6: "RGBA"}
 
 
 @dataclass(frozen=True)
@@ -64,7 +87,8 @@ class Frame:
 
 
 def parse_sensor_timestamp(name: str) -> datetime | None:
-    """``[2025-06-01 12-30-05-250].png`` -> datetime, or None when the name is not sensor style."""
+    """``[2025-06-01 12-30-05-250].png`` -> datetime, or None when the name is not sensor style
+    (or is, but holds an impossible date: see `sensor_name_date_error`)."""
     m = SENSOR_NAME_RE.match(Path(name).name)
     if not m:
         return None
@@ -73,6 +97,20 @@ def parse_sensor_timestamp(name: str) -> datetime | None:
         return datetime(y, mo, d, h, mi, s, ms * 1000)
     except ValueError:
         return None
+
+
+def sensor_name_date_error(name: str) -> str | None:
+    """Why a sensor-style name's date/time is impossible ("month must be in 1..12"), or None
+    when the name is not sensor style or its date is valid."""
+    m = SENSOR_NAME_RE.match(Path(name).name)
+    if not m:
+        return None
+    y, mo, d, h, mi, s, ms = (int(g) for g in m.groups())
+    try:
+        datetime(y, mo, d, h, mi, s, ms * 1000)
+    except ValueError as exc:
+        return str(exc)
+    return None
 
 
 def sensor_name(ts: datetime) -> str:
@@ -104,7 +142,7 @@ def decode_png(
     Raises `FrameDecodeError` (naming ``name``) for anything undecodable or above ``max_pixels``,
     and `FrameSizeError` when ``sensor`` is given and the size differs from it.
     """
-    width, height, _depth, _colour = png_dimensions(data, name)
+    width, height, _depth, colour = png_dimensions(data, name)
     if width * height > max_pixels:
         raise FrameDecodeError(
             f"{name}: image of {width} x {height} px exceeds the pixel limit of {max_pixels}"
@@ -118,14 +156,25 @@ def decode_png(
     img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED)
     if img is None:
         raise FrameDecodeError(f"{name}: PNG data could not be decoded (truncated or corrupt)")
-    return to_gray_u8(img, name)
+    return to_gray_u8(img, name, PNG_COLOUR_KINDS.get(colour))
 
 
-def to_gray_u8(img: NDArray[np.generic], name: str) -> NDArray[np.uint8]:
-    """Convert a decoded image (gray/RGB/RGBA, 8 or 16 bit) to uint8 (H, W), warning on conversion."""
+def _warn_conversion(name: str, kind: str) -> None:
+    target = "8-bit" if kind == "16-bit" else "grayscale"
+    warnings.warn(
+        FrameConversionWarning(f"{name}: {kind} image converted to {target}", kind, name), stacklevel=4
+    )
+
+
+def to_gray_u8(img: NDArray[np.generic], name: str, colour_kind: str | None = None) -> NDArray[np.uint8]:
+    """Convert a decoded image (gray/RGB/RGBA, 8 or 16 bit) to uint8 (H, W), warning on conversion.
+
+    ``colour_kind``: what the source file was ("palette", "gray+alpha", ... from its PNG header)
+    for the warning; without it a 3/4-channel image is described as "colour (3-channel)" etc.
+    """
     out = np.asarray(img)
     if out.dtype == np.uint16:
-        warnings.warn(f"{name}: 16-bit image converted to 8-bit", FrameConversionWarning, stacklevel=3)
+        _warn_conversion(name, "16-bit")
         out = (out >> 8).astype(np.uint8)
     elif out.dtype != np.uint8:
         raise FrameDecodeError(f"{name}: unsupported pixel type {out.dtype}, expected 8 or 16 bit")
@@ -134,11 +183,7 @@ def to_gray_u8(img: NDArray[np.generic], name: str) -> NDArray[np.uint8]:
         if channels == 1:
             out = out[:, :, 0]
         elif channels in (3, 4):
-            warnings.warn(
-                f"{name}: {'RGBA' if channels == 4 else 'RGB'} image converted to grayscale",
-                FrameConversionWarning,
-                stacklevel=3,
-            )
+            _warn_conversion(name, colour_kind or f"colour ({channels}-channel)")
             code = cv2.COLOR_BGRA2GRAY if channels == 4 else cv2.COLOR_BGR2GRAY
             out = cv2.cvtColor(out, code)
         else:
@@ -146,6 +191,43 @@ def to_gray_u8(img: NDArray[np.generic], name: str) -> NDArray[np.uint8]:
     elif out.ndim != 2:
         raise FrameDecodeError(f"{name}: image has {out.ndim} dimensions, expected 2")
     return np.ascontiguousarray(out, dtype=np.uint8)
+
+
+@contextmanager
+def conversion_notes(file: TextIO | None = None) -> Iterator[None]:
+    """Collect the `FrameConversionWarning` raised inside and, at the end, write one line per
+    kind of conversion to ``file`` (default stderr) instead of a Python warning per frame:
+    "note: 20 frames were RGB, converted to grayscale (first: NAME)". Other warnings pass."""
+    counts: dict[str, int] = {}
+    first: dict[str, str] = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", FrameConversionWarning)
+        previous = warnings.showwarning
+
+        def show(
+            message: Warning | str,
+            category: type[Warning],
+            filename: str,
+            lineno: int,
+            file: TextIO | None = None,
+            line: str | None = None,
+        ) -> None:
+            if isinstance(message, FrameConversionWarning):
+                key = message.summary if message.kind else str(message)
+                counts[key] = counts.get(key, 0) + 1
+                first.setdefault(key, message.name)
+            else:
+                previous(message, category, filename, lineno, file, line)
+
+        warnings.showwarning = show
+        try:
+            yield
+        finally:
+            out = file if file is not None else sys.stderr
+            for key, n in counts.items():
+                name = first[key]
+                where = (f" (first: {name})" if n > 1 else f" ({name})") if name else ""
+                print(f"note: {n} frame{'s were' if n > 1 else ' was'} {key}{where}", file=out)
 
 
 def encode_png(image: NDArray[np.uint8]) -> bytes:
@@ -169,9 +251,23 @@ def frame_times(
     none is, names are sorted naturally and spaced at the sensor's frame rate. A mix is an
     error (`FrameError` naming the odd files) with ``strict``: spacing every frame at the frame
     rate because of one stray file would silently remove the recording's real time gaps.
-    ``strict=False`` (ordering a batch only) sorts a mix naturally instead.
+    With ``strict``, a name in the sensor's pattern with an impossible date
+    (``[2025-13-45 ...].png``) and two frames with one timestamp (``[...].png`` and
+    ``[...].PNG``) are errors too, naming the files. ``strict=False`` (ordering a batch only)
+    sorts a mix naturally instead and allows both.
     """
     stamps = [parse_sensor_timestamp(n) for n in names]
+    if strict:
+        bad_dates = [(n, e) for n in names if (e := sensor_name_date_error(n)) is not None]
+        if bad_dates:
+            bad_dates.sort(key=lambda p: _natural_key(p[0]))
+            more = f" and {len(bad_dates) - 3} more" if len(bad_dates) > 3 else ""
+            listed = ", ".join(f"{n} ({e})" for n, e in bad_dates[:3])
+            raise FrameError(
+                f"{len(bad_dates)} frame name(s) look like the sensor's "
+                f"'[YYYY-MM-DD HH-MM-SS-mmm].png' but hold an invalid date or time: {listed}{more}; "
+                "rename or remove them"
+            )
     n_stamped = sum(s is not None for s in stamps)
     if strict and 0 < n_stamped < len(names):
         odd = sorted((n for n, s in zip(names, stamps, strict=True) if s is None), key=_natural_key)
@@ -185,12 +281,27 @@ def frame_times(
         pairs = sorted(zip(stamps, names, strict=True), key=lambda p: (p[0], p[1]))
         t0 = pairs[0][0]
         assert t0 is not None
+        if strict:
+            for (sa, na), (sb, nb) in zip(pairs, pairs[1:], strict=False):
+                if sa == sb:
+                    assert sa is not None
+                    raise FrameError(
+                        f"duplicate frame timestamp {sa.isoformat(sep=' ', timespec='milliseconds')}: "
+                        f"{na} and {nb}; each frame needs its own time (remove or rename one)"
+                    )
         ordered = [n for _, n in pairs]
         times = [((s - t0).total_seconds() if s is not None else 0.0) for s, _ in pairs]
         return ordered, times, [s for s, _ in pairs]
     ordered = sorted(names, key=_natural_key)
     dt = sensor.frame_interval
     return ordered, [i * dt for i in range(len(ordered))], [None] * len(ordered)
+
+
+def is_macos_metadata(member: str) -> bool:
+    """True for the files macOS adds beside real ones: zip members under ``__MACOSX/`` and
+    AppleDouble files ``._NAME`` (resource forks, not images); sources skip them."""
+    parts = member.replace("\\", "/").split("/")
+    return "__MACOSX" in parts[:-1] or parts[-1].startswith("._")
 
 
 class FrameSource:
@@ -218,10 +329,17 @@ class FolderSource(FrameSource):
         self.max_pixels = max_pixels
         if not self.folder.is_dir():
             raise FrameError(f"{self.folder}: not a folder of PNG frames")
-        names = [p.name for p in self.folder.iterdir() if p.is_file() and p.suffix.lower() == ".png"]
+        names = [
+            p.name
+            for p in self.folder.iterdir()
+            if p.is_file() and p.suffix.lower() == ".png" and not is_macos_metadata(p.name)
+        ]
         if not names:
             raise FrameError(f"{self.folder}: no .png frames found")
-        self.names, self.times, self.stamps = frame_times(names, sensor)
+        try:
+            self.names, self.times, self.stamps = frame_times(names, sensor)
+        except FrameError as exc:
+            raise FrameError(f"{self.folder}: {exc}") from exc
 
     def __len__(self) -> int:
         return len(self.names)
@@ -238,7 +356,13 @@ class FolderSource(FrameSource):
 
 
 class ZipSource(FrameSource):
-    """PNG members of a zip file (members in sub-folders are allowed; names are their base names)."""
+    """PNG members of a zip file (members in sub-folders are allowed; names are their base names).
+
+    macOS metadata (``__MACOSX/`` and ``._*`` AppleDouble members, see `is_macos_metadata`) is
+    skipped. An encrypted member is refused when the zip is opened; a member that cannot be
+    extracted (bad CRC, corrupt data, unsupported compression) raises `FrameDecodeError`
+    naming ``ZIP:MEMBER`` when it is read.
+    """
 
     def __init__(self, path: str | Path, sensor: SensorConfig, max_pixels: int = DEFAULT_MAX_PIXELS):
         self.path = Path(path)
@@ -247,10 +371,21 @@ class ZipSource(FrameSource):
         try:
             with zipfile.ZipFile(self.path) as zf:
                 members = [
-                    m for m in zf.infolist() if not m.is_dir() and m.filename.lower().endswith(".png")
+                    m
+                    for m in zf.infolist()
+                    if not m.is_dir()
+                    and m.filename.lower().endswith(".png")
+                    and not is_macos_metadata(m.filename)
                 ]
         except (zipfile.BadZipFile, OSError) as exc:
             raise FrameError(f"{self.path}: not a readable zip file ({exc})") from exc
+        encrypted = [m.filename for m in members if m.flag_bits & 0x1]
+        if encrypted:
+            raise FrameError(
+                f"{self.path}:{encrypted[0]}: member is encrypted ({len(encrypted)} of "
+                f"{len(members)} frames are); password-protected zips are not supported, "
+                "extract the frames and open the folder instead"
+            )
         if not members:
             raise FrameError(f"{self.path}: zip holds no .png frames")
         by_name: dict[str, str] = {}
@@ -262,17 +397,31 @@ class ZipSource(FrameSource):
                     "frames are identified by their file names, so each must be unique"
                 )
             by_name[base] = m.filename
-        self.names, self.times, self.stamps = frame_times(list(by_name), sensor)
+        try:
+            self.names, self.times, self.stamps = frame_times(list(by_name), sensor)
+        except FrameError as exc:
+            raise FrameError(f"{self.path}: {exc}") from exc
         self._members = [by_name[n] for n in self.names]
 
     def __len__(self) -> int:
         return len(self.names)
 
     def __iter__(self) -> Iterator[Frame]:
-        with zipfile.ZipFile(self.path) as zf:
+        try:
+            zf = zipfile.ZipFile(self.path)
+        except (zipfile.BadZipFile, OSError) as exc:
+            raise FrameError(f"{self.path}: not a readable zip file ({exc})") from exc
+        with zf:
             for i, member in enumerate(self._members):
-                data = zf.read(member)
                 label = f"{self.path}:{member}"
+                try:
+                    data = zf.read(member)
+                except (zipfile.BadZipFile, zlib.error, EOFError, OSError) as exc:
+                    raise FrameDecodeError(f"{label}: damaged zip member, cannot extract it ({exc})") from exc
+                except NotImplementedError as exc:
+                    raise FrameDecodeError(f"{label}: cannot extract ({exc}); re-zip it with deflate") from exc
+                except RuntimeError as exc:  # zipfile: encrypted member, password required
+                    raise FrameDecodeError(f"{label}: cannot extract ({exc})") from exc
                 img = decode_png(data, label, self.sensor, self.max_pixels)
                 yield Frame(index=i, t=self.times[i], image=img, name=self.names[i], timestamp=self.stamps[i])
 
@@ -312,16 +461,24 @@ class ArraySource(FrameSource):
 
 
 def session_sensor(path: str | Path) -> SensorConfig | None:
-    """The sensor config stored in a session folder's ``session.json``, if there is one."""
+    """The sensor config stored in a session folder's ``session.json``, if there is one.
+
+    Raises `ConfigFileError` (a ValueError) naming ``DIR/session.json`` and the field when the
+    file is not JSON, not UTF-8, or its ``sensor`` entry is not a valid sensor config.
+    """
     p = Path(path)
     meta = p / "session.json" if p.is_dir() else None
     if meta is None or not meta.is_file():
         return None
-    import json
-
-    data = json.loads(meta.read_text(encoding="utf-8"))
-    sensor = data.get("sensor") if isinstance(data, dict) else None
-    return SensorConfig.model_validate(sensor) if isinstance(sensor, dict) else None
+    data = load_mapping(meta, kind="JSON")
+    sensor = data.get("sensor")
+    if sensor is None:
+        return None
+    if not isinstance(sensor, dict):
+        raise ConfigFileError(
+            f"{meta}: sensor: expected a mapping of sensor settings, got {type(sensor).__name__}"
+        )
+    return validate_mapping(SensorConfig, sensor, meta, prefix="sensor")
 
 
 def open_session(path: str | Path, sensor: SensorConfig | None = None) -> FrameSource:

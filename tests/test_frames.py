@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import warnings
 import zipfile
-from datetime import datetime
+from datetime import datetime, timedelta
 from pathlib import Path
 
 import cv2
@@ -15,6 +15,7 @@ from pydantic import ValidationError
 
 from pipeline.config import Params, SensorConfig
 from pipeline.frames import (
+    PNG_SIGNATURE,
     ArraySource,
     FolderSource,
     FrameConversionWarning,
@@ -27,6 +28,7 @@ from pipeline.frames import (
     open_session,
     parse_sensor_timestamp,
     sensor_name,
+    to_gray_u8,
 )
 from pipeline.geometry import m_to_px, m_to_px_index, px_to_m, range_azimuth_grid
 from tests.conftest import real_frame_paths
@@ -197,3 +199,183 @@ def test_real_frames_decode(sensor: SensorConfig) -> None:
         assert img.shape == (350, 600)
         nz = float((img > 0).mean())
         assert 0.03 < nz < 0.2, (path.name, nz)
+
+
+# --------------------------------------------------------------- review defects (fix-cli)
+
+
+def _png_chunk(kind: bytes, data: bytes) -> bytes:
+    import struct
+    import zlib
+
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+
+def _raw_png(rows: np.ndarray, colour_type: int, palette: bytes | None = None) -> bytes:
+    """An 8-bit PNG of ``rows`` (H, W * bytes per pixel) with the given IHDR colour type."""
+    import struct
+    import zlib
+
+    h, w = rows.shape[0], {3: rows.shape[1], 4: rows.shape[1] // 2}[colour_type]
+    raw = b"".join(b"\x00" + r.tobytes() for r in rows.astype(np.uint8))
+    out = PNG_SIGNATURE + _png_chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, colour_type, 0, 0, 0))
+    if palette is not None:
+        out += _png_chunk(b"PLTE", palette)
+    return out + _png_chunk(b"IDAT", zlib.compress(raw)) + _png_chunk(b"IEND", b"")
+
+
+def _stamp(sec: float) -> str:
+    return sensor_name(datetime(2025, 8, 12, 14, 3, 22) + timedelta(seconds=sec))
+
+
+def _zip_frames(path: Path, n: int = 3, compression: int = zipfile.ZIP_STORED) -> list[bytes]:
+    datas = [encode_png(np.full((350, 600), 40 * i + 1, np.uint8)) for i in range(n)]
+    with zipfile.ZipFile(path, "w", compression=compression) as zf:
+        for i, d in enumerate(datas):
+            zf.writestr(f"f{i}.png", d)
+    return datas
+
+
+@pytest.mark.parametrize("compression", [zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED])
+def test_a_damaged_zip_member_is_named_not_a_traceback(
+    tmp_path: Path, sensor: SensorConfig, capsys: pytest.CaptureFixture[str], compression: int
+) -> None:
+    z = tmp_path / "crc.zip"
+    _zip_frames(z, 3, compression)
+    info = zipfile.ZipFile(z).getinfo("f1.png")
+    b = bytearray(z.read_bytes())
+    b[info.header_offset + 30 + len("f1.png") + info.compress_size // 2] ^= 0xFF  # f1's data
+    z.write_bytes(bytes(b))
+    src = open_session(z)
+    it = iter(src)
+    assert next(it).name == "f0.png"
+    with pytest.raises(FrameDecodeError, match=r"crc\.zip:f1\.png: damaged zip member, cannot extract it \("):
+        next(it)
+    from pipeline.cli import main
+
+    assert main(["detect", str(z), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert f"error: {z}:f1.png: damaged zip member" in err and "Traceback" not in err
+
+
+def test_an_encrypted_zip_is_refused_when_opened(tmp_path: Path, sensor: SensorConfig) -> None:
+    z = tmp_path / "enc.zip"
+    _zip_frames(z, 2)
+    b = bytearray(z.read_bytes())
+    for sig, off in ((b"PK\x03\x04", 6), (b"PK\x01\x02", 8)):  # set the "encrypted" flag bit
+        i = b.find(sig)
+        while i >= 0:
+            b[i + off] |= 0x1
+            i = b.find(sig, i + 4)
+    z.write_bytes(bytes(b))
+    with pytest.raises(FrameError, match=r"enc\.zip:f0\.png: member is encrypted \(2 of 2 frames are\); password"):
+        open_session(z)
+
+
+def test_macos_metadata_in_zips_and_folders_is_skipped(tmp_path: Path, sensor: SensorConfig) -> None:
+    z = tmp_path / "mac.zip"
+    junk = b"\x00\x05\x16\x07\x00\x02\x00\x00Mac OS X        "  # an AppleDouble header
+    with zipfile.ZipFile(z, "w") as zf:
+        for i in range(2):
+            zf.writestr(f"rec/{_stamp(0.25 * i)}", encode_png(np.full((350, 600), i + 1, np.uint8)))
+            zf.writestr(f"__MACOSX/rec/._{_stamp(0.25 * i)}", junk)
+        zf.writestr("rec/._stray.png", junk)
+    src = open_session(z)
+    assert [int(f.image[0, 0]) for f in src] == [1, 2] and src.times == [0.0, 0.25]
+    (tmp_path / "d").mkdir()
+    _write(tmp_path / "d" / _stamp(0), np.zeros((350, 600), np.uint8))
+    (tmp_path / "d" / f"._{_stamp(0)}").write_bytes(junk)
+    assert len(open_session(tmp_path / "d")) == 1
+
+
+def test_a_sensor_style_name_with_an_impossible_date_is_named(tmp_path: Path, sensor: SensorConfig) -> None:
+    img = np.zeros((350, 600), np.uint8)
+    _write(tmp_path / _stamp(0), img)
+    _write(tmp_path / "[2025-13-45 14-03-24-000].png", img)
+    with pytest.raises(
+        FrameError,
+        match=rf"^{tmp_path}: 1 frame name\(s\) look like the sensor's '\[YYYY-MM-DD HH-MM-SS-mmm\]\.png' "
+        r"but hold an invalid date or time: \[2025-13-45 14-03-24-000\]\.png \(month must be in 1\.\.12\)",
+    ):
+        open_session(tmp_path)
+    from pipeline.frames import frame_times
+
+    assert frame_times(["[2025-13-45 14-03-24-000].png"], sensor, strict=False)[1] == [0.0]
+
+
+def test_two_frames_with_one_timestamp_are_refused_naming_both(tmp_path: Path, sensor: SensorConfig) -> None:
+    img = np.zeros((350, 600), np.uint8)
+    for i in range(3):
+        _write(tmp_path / _stamp(0.25 * i), img)
+    twin = tmp_path / _stamp(0.25)
+    twin.with_suffix(".PNG").write_bytes(twin.read_bytes())
+    with pytest.raises(
+        FrameError,
+        match=r"duplicate frame timestamp 2025-08-12 14:03:22\.250: \[2025-08-12 14-03-22-250\]\.PNG and "
+        r"\[2025-08-12 14-03-22-250\]\.png; each frame needs its own time",
+    ):
+        open_session(tmp_path)
+
+
+@pytest.mark.parametrize(
+    ("content", "needle"),
+    [
+        (b"{bad", "session.json: not valid JSON: Expecting property name"),
+        (b'{"sensor": {"pixel_sz": 0.01}}', "session.json: invalid parameters: sensor.pixel_sz: Extra inputs are not permitted"),
+        (b'{"sensor": {"frame_rate_hz": -4}}', "session.json: invalid parameters: sensor.frame_rate_hz: Input should be greater than 0"),
+        (b'{"sensor": [1, 2]}', "session.json: sensor: expected a mapping of sensor settings, got list"),
+        (b"\xff\xfe{}", "session.json: not UTF-8 text (byte 0xff at offset 0)"),
+    ],
+)
+def test_session_json_errors_name_the_file_and_field(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], content: bytes, needle: str
+) -> None:
+    (tmp_path / "frames").mkdir()
+    _write(tmp_path / "frames" / "a.png", np.zeros((350, 600), np.uint8))
+    (tmp_path / "session.json").write_bytes(content)
+    from pipeline.cli import main
+
+    assert main(["track", str(tmp_path), "--out", str(tmp_path / "o"), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {tmp_path}/{needle}") and len(err.splitlines()) == 1
+    with pytest.raises(ValueError, match="session.json: "):
+        open_session(tmp_path)
+
+
+def test_conversion_notes_one_line_per_kind(sensor: SensorConfig) -> None:
+    import io
+
+    from pipeline.frames import conversion_notes
+
+    ramp = (np.arange(600) % 256).astype(np.uint8)[None, :].repeat(350, axis=0)
+    grey_palette = bytes(v for i in range(256) for v in (i, i, i))
+    palette_png = _raw_png(ramp, 3, grey_palette)
+    ga = np.stack([ramp, np.full_like(ramp, 255)], axis=2).reshape(350, 1200)
+    gray_alpha_png = _raw_png(ga, 4)
+    rgb_png = cv2.imencode(".png", np.dstack([ramp] * 3))[1].tobytes()
+    out = io.StringIO()
+    with conversion_notes(out):
+        for i in range(3):
+            assert (decode_png(rgb_png, f"rgb{i}.png", sensor) == ramp).all()
+        assert (decode_png(palette_png, "pal.png", sensor) == ramp).all()
+        assert (decode_png(gray_alpha_png, "ga.png", sensor) == ramp).all()
+        assert (to_gray_u8(np.dstack([ramp] * 3), "array[0]") == ramp).all()
+        decode_png(encode_png(ramp), "plain.png", sensor)
+    assert out.getvalue().splitlines() == [
+        "note: 3 frames were RGB, converted to grayscale (first: rgb0.png)",
+        "note: 1 frame was palette, converted to grayscale (pal.png)",
+        "note: 1 frame was gray+alpha, converted to grayscale (ga.png)",
+        "note: 1 frame was colour (3-channel), converted to grayscale (array[0])",
+    ]
+
+
+def test_cli_prints_one_conversion_note_not_a_warning_per_frame(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from pipeline.cli import main
+
+    for i in range(4):
+        _write(tmp_path / _stamp(0.25 * i), np.zeros((350, 600, 3), np.uint8))
+    assert main(["track", str(tmp_path), "--out", str(tmp_path / "o"), "--no-progress", "--predictor", "none"]) == 0
+    notes = [ln for ln in capsys.readouterr().err.splitlines() if "RGB" in ln]
+    assert notes == [f"note: 4 frames were RGB, converted to grayscale (first: {tmp_path / _stamp(0)})"]
