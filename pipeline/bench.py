@@ -29,8 +29,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--frames", type=int, default=480, help="frames in the benchmark session")
     p.add_argument("--seed", type=int, default=7)
     p.add_argument(
-        "--only", nargs="*", default=None, help="sections to run (default: all): "
-        + ", ".join(s for s, _, _ in SECTIONS)
+        "--only", nargs="*", default=None, choices=[s for s, _, _ in SECTIONS], metavar="SECTION",
+        help="sections to run (default: all): " + ", ".join(s for s, _, _ in SECTIONS),
     )
     p.add_argument(
         "--params", default=None,

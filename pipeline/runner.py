@@ -23,6 +23,7 @@ from pipeline.config import Params, SensorConfig
 from pipeline.detect.step import DetectState, blur_image, detect_step, init_detect_state
 from pipeline.detect.types import DetectionResult
 from pipeline.frames import Frame, open_session
+from pipeline.outputs import check_output_folder, replace_on_success
 from pipeline.predict.api import make_predictor
 from pipeline.predict.step import PredictState, init_predict_state, predict_step
 from pipeline.predict.types import Predictor
@@ -259,10 +260,14 @@ def write_session_outputs(
 
     Returns the summary (params, counts, timings).
     """
-    out = Path(out_dir)
+    out = check_output_folder(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    write_csv(out / "detections.csv", DETECTION_COLUMNS, run.detections)
-    write_csv(out / "tracks.csv", TRACK_COLUMNS, run.tracks)
+    for name, columns, rows in (
+        ("detections.csv", DETECTION_COLUMNS, run.detections),
+        ("tracks.csv", TRACK_COLUMNS, run.tracks),
+    ):
+        with replace_on_success(out / name) as tmp:
+            write_csv(tmp, columns, rows)
     n_coast = sum(1 for r in run.tracks if r["status"] == "coasting")
     summary: dict[str, object] = {
         "session": str(session),

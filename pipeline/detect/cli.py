@@ -28,6 +28,7 @@ from pipeline.detect.profiles import load_params_file
 from pipeline.detect.step import Detector
 from pipeline.detect.types import DetectionResult
 from pipeline.frames import Frame, open_session
+from pipeline.outputs import check_output_folder, output_folder, replace_on_success
 
 CSV_COLUMNS: tuple[str, ...] = ("frame", "t", "band", "x", "y", "n_points", "extent_m", "x0", "y0", "x1", "y1")
 
@@ -117,29 +118,41 @@ def overlay(frame: Frame, res: DetectionResult, sensor: SensorConfig) -> NDArray
 
 
 def run(args: argparse.Namespace) -> int:
+    """The ``detect`` command. Outputs are written only when every frame succeeded: a bad frame
+    part-way leaves no detections.csv (an older one is kept as it was) and removes the overlays
+    this run wrote."""
+    out = check_output_folder(args.out)
     sensor = SensorConfig.load(args.sensor) if args.sensor else None
     src = open_session(args.session, sensor)
     params = load_detect_params(args.params)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    over_dir = out / "overlays"
-    if args.overlays:
-        over_dir.mkdir(exist_ok=True)
     det = Detector(src.sensor, params)
     n_red = n_blue = 0
-    with (out / "detections.csv").open("w", newline="", encoding="utf-8") as fh:
-        writer = csv.writer(fh)
-        writer.writerow(CSV_COLUMNS)
-        for frame in tqdm(src, total=len(src), desc="detect", unit="frame", file=sys.stderr):
-            res = det.step(frame)
-            rows = csv_rows(res)
-            n_red += len(res.red_clusters)
-            n_blue += len(rows) - len(res.red_clusters)
-            writer.writerows(rows)
+    written: list[Path] = []
+    with output_folder(out) as out, replace_on_success(out / "detections.csv") as tmp_csv:
+        over_dir = out / "overlays"
+        try:
             if args.overlays:
-                name = f"{frame.index:06d}.png"
-                if not cv2.imwrite(str(over_dir / name), overlay(frame, res, src.sensor)):
-                    raise OSError(f"{over_dir / name}: could not write overlay")
+                over_dir.mkdir(exist_ok=True)
+            with tmp_csv.open("w", newline="", encoding="utf-8") as fh:
+                writer = csv.writer(fh)
+                writer.writerow(CSV_COLUMNS)
+                for frame in tqdm(src, total=len(src), desc="detect", unit="frame", file=sys.stderr):
+                    res = det.step(frame)
+                    rows = csv_rows(res)
+                    n_red += len(res.red_clusters)
+                    n_blue += len(rows) - len(res.red_clusters)
+                    writer.writerows(rows)
+                    if args.overlays:
+                        path = over_dir / f"{frame.index:06d}.png"
+                        if not cv2.imwrite(str(path), overlay(frame, res, src.sensor)):
+                            raise OSError(f"{path}: could not write overlay")
+                        written.append(path)
+        except BaseException:
+            for path in written:
+                path.unlink(missing_ok=True)
+            if args.overlays and over_dir.is_dir() and not any(over_dir.iterdir()):
+                over_dir.rmdir()
+            raise
     print(
         f"detect: {len(src)} frames, {n_red} red clusters, {n_blue} blue detections -> "
         f"{out / 'detections.csv'}",

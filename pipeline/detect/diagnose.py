@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from pipeline.argtypes import positive_int
 from pipeline.config import Params, SensorConfig
 from pipeline.detect.types import DetectionResult
 
@@ -248,10 +249,13 @@ def detect_quality(
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser("detect-quality", help="score detections against a session's ground truth")
     p.add_argument("sessions", nargs="+", help="session folders holding frames/ and ground_truth.csv")
-    p.add_argument("--params", default=None, help="params JSON/YAML (root Params or DetectParams)")
-    p.add_argument("--profile", default=None, help="named profile in pipeline/profiles (e.g. sim_tuned)")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--params", default=None, help="params JSON/YAML (root Params or DetectParams)")
+    which.add_argument(
+        "--profile", default=None, help="named profile in pipeline/profiles (e.g. sim_tuned); not with --params"
+    )
     p.add_argument("--no-track", action="store_true", help="detection alone (no protection feedback)")
-    p.add_argument("--limit", type=int, default=None, help="first N frames only")
+    p.add_argument("--limit", type=positive_int, default=None, help="first N frames only (N >= 1)")
     p.add_argument("--json", action="store_true", help="print one JSON object per session")
     p.set_defaults(func=run)
 

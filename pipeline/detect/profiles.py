@@ -8,7 +8,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pipeline.config import ConfigFileError, Params, load_mapping, validate_mapping
+from pydantic import ValidationError
+
+from pipeline.config import (
+    ConfigFileError,
+    Params,
+    check_file_fields,
+    describe_validation,
+    load_mapping,
+)
 from pipeline.detect.params import DetectParams
 
 PROFILE_DIR = Path(__file__).resolve().parent.parent / "profiles"
@@ -19,12 +27,41 @@ def list_profiles() -> list[str]:
     return sorted(p.stem for p in PROFILE_DIR.glob("*.json"))
 
 
+ROOT_KEYS = frozenset(Params.model_fields)
+
+
 def load_params_file(path: str | Path) -> Params:
-    """Root `Params` from a JSON/YAML file holding the root model or only `DetectParams`."""
+    """Root `Params` from a JSON/YAML file holding the root model (``detect``, ``tracker``,
+    ``predictor``) or only `DetectParams` (a detection-only file, read as the detect block).
+
+    A file is detection-only when none of its top-level keys is a root key and at least one is
+    a `DetectParams` field; otherwise it is validated as the root model, so a typo at the top
+    level (``detcet``) is reported there. Errors name the file and the field as written in it;
+    file fields that name missing files are refused (`check_file_fields`).
+    """
     data = load_mapping(Path(path))
-    if data and set(data) <= {"detect", "tracker", "predictor"}:
-        return validate_mapping(Params, data, path)
-    return Params(detect=validate_mapping(DetectParams, data, path, prefix="detect"))
+    keys = set(data)
+    if keys and not keys & ROOT_KEYS and keys & set(DetectParams.model_fields):
+        try:
+            detect = DetectParams.model_validate(data)
+        except ValidationError as exc:
+            raise ConfigFileError(
+                f"{path}: invalid parameters (a detection-only file, read as the detect block): "
+                f"{describe_validation(exc)}"
+            ) from exc
+        return check_file_fields(Params(detect=detect), path)
+    try:
+        params = Params.model_validate(data)
+    except ValidationError as exc:
+        hint = ""
+        unknown = sorted(keys - ROOT_KEYS)
+        if unknown:
+            hint = (
+                f"; the top-level keys of a params file are {', '.join(Params.model_fields)} "
+                f"(a detection-only file has DetectParams' keys: {', '.join(DetectParams.model_fields)})"
+            )
+        raise ConfigFileError(f"{path}: invalid parameters: {describe_validation(exc)}{hint}") from exc
+    return check_file_fields(params, path)
 
 
 def load_profile(name: str) -> Params:

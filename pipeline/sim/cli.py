@@ -9,8 +9,9 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.config import SensorConfig, load_mapping, validate_mapping
+from pipeline.outputs import check_output_folder
 from pipeline.sim.scenes import load_scene, scene_names
-from pipeline.sim.session import simulate_session
+from pipeline.sim.session import frame_count, simulate_session
 from pipeline.sim.trajectories import (
     TrajectoryParams,
     dataset_rows,
@@ -51,7 +52,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
     q = sub.add_parser("simulate-session", help="render a simulated sensor session with ground truth")
     q.add_argument("--scene", required=True, help=f"scene name ({', '.join(scene_names())}) or a scene JSON path")
-    q.add_argument("--seconds", type=_positive, default=60.0, help="session length in seconds (> 0)")
+    q.add_argument(
+        "--seconds", type=_positive, default=60.0,
+        help="session length in seconds (at least one frame interval: 0.25 s at 4 Hz)",
+    )
     q.add_argument("--seed", type=int, default=1)
     q.add_argument("--out", required=True, help="session folder to write")
     q.add_argument("--sensor", default=None, help="sensor profile JSON/YAML (default: Table I)")
@@ -77,8 +81,14 @@ def run_trajectories(args: argparse.Namespace) -> int:
 
 
 def run_session(args: argparse.Namespace) -> int:
+    check_output_folder(args.out)
     scene = load_scene(args.scene)
     sensor = SensorConfig.load(args.sensor) if args.sensor else SensorConfig.model_validate({})
+    if args.seconds < sensor.frame_interval or frame_count(args.seconds, sensor) < 1:
+        raise ValueError(
+            f"--seconds {args.seconds:g}: shorter than one frame at {sensor.frame_rate_hz:g} Hz; "
+            f"expected at least {sensor.frame_interval:g} s"
+        )
     meta = simulate_session(
         scene, args.seconds, args.seed, args.out, sensor=sensor, label_masks=args.label_masks, jitter_ms=args.jitter_ms
     )

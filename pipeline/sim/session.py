@@ -518,6 +518,11 @@ def frame_times(n: int, sensor: SensorConfig, jitter_ms: int, rng: np.random.Gen
     return out
 
 
+def frame_count(seconds: float, sensor: SensorConfig) -> int:
+    """Frames in a simulated session of ``seconds`` (rounded to whole frames)."""
+    return int(round(seconds * sensor.frame_rate_hz))
+
+
 def simulate_session(
     scene: Scene,
     seconds: float,
@@ -537,8 +542,10 @@ def simulate_session(
     the same session (to check a long session without rendering all of it).
     """
     cfg = sensor or SensorConfig.model_validate({})
+    n = frame_count(seconds, cfg)
+    if n < 1:
+        raise ValueError(f"seconds = {seconds:g} gives no frame at {cfg.frame_rate_hz:g} Hz")
     rng = np.random.default_rng(seed)
-    n = int(round(seconds * cfg.frame_rate_hz))
     offsets = frame_times(n, cfg, jitter_ms, rng)
     sim = SceneSimulator(scene, cfg, seconds, rng)
     out = Path(out_dir)

@@ -7,7 +7,8 @@ import json
 import sys
 from pathlib import Path
 
-from pipeline.config import Params, SensorConfig
+from pipeline.argtypes import positive_int
+from pipeline.config import Params, SensorConfig, check_file_fields
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -21,7 +22,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     )
     p.add_argument("session", type=Path, help="session folder (frames/ + session.json), PNG folder or zip")
     p.add_argument("--out", required=True, type=Path, help="output folder")
-    p.add_argument("--params", type=Path, default=None, help="Params JSON/YAML (default: built-in)")
+    p.add_argument(
+        "--params", type=Path, default=None,
+        help="params JSON/YAML: the root Params (detect, tracker, predictor) or, as for detect, "
+        "only DetectParams (read as the detect block); default: built-in",
+    )
     p.add_argument("--sensor", type=Path, default=None, help="sensor profile overriding the session's")
     p.add_argument(
         "--tracker", choices=("nearest", "kalman"), default=None, help="override params.tracker.kind"
@@ -32,7 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         default=None,
         help="override params.predictor.kind",
     )
-    p.add_argument("--limit", type=int, default=None, help="process only the first N frames")
+    p.add_argument("--limit", type=positive_int, default=None, help="process only the first N frames (N >= 1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_run_track)
 
@@ -42,19 +47,29 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 
 def load_params(path: Path | None, tracker: str | None = None, predictor: str | None = None) -> Params:
-    """Params from a file (or defaults) with optional kind overrides."""
-    params = Params.load(path) if path is not None else Params()
+    """Params from a file (or defaults) with optional kind overrides.
+
+    The file holds the root `Params` or, like ``detect --params``, only `DetectParams` (read
+    as the detect block); see `pipeline.detect.profiles.load_params_file`. A model or mask
+    file the params name must exist (relative to the working directory).
+    """
+    from pipeline.detect.profiles import load_params_file
+
+    params = load_params_file(path) if path is not None else Params()
     data = params.model_dump()
     if tracker is not None:
         data["tracker"]["kind"] = tracker
     if predictor is not None:
         data["predictor"]["kind"] = predictor
-    return Params.model_validate(data)
+    params = Params.model_validate(data)
+    return check_file_fields(params, path) if path is not None else params
 
 
 def _run_track(args: argparse.Namespace) -> int:
+    from pipeline.outputs import check_output_folder
     from pipeline.runner import run_session, write_session_outputs
 
+    check_output_folder(args.out)
     params = load_params(args.params, args.tracker, args.predictor)
     sensor = SensorConfig.load(args.sensor) if args.sensor is not None else None
     run = run_session(
