@@ -53,13 +53,23 @@ def make_predictor(params: PredictorParams) -> Predictor | None:
 
 
 def predictor_from_name(name: str, params: PredictorParams | None = None) -> Predictor:
-    """``lstm`` | ``cv`` | ``kalman`` | a checkpoint path -> predictor (CLI helper)."""
+    """``lstm`` | ``cv`` | ``kalman`` | a checkpoint path -> predictor (CLI helper, the value
+    of ``--model``; ``params``: the other predictor settings). ``none`` is refused: the
+    commands taking ``--model`` need a predictor."""
     p = params or PredictorParams()
+    if name == "none":
+        raise ValueError(
+            "--model none: this command needs a predictor; expected lstm, cv, kalman or the "
+            "path of a model checkpoint (.pt)"
+        )
     if name in KINDS:
         pr = make_predictor(p.model_copy(update={"kind": name}))
     else:
         if not Path(name).is_file():
-            raise ValueError(f"--model {name}: not lstm, cv, kalman or an existing model file")
+            raise ValueError(
+                f"--model {name}: not lstm, cv, kalman or an existing model file (.pt; relative "
+                "paths are resolved from the working directory)"
+            )
         pr = make_predictor(p.model_copy(update={"kind": "lstm", "model_path": name}))
     assert pr is not None
     return pr

@@ -11,6 +11,8 @@ import numpy as np
 
 from pipeline.predict.params import LOSSES, SELECT, PredictorParams
 
+MODEL_CHOICES = "lstm | cv | kalman | path of a checkpoint (.pt)"
+
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
@@ -62,9 +64,13 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
     e = sub.add_parser(
         "evaluate-prediction",
-        help="RMSE and hit rate of an LSTM checkpoint beside cv and kalman",
+        help="RMSE and hit rate of a predictor (an LSTM checkpoint, lstm, cv or kalman) beside cv and kalman",
     )
-    e.add_argument("--model", default="lstm", help="checkpoint path, or lstm (= shipped default)")
+    e.add_argument(
+        "--model", default="lstm",
+        help=f"{MODEL_CHOICES} (default lstm: the shipped model); its row is labelled by the "
+        "predictor's name (lstm, cv, kalman), beside the cv and kalman baselines",
+    )
     e.add_argument("--data", required=True, help="labelled CSV (x_1s,y_1s columns, or self-labelled)")
     e.add_argument("--label", choices=("auto", "columns", "self"), default="auto")
     e.add_argument("--json", action="store_true", help="print one JSON object")
@@ -72,13 +78,25 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
     q = sub.add_parser(
         "predict",
-        help="add causal +1 s forecasts x_pred_1s,y_pred_1s to every row of a tracks CSV",
+        help="add causal +1 s forecasts x_pred_1s,y_pred_1s to the rows of a tracks CSV",
+        description="Forecasts every row from its id's earlier rows. When the CSV has a status "
+        "column (tracks.csv from `track`), only rows with status=confirmed are measured history "
+        "and get a forecast; other rows (coasting: the tracker's own guesses) are written with "
+        "empty x_pred_1s,y_pred_1s, as `track` writes them, and (with a frame column) an id's "
+        "history restarts where the tracker stopped reporting it, as in `track`; so the "
+        "forecasts match track's, up to the CSV's 0.1 mm rounding.",
     )
-    q.add_argument("tracks", help="CSV with t,id,x,y (vx,vy optional)")
+    q.add_argument("tracks", help="CSV with t,id,x,y (vx,vy and status optional)")
     q.add_argument("--out", required=True, help="output CSV")
     q.add_argument(
         "--model", default=None,
-        help="lstm | cv | kalman | checkpoint path (default: the pipeline's default predictor)",
+        help=f"{MODEL_CHOICES}; default: the --params file's predictor.kind (and model_path), "
+        "else lstm (the shipped model)",
+    )
+    q.add_argument(
+        "--params", default=None,
+        help="params JSON/YAML whose predictor block sets the predictor (kind, model_path, "
+        "max_gap_s, kalman settings); default: built-in PredictorParams",
     )
     q.set_defaults(func=_predict)
 
@@ -89,7 +107,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     lab.add_argument("tracks", help="tracks.csv from `python -m pipeline track`")
     lab.add_argument("--ground-truth", required=True, help="ground_truth.csv of the session")
     lab.add_argument("--out", required=True, help="trajectory dataset CSV to write")
-    lab.add_argument("--radius", type=float, default=0.5, help="match radius (m)")
+    lab.add_argument("--radius", type=float, default=0.5, help="match radius (m, > 0)")
     lab.add_argument("--id-prefix", default="", help="prefix for ids (unique across sessions)")
     lab.add_argument(
         "--same-id-only", action="store_true",
@@ -116,6 +134,10 @@ def _train(args: argparse.Namespace) -> int:
     from pipeline.predict.lstm import Arch
     from pipeline.predict.train import TrainConfig
 
+    if args.mixture < 0:
+        raise ValueError(f"--mixture {args.mixture}: expected K >= 1 components (with --loss mdn) or 0")
+    if args.init is None and (args.mixture > 0) != (args.loss == "mdn"):
+        raise ValueError("--mixture needs --loss mdn (and --loss mdn needs --mixture K)")
     loss, mse_weight = init_loss(args.init, args.loss, args.mse_weight)
     cfg = TrainConfig(
         epochs=args.epochs, lr=args.lr, seed=args.seed, threads=args.threads,
@@ -142,8 +164,14 @@ def _evaluate(args: argparse.Namespace) -> int:
     from pipeline.predict.api import predictor_from_name
     from pipeline.predict.evaluate import baselines, evaluate_data, format_table
 
-    preds = {"lstm": predictor_from_name(args.model), **baselines()}
+    model = predictor_from_name(args.model)
+    preds = {model.name: model, **{k: v for k, v in baselines().items() if k != model.name}}
     ev = evaluate_data(args.data, preds, label=args.label)
+    if ev["labelled_rows"] == 0:
+        raise ValueError(
+            f"{args.data}: no labelled rows (no confirmed row with a +1 s target, label={args.label}); "
+            "expected x_1s,y_1s values or tracks long enough to label themselves"
+        )
     ev["model"] = args.model
     if args.json:
         print(json.dumps(ev, sort_keys=True))
@@ -155,30 +183,50 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 def _predict(args: argparse.Namespace) -> int:
     from pipeline.predict.api import predict_table, predictor_from_name
-    from pipeline.predict.dataset import read_tracks_csv, write_rows
+    from pipeline.predict.dataset import read_tracks_csv, split_unreported, write_rows
 
-    name = args.model or PredictorParams().kind
-    if name == "none":
-        name = "kalman"
-    predictor = predictor_from_name(name)
-    table = read_tracks_csv(args.tracks)
+    settings = PredictorParams()
+    if args.params is not None:
+        from pipeline.detect.profiles import load_params_file
+
+        settings = load_params_file(args.params).predictor
+    name = args.model
+    if name is None:
+        if settings.kind == "none":
+            raise ValueError(
+                f"{args.params}: predictor.kind: 'none' runs no predictor; predict needs one "
+                f"(give --model {MODEL_CHOICES}, or another kind)"
+            )
+        name = settings.model_path if settings.kind == "lstm" and settings.model_path else settings.kind
+    predictor = predictor_from_name(name, settings)
+    full = read_tracks_csv(args.tracks)
+    has_status = "status" in full.header
+    table = read_tracks_csv(args.tracks, confirmed_only=True) if has_status else full
+    if has_status:
+        table = split_unreported(table, full)
     pred = predict_table(predictor, table)
-    header = list(table.header)
+    by_row = {int(r): k for k, r in enumerate(table.row)}
+    header = list(full.header)
     cols = []
     for c in ("x_pred_1s", "y_pred_1s"):
         if c not in header:
             header.append(c)
         cols.append(header.index(c))
-    n = len(table)
+    n = len(full)
     rows_out: list[list[str]] = [[] for _ in range(n)]
-    for k in range(n):
-        cells = list(table.raw[k]) + [""] * (len(header) - len(table.raw[k]))
-        cells[cols[0]] = f"{pred[k, 0]:.4f}"
-        cells[cols[1]] = f"{pred[k, 1]:.4f}"
-        rows_out[int(table.row[k])] = cells
+    for j in range(n):
+        r = int(full.row[j])
+        cells = list(full.raw[j]) + [""] * (len(header) - len(full.raw[j]))
+        k = by_row.get(r)
+        cells[cols[0]] = "" if k is None else f"{pred[k, 0]:.4f}"
+        cells[cols[1]] = "" if k is None else f"{pred[k, 1]:.4f}"
+        rows_out[r] = cells
     write_rows(args.out, [header, *rows_out])
     ok = int(np.isfinite(pred).all(axis=1).sum())
-    print(f"{args.out}: {n} rows, {ok} forecasts by {predictor.name} ({name})", file=sys.stderr)
+    skipped = f", {n - len(table)} not confirmed (no forecast)" if has_status else ""
+    print(
+        f"{args.out}: {n} rows{skipped}, {ok} forecasts by {predictor.name} ({name})", file=sys.stderr
+    )
     return 0
 
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 import csv
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -212,6 +212,43 @@ def read_tracks_csv(path: str | Path, *, confirmed_only: bool = False) -> TrackT
         header=tuple(header),
         raw=tuple(tuple(rows[i]) for i in order),
     )
+
+
+def split_unreported(table: TrackTable, full: TrackTable) -> TrackTable:
+    """``table`` with each id split into one pseudo-id per run of consecutive ``frame`` numbers
+    in ``full``, so that a history restarts where the tracker stopped reporting the track.
+
+    ``full``: every row of a tracks CSV from ``track`` (with its ``frame`` column, coasting rows
+    included); ``table``: rows of the same file (e.g. the confirmed ones, with
+    ``read_tracks_csv(..., confirmed_only=True)``). Online, the pipeline drops a track's
+    prediction history when the tracker hides it (coasting beyond
+    ``tracker.report_max_misses``, no rows then) and starts afresh when it is re-acquired under
+    the same ID; an offline forecast from the CSV does the same with this split. ``ids`` keep
+    the file's id; ``code`` is renumbered per run. Raises `TrackDataError` for a bad frame cell.
+    """
+    if "frame" not in full.header:
+        return table
+    col = full.header.index("frame")
+    run_of_row: dict[int, int] = {}
+    run = -1
+    prev: tuple[int, int] | None = None  # (code, frame) of the previous row of full
+    for j in range(len(full)):
+        text = full.raw[j][col].strip()
+        try:
+            frame = int(text)
+        except ValueError:
+            raise TrackDataError(
+                f"{full.path}: line {int(full.row[j]) + 2}: column 'frame': {text!r} is not an integer"
+            ) from None
+        id_code = int(full.code[j])
+        if prev is None or prev[0] != id_code or frame != prev[1] + 1:
+            run += 1
+        run_of_row[int(full.row[j])] = run
+        prev = (id_code, frame)
+    runs = np.array([run_of_row[int(r)] for r in table.row], dtype=np.int64)
+    codes_of: dict[int, int] = {}
+    run_code = np.array([codes_of.setdefault(int(r), len(codes_of)) for r in runs], dtype=np.int64)
+    return replace(table, code=run_code)
 
 
 def table_from_arrays(
@@ -475,13 +512,16 @@ def label_tracks_from_ground_truth(
 
     Returns the rows (header first) of a trajectory-dataset CSV
     ``t,id,x,y,vx,vy,x_025s,y_025s,x_1s,y_1s``, written to ``out_csv`` when given. ``id_prefix``
-    keeps ids unique when several sessions are concatenated.
+    keeps ids unique when several sessions are concatenated. ``match_radius_m`` must be a
+    positive number (ValueError otherwise, as for ``evaluate-tracking --radius``).
 
     ``same_id_only`` (an evaluation rule, applied to every predictor alike): a row keeps its
     labels only when the same track has a confirmed row 1 s later (within ``tol_s``) that is
     matched to the *same* ground-truth pedestrian, i.e. rows whose track switches to another
     pedestrian, or ends, within the horizon are left unlabelled.
     """
+    if not (match_radius_m > 0 and math.isfinite(match_radius_m)):
+        raise ValueError(f"radius must be positive, got {match_radius_m} (match radius in metres)")
     p = str(tracks_csv)
     with open(tracks_csv, newline="", encoding="utf-8") as fh:
         reader = csv.DictReader(fh)

@@ -104,6 +104,13 @@ def train_and_save(
     """
     train_seqs = build_sequences(read_tracks_csv(train_path, confirmed_only=True), label=label)
     val_seqs = build_sequences(read_tracks_csv(val_path, confirmed_only=True), label=label)
+    for role, path, seqs in (("training", train_path, train_seqs), ("validation", val_path, val_seqs)):
+        if not any(s.mask_1s.any() for s in seqs):
+            raise ValueError(
+                f"{path}: {role} data has no labelled rows (no confirmed row with a +1 s "
+                f"target, label={label}); expected x_1s,y_1s values or tracks long enough to "
+                "label themselves"
+            )
     init = None
     norm = Norm()
     arch = arch or Arch()

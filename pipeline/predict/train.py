@@ -336,6 +336,11 @@ def _train_model(
     chunks = _chunks(train_seqs, norm, cfg.max_len, cfg.mirror)
     if not chunks:
         raise ValueError("training data has no labelled rows (+1 s targets)")
+    if not any(s.mask_1s.any() for s in val_seqs):
+        raise ValueError(
+            "validation data has no labelled rows (+1 s targets); early stopping and the best "
+            "epoch are chosen on them"
+        )
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.ReduceLROnPlateau(
         opt, mode="min", factor=cfg.lr_factor, patience=cfg.lr_patience
