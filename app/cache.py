@@ -23,8 +23,8 @@ class FrameCache:
         self._sizes: dict[int, int] = {}
         self._lock = threading.Lock()
         self._load_locks: dict[int, threading.Lock] = {}
-        # frames appended to a session that was not loaded: a load that overlapped one is stale
-        self._appends: dict[int, int] = {}
+        # frames appended to a session while its frames load (merged into the load's result)
+        self._during_load: dict[int, list[Frame]] = {}
         self.hits = 0
         self.misses = 0
 
@@ -46,16 +46,21 @@ class FrameCache:
                     self.hits += 1
                     return list(self._entries[sid])
             self.misses += 1
-            for _ in range(3):
-                with self._lock:
-                    seen = self._appends.get(sid, 0)
+            with self._lock:
+                self._during_load[sid] = []
+            try:
                 frames = loader()
+            finally:
                 with self._lock:
-                    fresh = self._appends.get(sid, 0) == seen
-                if fresh:  # no frame was stored while loading: the list is complete
-                    self.put(sid, frames)
-                    return list(frames)
-            return list(frames)  # frames keep arriving: serve the load, cache nothing
+                    late = self._during_load.pop(sid, [])
+            # frames stored while loading: those the load did not see continue the list
+            for f in sorted(late, key=lambda f: f.index):
+                if f.index == len(frames):
+                    frames.append(f)
+            complete = not late or max(f.index for f in late) < len(frames)
+            if complete:
+                self.put(sid, frames)
+            return list(frames)
 
     def put(self, sid: int, frames: list[Frame]) -> None:
         size = self._nbytes(frames)
@@ -72,8 +77,8 @@ class FrameCache:
         """Add a newly stored frame to a loaded entry (ignored if not loaded or out of order)."""
         with self._lock:
             frames = self._entries.get(sid)
-            if frames is None:
-                self._appends[sid] = self._appends.get(sid, 0) + 1
+            if frames is None and sid in self._during_load:
+                self._during_load[sid].append(frame)
             if frames is None or len(frames) != frame.index:
                 if frames is not None:
                     self._entries.pop(sid)  # out of step: drop it, next get reloads
@@ -87,7 +92,6 @@ class FrameCache:
         with self._lock:
             self._entries.pop(sid, None)
             self._sizes.pop(sid, None)
-            self._appends.pop(sid, None)
             self._load_locks.pop(sid, None)
 
     def _evict(self) -> None:

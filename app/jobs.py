@@ -89,6 +89,23 @@ class JobManager:
         with self._cond:
             return self._jobs.get(run_id)
 
+    def discard(self, run_id: int) -> bool:
+        """Take a job that has not started out of the queue (its future resolves at once);
+        False when it is running or unknown. For runs that go away with their session."""
+        with self._cond:
+            for k, entry in enumerate(self._heap):
+                if entry[2].run_id == run_id:
+                    job = entry[2]
+                    self._heap.pop(k)
+                    heapq.heapify(self._heap)
+                    self._jobs.pop(run_id, None)
+                    break
+            else:
+                return False
+        job.cancel_event.set()
+        job.future.set_result(None)
+        return True
+
     def cancel(self, run_id: int) -> bool:
         """Ask a job to stop; False when no such job is queued or running."""
         job = self.get(run_id)

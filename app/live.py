@@ -191,13 +191,14 @@ class LiveSession:
             del self.latencies_ms[:5_000]
             del self.cpu_ms[:5_000]
 
-    def stop(self, drain: bool = True) -> None:
-        """Stop the thread and return once it has ended (nothing of this session's writes is
-        still running afterwards).
+    def stop(self, drain: bool = True, timeout_s: float = 60.0) -> bool:
+        """Stop the thread and wait for it to end, so that none of this run's writes is still
+        running afterwards; False (logged) if it is still running after ``timeout_s``.
 
         ``drain``: process what is queued first; else the queued frames are dropped from the
         queue (they are stored; a batch run can process them) and only the batch in hand
-        (at most `BATCH_FRAMES` frames) is finished. Their waiters get an error.
+        (at most `BATCH_FRAMES` frames) is finished. Each dropped frame gets ``frame_failed``
+        (so a stream client gets an answer for it) and its waiter an error.
         """
         if not drain:
             dropped = 0
@@ -208,11 +209,19 @@ class LiveSession:
                     break
                 if it is not None:
                     it.error = "live run stopped before this frame was processed; it is stored"
+                    self.bus.emit(
+                        "frame_failed", session_id=self.session_id, run_id=self.run_id,
+                        index=it.frame.index, error=it.error,
+                    )
                     it.done.set()
                     dropped += 1
             if dropped:
                 log.info("session %d: %d queued frames left for a batch run", self.session_id, dropped)
         self._queue.put(None)
-        self._thread.join()
+        self._thread.join(timeout_s)
+        if self._thread.is_alive():
+            log.error("session %d: live worker still busy %.0f s after stop", self.session_id, timeout_s)
+            return False
         if self._on_stop is not None:
             self._on_stop(self)
+        return True

@@ -67,13 +67,14 @@ def baseline_errors(
     histories: list[History] = []
     targets: list[tuple[float, float]] = []
     for tid in track_ids:
-        for seg in R.segments(points.get(tid, ()), frame_interval):
+        for si, seg in enumerate(R.segments(points.get(tid, ()), frame_interval)):
             arr = {k: np.asarray([p[k] for p in seg], dtype=np.float64) for k in ("t", "x", "y", "vx", "vy")}
             for i in range(len(seg) - k1):
                 histories.append(
                     History(
                         t=arr["t"][: i + 1], x=arr["x"][: i + 1], y=arr["y"][: i + 1],
                         vx=arr["vx"][: i + 1], vy=arr["vy"][: i + 1],
+                        key=(tid, si),  # one track segment: its prefixes share filter states
                     )
                 )
                 targets.append((float(seg[i + k1]["x"]), float(seg[i + k1]["y"])))

@@ -158,9 +158,33 @@ def params_errors(exc: ValidationError, prefix: Sequence[str | int] = ()) -> lis
     return out
 
 
+@functools.lru_cache(maxsize=1)
+def _shipped_lstm_settings() -> tuple[float, float]:
+    """(horizon_s, max_gap_s) the shipped LSTM was trained with (read once, on first use)."""
+    from pipeline.predict.lstm import LSTMPredictor
+
+    pred = LSTMPredictor.load()
+    return pred.horizon_s, pred.max_gap_s
+
+
 def check_api_params(params: Params) -> Params:
-    """Reject params fields that name server files: requests never choose paths (422)."""
+    """Reject params fields that name server files (requests never choose paths), and
+    predictor settings the shipped LSTM cannot run with (422, before any run starts)."""
     errs = []
+    pp = params.predictor
+    if pp.kind == "lstm":
+        horizon, max_gap = _shipped_lstm_settings()
+        for got, want, name in ((pp.horizon_s, horizon, "horizon_s"), (pp.max_gap_s, max_gap, "max_gap_s")):
+            if abs(got - want) > 1e-9:
+                errs.append(
+                    {
+                        "field": f"predictor.{name}",
+                        "loc": ["predictor", name],
+                        "msg": f"the shipped LSTM was trained with {name} = {want:g}; got {got:g} "
+                        "(use that value, or predictor kind cv / kalman)",
+                        "type": "value_error",
+                    }
+                )
     for value, loc, hint in (
         (params.detect.exclusion.mask_path, ["detect", "exclusion", "mask_path"], "use detect.exclusion.polygons_m"),
         (params.predictor.model_path, ["predictor", "model_path"], "leave null for the shipped model"),
@@ -516,25 +540,30 @@ class Services:
         """Delete a session, its frames (files), runs and labels.
 
         Holds the session's frame lock throughout, so no streamed frame is added and no live
-        run is started meanwhile; stops the live run and cancels the batch runs first. A batch
-        run that has not stopped within ``job_timeout_s`` -> `Conflict`, nothing deleted.
+        run is started meanwhile. Queued batch runs are dropped from the queue, running ones
+        cancelled; if they have not all stopped within ``job_timeout_s`` (one deadline) ->
+        `Conflict` and nothing is deleted. Then the live run is stopped.
         """
         self.store.session_row(sid)
         with self.store.frame_lock(sid):
+            running = []
+            for row in self.store.run_rows(sid):
+                rid = int(row["id"])
+                if not self.jobs.discard(rid) and self.jobs.cancel(rid):
+                    running.append(rid)
+            deadline = time.monotonic() + job_timeout_s
+            for rid in running:
+                try:  # a failure is the run's own record
+                    self.jobs.wait(rid, timeout=max(0.0, deadline - time.monotonic()))
+                except concurrent.futures.TimeoutError as exc:
+                    raise Conflict(
+                        f"session {sid}: run {rid} did not stop within {job_timeout_s:g} s "
+                        "after cancel; nothing was deleted, try again"
+                    ) from exc
             with self._live_lock:
                 live = self._live.pop(sid, None)
             if live is not None:
                 live.stop(drain=False)
-            for row in self.store.run_rows(sid):
-                rid = int(row["id"])
-                if self.jobs.cancel(rid):
-                    try:
-                        self.jobs.wait(rid, timeout=job_timeout_s)  # a failure is the run's own record
-                    except concurrent.futures.TimeoutError as exc:
-                        raise Conflict(
-                            f"session {sid}: run {rid} did not stop within {job_timeout_s:g} s "
-                            "after cancel; nothing was deleted, try again"
-                        ) from exc
             with self._cursors_lock:
                 for rid in [r for r, c in self._cursors.items() if c.session_id == sid]:
                     self._cursors.pop(rid, None)
@@ -1101,11 +1130,14 @@ class Services:
         """Params for the session's live pipeline; the current live run (if any) is finished
         and the next streamed frame starts a new one."""
         check_api_params(params)
-        self.store.set_session_field(sid, "live_params", params.model_dump_json())
-        with self._live_lock:
-            live = self._live.pop(sid, None)
-        if live is not None:  # returns once its worker has ended: no write after "done"
-            live.stop(drain=False)
+        # under the frame lock, so no frame is being queued to the old pipeline meanwhile
+        with self.store.frame_lock(sid):
+            self.store.set_session_field(sid, "live_params", params.model_dump_json())
+            with self._live_lock:
+                live = self._live.pop(sid, None)
+            if live is not None:  # frames still queued get frame_failed (they stay stored)
+                live.stop(drain=False)
+        if live is not None:
             self.store.update_run(live.run_id, status="done", finished_at=time.time())
             self.bus.emit("run_done", session_id=sid, run_id=live.run_id, run=self.get_run(live.run_id).model_dump(mode="json"))
 

@@ -113,7 +113,7 @@ async def stream(ws: WebSocket, sid: int) -> None:
                 await out.put({
                     "type": "lagged", "dropped": n,
                     "detail": f"{n} processed/failed answers dropped: this socket read too slowly "
-                    "(the results are stored; GET /api/runs/{rid}/results has them)",
+                    f"(the results are stored; GET /api/runs/{ev.run_id}/results has them)",
                 })
             if ev.kind == "frame_processed":
                 await out.put(processed_text(ev))

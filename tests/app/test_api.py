@@ -315,3 +315,18 @@ def test_replay_checks_its_range_and_the_viewer_redirect_its_session(client: Tes
     assert r.status_code == 404 and r.json()["detail"] == "session 9999 not found"
     r = client.get("/viser/", params={"session": sid}, follow_redirects=False)
     assert r.status_code == 307 and r.headers["location"] == f"/viser/s/{sid}/"
+
+
+def test_a_max_gap_the_shipped_lstm_was_not_trained_with_is_refused_before_any_run(client: TestClient, session_zip: bytes) -> None:
+    """predictor.max_gap_s other than the shipped LSTM's 0.375 s: 422 naming the field and the
+    value it needs, for runs and live params alike; with kind cv the same value is fine."""
+    sid = upload(client, session_zip)["session"]["id"]
+    body = {"params": {"predictor": {"max_gap_s": 0.5}}}
+    for method, path in (("POST", f"/api/sessions/{sid}/runs"), ("PUT", f"/api/sessions/{sid}/live")):
+        r = client.request(method, path, json=body)
+        assert r.status_code == 422, (path, r.text)
+        err = r.json()["detail"][0]
+        assert err["field"] == "params.predictor.max_gap_s" and "trained with max_gap_s = 0.375; got 0.5" in err["msg"]
+    assert client.get(f"/api/sessions/{sid}/runs").json() == []
+    ok = client.post(f"/api/sessions/{sid}/runs", json={"params": {"predictor": {"kind": "cv", "max_gap_s": 0.5}}})
+    assert ok.status_code == 202, ok.text

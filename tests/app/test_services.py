@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import pytest
 
 from app.cache import FrameCache
 from app.events import Event
@@ -172,22 +173,25 @@ def test_bundled_profiles_become_presets_once(settings: Settings) -> None:
         svc.close()
 
 
-def test_frame_cache_load_overlapping_a_stored_frame_is_not_kept() -> None:
+@pytest.mark.parametrize("load_sees_it", [False, True])
+def test_frame_cache_load_overlapping_a_stored_frame_is_not_kept(load_sees_it: bool) -> None:
     """A frame stored while the session's frames load (its append finds no entry) must not be
-    missing from the cached list: the overlapping load is redone."""
-    cache = FrameCache(max_bytes=10_000)
+    missing from the cached list, whether the load read it or not, and nothing loads twice."""
     img = np.zeros((10, 10), np.uint8)
+    cache = FrameCache(max_bytes=10_000)
     calls: list[int] = []
 
     def load() -> list[Frame]:
         calls.append(1)
-        n = 2 + len(calls)  # what the store holds at this load
-        if len(calls) == 1:  # a streamed frame is stored during the first load
-            cache.append(1, Frame(index=3, t=0.75, image=img))
+        cache.append(1, Frame(index=3, t=0.75, image=img))  # a streamed frame is stored now
+        n = 4 if load_sees_it else 3
         return [Frame(index=i, t=0.25 * i, image=img) for i in range(n)]
 
-    assert len(cache.get(1, load)) == 4 and len(calls) == 2
-    assert len(cache.get(1, load)) == 4 and len(calls) == 2  # now a hit
+    got = cache.get(1, load)
+    assert [f.index for f in got] == [0, 1, 2, 3] and len(calls) == 1
+    assert len(cache.get(1, load)) == 4 and len(calls) == 1  # now a hit
+    cache.append(1, Frame(index=4, t=1.0, image=img))  # and the entry keeps growing
+    assert len(cache.get(1, load)) == 5
 
 
 def test_two_producers_reach_the_live_pipeline_in_index_order(settings: Settings, png_frames: list[bytes]) -> None:
@@ -237,26 +241,61 @@ def test_delete_while_streaming_leaves_no_live_run_behind(settings: Settings, pn
         sid = svc.create_session("deleted").id
         svc.add_frame(sid, png_frames[0], wait=True)
         errors: list[str] = []
+        sent: list[int] = []
         stop = threading.Event()
 
         def produce() -> None:
             i = 1
-            while not stop.is_set() and i < N_FRAMES:
+            while not stop.is_set():  # streams until the session is gone
                 try:
-                    svc.add_frame(sid, png_frames[i])
+                    svc.add_frame(sid, png_frames[i % N_FRAMES], t=0.25 * i)
                 except NotFound as exc:
                     errors.append(str(exc))
                     return
+                sent.append(i)
                 i += 1
 
         th = threading.Thread(target=produce)
         th.start()
-        time.sleep(0.05)
+        deadline = time.monotonic() + 10.0
+        while len(sent) < 3 and time.monotonic() < deadline:
+            time.sleep(0.01)
         svc.delete_session(sid)
+        th.join(10.0)
         stop.set()
-        th.join()
-        assert svc.live_run_id(sid) is None
+        assert sent and errors and "not found" in errors[0]  # the producer was cut off by the delete
+        assert svc.live_run_id(sid) is None and sid not in svc._live
         assert sid not in [s.id for s in svc.list_sessions()]
         assert not svc.store.frames_dir(sid).exists()
+    finally:
+        svc.close()
+
+
+def test_delete_drops_a_queued_run_without_waiting_for_it(settings: Settings, png_frames: list[bytes]) -> None:
+    """The only worker is busy with another session's slow run: deleting a session whose run
+    is still queued neither waits for it nor answers 409."""
+    from pipeline.runner import FrameResult, Pipeline
+
+    class Slow(Pipeline):
+        def process(self, frame: Frame) -> FrameResult:
+            time.sleep(0.1)
+            return super().process(frame)
+
+    svc = Services.open(settings, pipeline_factory=lambda s, p: Slow(s, p))
+    svc.start()
+    try:
+        files = [UploadFile(f"{i}.png", d) for i, d in enumerate(png_frames)]
+        a = svc.import_upload("a", files).session.id
+        b = svc.import_upload("b", files).session.id
+        ra = svc.create_run(a).id
+        rb = svc.create_run(b).id
+        deadline = time.monotonic() + 10.0
+        while svc.get_run(ra).status != "running" and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert svc.get_run(ra).status == "running" and svc.get_run(rb).status == "queued"
+        # run a needs 2 s more: waiting for the queued run b would end in a 409 after 1 s
+        svc.delete_session(b, job_timeout_s=1.0)
+        assert b not in [s.id for s in svc.list_sessions()] and svc.jobs.get(rb) is None
+        assert svc.wait_run(ra).status == "done"  # the other session's run is untouched
     finally:
         svc.close()
