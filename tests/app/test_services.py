@@ -299,3 +299,32 @@ def test_delete_drops_a_queued_run_without_waiting_for_it(settings: Settings, pn
         assert svc.wait_run(ra).status == "done"  # the other session's run is untouched
     finally:
         svc.close()
+
+
+def test_a_live_params_change_answers_every_queued_frame(settings: Settings, png_frames: list[bytes]) -> None:
+    """Frames still queued when the live params change are dropped from the old run, and each
+    gets frame_failed, so a stream client hears about every frame it sent."""
+    from pipeline.config import Params
+    from pipeline.runner import FrameResult, Pipeline
+
+    class Slow(Pipeline):
+        def process(self, frame: Frame) -> FrameResult:
+            time.sleep(0.1)
+            return super().process(frame)
+
+    svc = Services.open(settings, pipeline_factory=lambda s, p: Slow(s, p))
+    svc.start()
+    try:
+        sid = svc.create_session("live-change").id
+        events: list[Event] = []
+        svc.bus.subscribe(events.append, kinds={"frame_processed", "frame_failed"})
+        for i in range(8):
+            svc.add_frame(sid, png_frames[i], t=0.25 * i)
+        svc.set_live_params(sid, Params.model_validate({"predictor": {"kind": "cv"}}))
+        answered = sorted(int(e.payload["index"]) for e in events)
+        assert answered == list(range(8))  # each frame once: processed, or failed when dropped
+        failed = [e for e in events if e.kind == "frame_failed"]
+        assert failed and all("stopped before this frame was processed" in e.payload["error"] for e in failed)
+        assert svc.store.frame_count(sid) == 8  # all stored
+    finally:
+        svc.close()
