@@ -1329,8 +1329,25 @@ class Services:
         return out
 
     def cancel_run(self, rid: int) -> RunOut:
-        """Ask a queued/running batch run to stop; returns the run (finished runs unchanged)."""
-        self.store.run_row(rid)
+        """Ask a queued/running batch run to stop, or end the live run receiving a stream (the
+        frames already sent are processed first; the next streamed frame starts a new live
+        run); returns the run (finished runs unchanged)."""
+        row = self.store.run_row(rid)
+        if row["kind"] == "live":
+            sid = int(row["session_id"])
+            with self.store.frame_lock(sid):
+                with self._live_lock:
+                    live = self._live.get(sid)
+                    if live is not None and live.run_id == rid:
+                        self._live.pop(sid)
+                    else:
+                        live = None
+                if live is not None:
+                    live.stop(drain=True)
+            if live is not None:
+                self.store.update_run(rid, status="done", finished_at=time.time())
+                self.bus.emit("run_done", session_id=sid, run_id=rid, run=self.get_run(rid).model_dump(mode="json"))
+            return self.get_run(rid)
         self.jobs.cancel(rid)
         return self.get_run(rid)
 

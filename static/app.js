@@ -181,6 +181,15 @@ async function startLive() {
       method: "POST", headers: { "Content-Type": "application/json" },
       body: JSON.stringify({ name: `live-${source.name}-${stamp}`, sensor: source.sensor }),
     });
+    // the live pipeline runs the params of the source's newest run (what the viewer showed)
+    const shownRun = source.latest_run_id || source.last_run_id;
+    if (shownRun) {
+      const run = await api(`/api/runs/${shownRun}`);
+      await api(`/api/sessions/${created.id}/live`, {
+        method: "PUT", headers: { "Content-Type": "application/json" },
+        body: JSON.stringify({ params: run.params }),
+      });
+    }
     state.live = {
       source: src, target: created.id, next: 0, total: frames.count, times: frames.times, names: frames.names || [],
       timer: null, busy: false, sent: 0, stopped: null,
@@ -244,6 +253,19 @@ function showStopped(live) {
   const status = $("#live-status");
   status.classList.toggle("err", live.stopped.isError);
   status.textContent = `Session ${live.target}: ${live.stopped.msg} after ${live.sent} frames.`;
+  endLiveRun(live.target);
+}
+
+// the stream is over: end its live run (its frames are processed first), so the session no
+// longer shows as live
+async function endLiveRun(sid) {
+  try {
+    const s = await api(`/api/sessions/${sid}`);
+    if (s.live_run_id) await api(`/api/runs/${s.live_run_id}/cancel`, { method: "POST" });
+  } catch (e) {
+    console.warn(`ending the live run of session ${sid}: ${e.message}`);
+  }
+  refreshSessions();
 }
 
 $("#live-start").addEventListener("click", startLive);

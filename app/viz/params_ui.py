@@ -24,7 +24,9 @@ Kind = Literal["float", "int", "bool", "choice", "text"]
 SOFT_MAX = {"eps_m": 0.6, "min_samples": 80, "area_factor": 10.0, "rim_px": 60, "min_extent_m": 1.5,
             "radius_m": 3.0, "blur_sigma_px": 20.0, "near_field_m": 3.0, "gate_m": 3.0,
             "confirm_hits": 10, "max_misses": 20, "protect_radius_m": 2.0, "score_max": 30,
-            "red_min": 30, "blue_min": 29, "protect_cap": 30, "warmup_frames": 40, "horizon_s": 3.0}
+            "red_min": 30, "blue_min": 29, "protect_cap": 30, "warmup_frames": 40, "horizon_s": 3.0,
+            # liveness levels are grey levels (the tuned profile confirms at 12, floors at 5)
+            "live_confirm_level": 40.0, "live_floor": 20.0, "red_min_level": 40.0}
 
 
 @dataclass(frozen=True)

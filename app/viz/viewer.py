@@ -110,7 +110,8 @@ class SessionViewer:
         self._show_gen = 0  # bumped by every show_run; only the latest one commits
         self.exclusion_threshold = 0.5
         self.presenter = False
-        self._before_presenter: tuple[bool, bool] | None = None  # (playing, loop) to restore
+        # (playing, loop, layers shown) to restore when presenter mode is turned off
+        self._before_presenter: tuple[bool, bool, frozenset[str]] | None = None
         self._label_counts: dict[int, int] = {}  # run id -> tracks labelled (runs of this session)
         self._raw_cache: OrderedDict[int, NDArray[np.uint8]] = OrderedDict()
         self._gt_by_frame: dict[int, NDArray[np.float64]] = {}
@@ -150,7 +151,12 @@ class SessionViewer:
         rid = info.get("live_run_id") or info.get("latest_run_id") or info.get("last_run_id")
         if rid is not None:
             self.show_run(int(rid))
-        else:
+        else:  # e.g. a fresh upload: say there is no run yet, and how to make one
+            self._refresh_label_panel()
+            self.gui_run_status.content = (
+                "No run yet: press *Re-run now* (the values in Tune), or *Load preset* "
+                "(`tracking_tuned` is the recommended one)."
+            )
             self.request_render()
 
     # ------------------------------------------------------------------ data
@@ -656,7 +662,7 @@ class SessionViewer:
 
         @reset.on_click
         def _(ev: viser.GuiEvent) -> None:
-            self.set_params(self.backend.default_params(), rerun=True)
+            self.set_params(self.backend.default_params(), rerun=True, name="defaults")
 
         @save_preset.on_click
         def _(ev: viser.GuiEvent) -> None:
@@ -669,7 +675,7 @@ class SessionViewer:
         def _(ev: viser.GuiEvent) -> None:
             name = self.gui_preset_list.value
             if name != NONE_OPT:
-                self.set_params(self.backend.preset(name), rerun=True)
+                self.set_params(self.backend.preset(name), rerun=True, name=f"preset {name}")
 
         @self.gui_excl.on_update
         def _(ev: viser.GuiEvent) -> None:
@@ -892,11 +898,12 @@ class SessionViewer:
         timer = self._param_timer
         return (timer is not None and timer.is_alive()) or self.pending_run_id is not None
 
-    def set_params(self, params: dict[str, Any], rerun: bool) -> None:
+    def set_params(self, params: dict[str, Any], rerun: bool, name: str = "dashboard") -> None:
+        """Show these params in the controls; with ``rerun``, start a run named ``name``."""
         self.params = json.loads(json.dumps(params))
         self._sync_param_controls()
         if rerun:
-            self.start_rerun()
+            self.start_rerun(name)
 
     def _schedule_rerun(self) -> None:
         if self._param_timer is not None:
@@ -905,12 +912,13 @@ class SessionViewer:
         self._param_timer.daemon = True
         self._param_timer.start()
 
-    def start_rerun(self) -> None:
-        """Start a background re-run of the session with the current params."""
+    def start_rerun(self, name: str = "dashboard") -> None:
+        """Start a background re-run of the session with the current params, named ``name``
+        (the preset it came from, "defaults", or "dashboard" for tuned controls)."""
         try:
             if self.pending_run_id is not None:
                 self.backend.cancel_run(self.pending_run_id)
-            run = self.backend.start_run(self.sid, self.params, name="dashboard")
+            run = self.backend.start_run(self.sid, self.params, name=name)
         except (ValueError, LookupError) as exc:
             self.gui_run_status.content = f"**Invalid parameters:** {exc}"
             return
@@ -953,9 +961,11 @@ class SessionViewer:
         """Presenter layers, large labels and autoplay with loop; turning it off restores the
         layers and the playing / loop state from before."""
         if on and not self.presenter:
-            self._before_presenter = (self.playing, self.loop)
+            shown = frozenset(k for k, cb in self.gui_layers.items() if cb.value)
+            self._before_presenter = (self.playing, self.loop, shown)
+        before = self._before_presenter
         self.presenter = on
-        vis = draw.PRESENTER_ON if on else draw.DEFAULT_ON
+        vis = draw.PRESENTER_ON if on else (before[2] if before is not None else draw.DEFAULT_ON)
         self._suppress = True
         try:
             for k, cb in self.gui_layers.items():
@@ -968,8 +978,8 @@ class SessionViewer:
             self.loop = True
             self.playing = True
             self._suppress_set(self.gui_loop, True)
-        elif self._before_presenter is not None:
-            self.playing, self.loop = self._before_presenter
+        elif before is not None:
+            self.playing, self.loop = before[0], before[1]
             self._before_presenter = None
             self._suppress_set(self.gui_loop, self.loop)
         self.request_render()

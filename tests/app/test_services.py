@@ -328,3 +328,24 @@ def test_a_live_params_change_answers_every_queued_frame(settings: Settings, png
         assert svc.store.frame_count(sid) == 8  # all stored
     finally:
         svc.close()
+
+
+def test_cancelling_the_live_run_ends_it_after_its_frames(settings: Settings, png_frames: list[bytes]) -> None:
+    """POST /runs/{live}/cancel (the landing page's Stop): the frames already sent are
+    processed, the run is done, the session no longer has a live run, and the next frame
+    starts a new one."""
+    svc = Services.open(settings)
+    svc.start()
+    try:
+        sid = svc.create_session("stop-live").id
+        for i in range(4):
+            svc.add_frame(sid, png_frames[i], t=0.25 * i)
+        rid = svc.live_run_id(sid)
+        assert rid is not None
+        run = svc.cancel_run(rid)
+        assert run.status == "done" and run.done == 4 and svc.live_run_id(sid) is None
+        assert svc.get_session(sid).live_run_id is None
+        svc.add_frame(sid, png_frames[4], t=1.0, wait=True)
+        assert svc.live_run_id(sid) not in (None, rid)
+    finally:
+        svc.close()

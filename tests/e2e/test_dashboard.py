@@ -209,3 +209,14 @@ def test_live_stream_sends_the_source_times_and_says_when_it_stopped(live_server
     got = re.fullmatch(r"Session (\d+): stopped after (\d+) frames\.", status.inner_text())
     assert got, status.inner_text()
     assert int(got.group(2)) == live_server.get(f"/api/sessions/{got.group(1)}")["frame_count"]
+    # Stop also ends the stream's live run: the session no longer shows as live
+    def ended() -> Any:
+        s = live_server.get(f"/api/sessions/{got.group(1)}")
+        return s if s["live_run_id"] is None else None
+
+    sess = poll(ended, 30, "the live run to end")
+    run = live_server.get(f"/api/runs/{sess['last_run_id']}")
+    assert run["kind"] == "live" and run["status"] == "done" and run["done"] == int(got.group(2))
+    # ... with the source's params (the sample's tuned profile), not the defaults
+    src_params = live_server.get(f"/api/runs/{live_server.get(f'/api/sessions/{src}')['latest_run_id']}")["params"]
+    assert run["params"] == src_params

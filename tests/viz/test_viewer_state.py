@@ -98,13 +98,41 @@ def test_presenter_mode_off_restores_playback_and_loop(two_runs: tuple[Services,
         viewer.playing = False
         viewer.gui_loop.value = False
         assert viewer.loop is False
+        mine = sorted(viewer.gui_layers)[:2]  # a layer choice of one's own
+        for k, cb in viewer.gui_layers.items():
+            cb.value = k in mine
         viewer.set_presenter(True)
         assert viewer.playing and viewer.loop and viewer.gui_loop.value
         viewer.set_presenter(False)
         assert viewer.playing is False and viewer.loop is False and viewer.gui_loop.value is False
+        assert sorted(k for k, cb in viewer.gui_layers.items() if cb.value) == mine  # layers as before
         viewer.playing = True  # playing before: still playing after
         viewer.set_presenter(True)
         viewer.set_presenter(False)
         assert viewer.playing is True
     finally:
         viewer.close()
+
+
+def test_a_session_without_runs_says_how_to_make_one_and_runs_are_named_by_their_origin(
+    tmp_path: Path, png_frames: list[bytes]  # noqa: F811
+) -> None:
+    """A fresh upload has no run: the Label and Tune panels say so (no "0 detections" result
+    implied). A run from *Reset to defaults* is named "defaults", one from a preset after it."""
+    svc = Services.open(Settings(data_dir=tmp_path / "data", samples_dir=None, workers=1))
+    svc.start()
+    viewer: SessionViewer | None = None
+    try:
+        sid = svc.import_upload("fresh", [UploadFile(f"{i}.png", d) for i, d in enumerate(png_frames)]).session.id
+        viewer = SessionViewer(ServicesBackend(svc), sid)
+        assert viewer.gui_label_run.content.startswith("_No run shown yet")
+        assert viewer.gui_run_status.content.startswith("No run yet: press *Re-run now*")
+        viewer.set_params(svc.default_params().model_dump(mode="json"), rerun=True, name="defaults")
+        svc.put_preset("site", Params.model_validate(TUNED))
+        viewer.set_params(svc.get_preset("site").params, rerun=True, name="preset site")
+        names = [r.name for r in svc.list_runs(sid)]
+        assert names == ["defaults", "preset site"], names
+    finally:
+        if viewer is not None:
+            viewer.close()
+        svc.close()
