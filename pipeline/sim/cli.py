@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pipeline.argtypes import non_negative_int, positive_float
 from pipeline.config import SensorConfig, load_mapping, validate_mapping
 from pipeline.outputs import check_output_folder
 from pipeline.sim.scenes import load_scene, scene_names
@@ -21,30 +22,9 @@ from pipeline.sim.trajectories import (
 )
 
 
-def _positive(text: str) -> float:
-    """argparse type: a finite number > 0 (argparse names the option in its error)."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (v > 0.0 and v < float("inf")):
-        raise argparse.ArgumentTypeError(f"{text!r}: expected a number > 0")
-    return v
-
-
-def _non_negative_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected an integer >= 0")
-    return v
-
-
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser("simulate-trajectories", help="simulate pedestrian trajectories (dataset of Tables II/VI)")
-    p.add_argument("--minutes", type=_positive, default=90.0, help="simulated minutes (> 0)")
+    p.add_argument("--minutes", type=positive_float, default=90.0, help="simulated minutes (> 0)")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--out", required=True, help="CSV file to write")
     p.add_argument("--params", default=None, help="JSON file with TrajectoryParams overrides")
@@ -53,14 +33,14 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     q = sub.add_parser("simulate-session", help="render a simulated sensor session with ground truth")
     q.add_argument("--scene", required=True, help=f"scene name ({', '.join(scene_names())}) or a scene JSON path")
     q.add_argument(
-        "--seconds", type=_positive, default=60.0,
+        "--seconds", type=positive_float, default=60.0,
         help="session length in seconds (at least one frame interval: 0.25 s at 4 Hz)",
     )
     q.add_argument("--seed", type=int, default=1)
     q.add_argument("--out", required=True, help="session folder to write")
     q.add_argument("--sensor", default=None, help="sensor profile JSON/YAML (default: Table I)")
     q.add_argument("--label-masks", action="store_true", help="also write labels/*.png per-pixel masks")
-    q.add_argument("--jitter-ms", type=_non_negative_int, default=2, help="frame time jitter (integer ms, +-)")
+    q.add_argument("--jitter-ms", type=non_negative_int, default=2, help="frame time jitter (integer ms, +-)")
     q.set_defaults(func=run_session)
 
 
