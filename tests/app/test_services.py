@@ -12,7 +12,16 @@ from app.events import Event
 from app.services import Services, UploadFile
 from app.settings import Settings
 from pipeline.frames import Frame
+from pipeline.runner import FrameResult, Pipeline
 from tests.app.conftest import N_FRAMES
+
+
+class SlowPipeline(Pipeline):
+    """The real pipeline, 0.1 s slower per frame (runs and live backlogs that last a while)."""
+
+    def process(self, frame: Frame) -> FrameResult:
+        time.sleep(0.1)
+        return super().process(frame)
 
 
 def test_upload_progress_and_layers(settings: Settings, png_frames: list[bytes]) -> None:
@@ -274,14 +283,7 @@ def test_delete_while_streaming_leaves_no_live_run_behind(settings: Settings, pn
 def test_delete_drops_a_queued_run_without_waiting_for_it(settings: Settings, png_frames: list[bytes]) -> None:
     """The only worker is busy with another session's slow run: deleting a session whose run
     is still queued neither waits for it nor answers 409."""
-    from pipeline.runner import FrameResult, Pipeline
-
-    class Slow(Pipeline):
-        def process(self, frame: Frame) -> FrameResult:
-            time.sleep(0.1)
-            return super().process(frame)
-
-    svc = Services.open(settings, pipeline_factory=lambda s, p: Slow(s, p))
+    svc = Services.open(settings, pipeline_factory=SlowPipeline)
     svc.start()
     try:
         files = [UploadFile(f"{i}.png", d) for i, d in enumerate(png_frames)]
@@ -305,14 +307,7 @@ def test_a_live_params_change_answers_every_queued_frame(settings: Settings, png
     """Frames still queued when the live params change are dropped from the old run, and each
     gets frame_failed, so a stream client hears about every frame it sent."""
     from pipeline.config import Params
-    from pipeline.runner import FrameResult, Pipeline
-
-    class Slow(Pipeline):
-        def process(self, frame: Frame) -> FrameResult:
-            time.sleep(0.1)
-            return super().process(frame)
-
-    svc = Services.open(settings, pipeline_factory=lambda s, p: Slow(s, p))
+    svc = Services.open(settings, pipeline_factory=SlowPipeline)
     svc.start()
     try:
         sid = svc.create_session("live-change").id
