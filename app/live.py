@@ -128,12 +128,7 @@ class LiveSession:
                     done.append((it, EncodedResult(d, json.dumps(d)), time.thread_time() - c0, r))
                 except Exception as exc:  # noqa: BLE001 - record, tell viewers, keep streaming
                     log.exception("live processing failed on session %d", self.session_id)
-                    it.error = f"{type(exc).__name__}: {exc}"
-                    self.bus.emit(
-                        "frame_failed", session_id=self.session_id, run_id=self.run_id,
-                        index=it.frame.index, error=it.error,
-                    )
-                    it.done.set()
+                    self._fail(it, f"{type(exc).__name__}: {exc}")
                 if len(done) < BATCH_FRAMES and time.perf_counter() < t_end:
                     try:
                         nxt = self._queue.get_nowait()
@@ -160,12 +155,7 @@ class LiveSession:
         except Exception as exc:  # noqa: BLE001 - e.g. disk full: tell viewers, keep streaming
             log.exception("storing live results failed on session %d", self.session_id)
             for it, _, _, _ in done:
-                it.error = f"{type(exc).__name__}: {exc}"
-                self.bus.emit(
-                    "frame_failed", session_id=self.session_id, run_id=self.run_id,
-                    index=it.frame.index, error=it.error,
-                )
-                it.done.set()
+                self._fail(it, f"{type(exc).__name__}: {exc}")
             return
         now = time.perf_counter()
         commit_cpu = (time.thread_time() - c0) / len(done)
@@ -191,6 +181,15 @@ class LiveSession:
             del self.latencies_ms[:5_000]
             del self.cpu_ms[:5_000]
 
+    def _fail(self, it: Pending, error: str) -> None:
+        """A frame that gets no result: tell viewers (``frame_failed``) and its waiter."""
+        it.error = error
+        self.bus.emit(
+            "frame_failed", session_id=self.session_id, run_id=self.run_id,
+            index=it.frame.index, error=error,
+        )
+        it.done.set()
+
     def stop(self, drain: bool = True, timeout_s: float = 60.0) -> bool:
         """Stop the thread and wait for it to end, so that none of this run's writes is still
         running afterwards; False (logged) if it is still running after ``timeout_s``.
@@ -208,12 +207,7 @@ class LiveSession:
                 except queue.Empty:
                     break
                 if it is not None:
-                    it.error = "live run stopped before this frame was processed; it is stored"
-                    self.bus.emit(
-                        "frame_failed", session_id=self.session_id, run_id=self.run_id,
-                        index=it.frame.index, error=it.error,
-                    )
-                    it.done.set()
+                    self._fail(it, "live run stopped before this frame was processed; it is stored")
                     dropped += 1
             if dropped:
                 log.info("session %d: %d queued frames left for a batch run", self.session_id, dropped)
