@@ -635,15 +635,10 @@ class Services:
         if dupes:
             raise BadInput(f"duplicate frame names: {', '.join(dupes[:5])}")
         cfg = sensor or zip_sensor or default_sensor()
-        try:
+        try:  # refuses mixed names and two frames at one time (names differing in case only)
             ordered, times, stamps = frame_times(names, cfg)
         except FrameError as exc:
             raise BadInput(str(exc)) from exc
-        clash = next((i for i in range(1, len(times)) if times[i] <= times[i - 1]), None)
-        if clash is not None:  # issue 8: two frames at one time (names differing in case only)
-            ts_clash = stamps[clash]
-            when = ts_clash.isoformat() if ts_clash is not None else f"t={times[clash]} s"
-            raise BadInput(f"duplicate frame timestamp {when}: {ordered[clash - 1]} and {ordered[clash]}")
         by_name = {m[0]: m for m in members}
         decoded: list[tuple[str, float, datetime | None, bytes, NDArray[np.uint8]]] = []
         notes: list[str] = []
@@ -1138,8 +1133,12 @@ class Services:
             if live is not None:  # frames still queued get frame_failed (they stay stored)
                 live.stop(drain=False)
         if live is not None:
-            self.store.update_run(live.run_id, status="done", finished_at=time.time())
-            self.bus.emit("run_done", session_id=sid, run_id=live.run_id, run=self.get_run(live.run_id).model_dump(mode="json"))
+            self._live_run_done(sid, live.run_id)
+
+    def _live_run_done(self, sid: int, rid: int) -> None:
+        """Record a stopped live run as done and tell viewers (``run_done``)."""
+        self.store.update_run(rid, status="done", finished_at=time.time())
+        self.bus.emit("run_done", session_id=sid, run_id=rid, run=self.get_run(rid).model_dump(mode="json"))
 
     def live_backlog(self) -> int:
         """Streamed frames waiting for the live pipelines (all sessions; the dashboard's drawing
@@ -1345,8 +1344,7 @@ class Services:
                 if live is not None:
                     live.stop(drain=True)
             if live is not None:
-                self.store.update_run(rid, status="done", finished_at=time.time())
-                self.bus.emit("run_done", session_id=sid, run_id=rid, run=self.get_run(rid).model_dump(mode="json"))
+                self._live_run_done(sid, rid)
             return self.get_run(rid)
         self.jobs.cancel(rid)
         return self.get_run(rid)
