@@ -57,10 +57,20 @@ class FrameConversionWarning(UserWarning):
         self.kind = kind
         self.name = name
 
+    @staticmethod
+    def target(kind: str) -> str:
+        """What a frame of this kind becomes: "8-bit" (16-bit frames) or "grayscale"."""
+        return "8-bit" if kind == "16-bit" else "grayscale"
+
+    @classmethod
+    def of(cls, name: str, kind: str) -> FrameConversionWarning:
+        """The warning for frame ``name`` of this kind: "f.png: RGB image converted to grayscale"."""
+        return cls(f"{name}: {kind} image converted to {cls.target(kind)}", kind, name)
+
     @property
     def summary(self) -> str:
         """What the conversion did, without the frame name: "RGB, converted to grayscale"."""
-        return f"{self.kind}, converted to {'8-bit' if self.kind == '16-bit' else 'grayscale'}"
+        return f"{self.kind}, converted to {self.target(self.kind)}"
 
 
 # PNG IHDR colour types (what a frame was before decoding) -> the words used in notes
@@ -86,31 +96,31 @@ class Frame:
     timestamp: datetime | None = None
 
 
-def parse_sensor_timestamp(name: str) -> datetime | None:
-    """``[2025-06-01 12-30-05-250].png`` -> datetime, or None when the name is not sensor style
-    (or is, but holds an impossible date: see `sensor_name_date_error`)."""
+def _sensor_name_parts(name: str) -> tuple[datetime | None, str | None] | None:
+    """None when ``name`` is not in the sensor's pattern, else (its datetime, None) or, for an
+    impossible date or time, (None, why: "month must be in 1..12")."""
     m = SENSOR_NAME_RE.match(Path(name).name)
     if not m:
         return None
     y, mo, d, h, mi, s, ms = (int(g) for g in m.groups())
     try:
-        return datetime(y, mo, d, h, mi, s, ms * 1000)
-    except ValueError:
-        return None
+        return datetime(y, mo, d, h, mi, s, ms * 1000), None
+    except ValueError as exc:
+        return None, str(exc)
+
+
+def parse_sensor_timestamp(name: str) -> datetime | None:
+    """``[2025-06-01 12-30-05-250].png`` -> datetime, or None when the name is not sensor style
+    (or is, but holds an impossible date: see `sensor_name_date_error`)."""
+    parts = _sensor_name_parts(name)
+    return None if parts is None else parts[0]
 
 
 def sensor_name_date_error(name: str) -> str | None:
     """Why a sensor-style name's date/time is impossible ("month must be in 1..12"), or None
     when the name is not sensor style or its date is valid."""
-    m = SENSOR_NAME_RE.match(Path(name).name)
-    if not m:
-        return None
-    y, mo, d, h, mi, s, ms = (int(g) for g in m.groups())
-    try:
-        datetime(y, mo, d, h, mi, s, ms * 1000)
-    except ValueError as exc:
-        return str(exc)
-    return None
+    parts = _sensor_name_parts(name)
+    return None if parts is None else parts[1]
 
 
 def sensor_name(ts: datetime) -> str:
@@ -160,10 +170,7 @@ def decode_png(
 
 
 def _warn_conversion(name: str, kind: str) -> None:
-    target = "8-bit" if kind == "16-bit" else "grayscale"
-    warnings.warn(
-        FrameConversionWarning(f"{name}: {kind} image converted to {target}", kind, name), stacklevel=4
-    )
+    warnings.warn(FrameConversionWarning.of(name, kind), stacklevel=4)
 
 
 def to_gray_u8(img: NDArray[np.generic], name: str, colour_kind: str | None = None) -> NDArray[np.uint8]:
@@ -256,9 +263,10 @@ def frame_times(
     ``[...].PNG``) are errors too, naming the files. ``strict=False`` (ordering a batch only)
     sorts a mix naturally instead and allows both.
     """
-    stamps = [parse_sensor_timestamp(n) for n in names]
+    parsed = [_sensor_name_parts(n) for n in names]
+    stamps = [None if p is None else p[0] for p in parsed]
     if strict:
-        bad_dates = [(n, e) for n in names if (e := sensor_name_date_error(n)) is not None]
+        bad_dates = [(n, p[1]) for n, p in zip(names, parsed, strict=True) if p is not None and p[1] is not None]
         if bad_dates:
             bad_dates.sort(key=lambda p: _natural_key(p[0]))
             more = f" and {len(bad_dates) - 3} more" if len(bad_dates) > 3 else ""
@@ -368,17 +376,14 @@ class ZipSource(FrameSource):
         self.path = Path(path)
         self.sensor = sensor
         self.max_pixels = max_pixels
-        try:
-            with zipfile.ZipFile(self.path) as zf:
-                members = [
-                    m
-                    for m in zf.infolist()
-                    if not m.is_dir()
-                    and m.filename.lower().endswith(".png")
-                    and not is_macos_metadata(m.filename)
-                ]
-        except (zipfile.BadZipFile, OSError) as exc:
-            raise FrameError(f"{self.path}: not a readable zip file ({exc})") from exc
+        with self._open() as zf:
+            members = [
+                m
+                for m in zf.infolist()
+                if not m.is_dir()
+                and m.filename.lower().endswith(".png")
+                and not is_macos_metadata(m.filename)
+            ]
         encrypted = [m.filename for m in members if m.flag_bits & 0x1]
         if encrypted:
             raise FrameError(
@@ -406,12 +411,14 @@ class ZipSource(FrameSource):
     def __len__(self) -> int:
         return len(self.names)
 
-    def __iter__(self) -> Iterator[Frame]:
+    def _open(self) -> zipfile.ZipFile:
         try:
-            zf = zipfile.ZipFile(self.path)
+            return zipfile.ZipFile(self.path)
         except (zipfile.BadZipFile, OSError) as exc:
             raise FrameError(f"{self.path}: not a readable zip file ({exc})") from exc
-        with zf:
+
+    def __iter__(self) -> Iterator[Frame]:
+        with self._open() as zf:
             for i, member in enumerate(self._members):
                 label = f"{self.path}:{member}"
                 try:
