@@ -61,7 +61,7 @@ from app.schemas import (
 )
 from app.settings import Settings
 from app.store import Conflict, FrameRow, NotFound, Store
-from pipeline.config import Params, SensorConfig
+from pipeline.config import Params, SensorConfig, describe_validation
 from pipeline.frames import (
     Frame,
     FrameConversionWarning,
@@ -126,20 +126,6 @@ def _default_pipeline_factory(sensor: SensorConfig, params: Params) -> Any:
     from pipeline.runner import Pipeline
 
     return Pipeline(sensor, params)
-
-
-def validation_text(exc: ValidationError, prefix: str) -> str:
-    """The first error of ``exc`` as ``<prefix>.<field>: <msg> (got <value>)``: the field path
-    and the value that was refused (``sensor.frame_rate_hz: Input should be greater than 0
-    (got 0)``); a whole-document error (invalid JSON) is ``<prefix>: <msg>``."""
-    first = exc.errors()[0]
-    loc = ".".join(str(p) for p in first.get("loc", ()))
-    field = f"{prefix}.{loc}" if loc else prefix
-    got = ""
-    if loc and "input" in first and not isinstance(first["input"], dict | list):
-        got = f" (got {first['input']!r})"
-    more = f" (and {len(exc.errors()) - 1} more)" if len(exc.errors()) > 1 else ""
-    return f"{field}: {first.get('msg')}{got}{more}"
 
 
 def params_errors(exc: ValidationError, prefix: Sequence[str | int] = ()) -> list[dict[str, Any]]:
@@ -763,7 +749,7 @@ class Services:
         except ArithmeticError as exc:
             raise BadInput(f"{label}: invalid sensor: geometry out of range ({exc})") from exc
         except ValidationError as exc:
-            raise BadInput(f"{label}: invalid {validation_text(exc, 'sensor')}") from exc
+            raise BadInput(f"{label}: invalid {describe_validation(exc, 'sensor')}") from exc
 
     @staticmethod
     def _parse_ground_truth(

@@ -16,8 +16,8 @@ from starlette.datastructures import UploadFile as StarletteUpload
 from app.api.deps import ERRORS, FrameIndex, SessionId, get_services
 from app.schemas import FramesInfo, FrameStored, SessionCreate, SessionOut, UploadOut
 from app.security import require_free_space
-from app.services import BadInput, Services, TooLarge, UploadFile, validation_text
-from pipeline.config import SensorConfig
+from app.services import BadInput, Services, TooLarge, UploadFile
+from pipeline.config import SensorConfig, describe_validation
 
 router = APIRouter(tags=["sessions"])
 Svc = Annotated[Services, Depends(get_services)]
@@ -93,7 +93,7 @@ async def upload_session(request: Request, svc: Svc) -> UploadOut:
             except ArithmeticError as exc:
                 raise BadInput(f"sensor: geometry out of range ({exc})") from exc
             except ValidationError as exc:
-                raise BadInput(validation_text(exc, "sensor")) from exc
+                raise BadInput(describe_validation(exc, "sensor")) from exc
         upload_id = form.get("upload_id")
         files: list[UploadFile] = []
         total = 0
