@@ -201,9 +201,7 @@ def _predict(args: argparse.Namespace) -> int:
     predictor = predictor_from_name(name, settings)
     full = read_tracks_csv(args.tracks)
     has_status = "status" in full.header
-    table = read_tracks_csv(args.tracks, confirmed_only=True) if has_status else full
-    if has_status:
-        table = split_unreported(table, full)
+    table = split_unreported(full.confirmed(), full) if has_status else full
     pred = predict_table(predictor, table)
     by_row = {int(r): k for k, r in enumerate(table.row)}
     header = list(full.header)

@@ -62,6 +62,31 @@ class TrackTable:
     def __len__(self) -> int:
         return int(self.t.shape[0])
 
+    def where(self, keep: NDArray[np.bool_]) -> TrackTable:
+        """The rows where ``keep`` ((N,) bool over this table's rows) is True, in the same order."""
+        k = np.flatnonzero(keep)
+        return replace(
+            self,
+            row=self.row[k],
+            ids=tuple(self.ids[i] for i in k),
+            code=self.code[k],
+            t=self.t[k],
+            x=self.x[k],
+            y=self.y[k],
+            vx=None if self.vx is None else self.vx[k],
+            vy=None if self.vy is None else self.vy[k],
+            targets={c: v[k] for c, v in self.targets.items()},
+            raw=tuple(self.raw[i] for i in k),
+        )
+
+    def confirmed(self) -> TrackTable:
+        """The rows with status "confirmed" when the file has a ``status`` column (what
+        ``read_tracks_csv(..., confirmed_only=True)`` reads), else this table."""
+        if "status" not in self.header:
+            return self
+        col = self.header.index("status")
+        return self.where(np.array([r[col].strip() == "confirmed" for r in self.raw], dtype=bool))
+
 
 @dataclass(frozen=True)
 class TrackSequence:

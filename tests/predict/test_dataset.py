@@ -193,3 +193,27 @@ def test_simulated_ceiling_classifies_every_row() -> None:
     assert short[0]["d_m"] == 0.0 and short[0]["hit_rate"] == rep["cv"]["hit_rate"]
     assert short[0]["rmse_m"] == pytest.approx(rep["cv"]["rmse_m"], rel=1e-12)
     assert short[-1]["d_m"] == 0.3 and short[-1]["hit_rate"] < short[0]["hit_rate"]
+
+
+def test_confirmed_rows_of_a_table_equal_a_confirmed_only_read(tmp_path: Path) -> None:
+    """``TrackTable.confirmed()`` (one read for `predict`) keeps exactly the rows, order and
+    codes that ``read_tracks_csv(..., confirmed_only=True)`` gives."""
+    tr = tmp_path / "tracks.csv"
+    tr.write_text(
+        "t,frame,id,x,y,vx,vy,v,status,x_pred_1s,y_pred_1s\n"
+        "0.0,0,5,0.1,1.1,0,0,0,confirmed,,\n"
+        "0.0,0,9,2.0,2.0,0,0,0,coasting,,\n"
+        "0.25,1,5,0.3,1.0,0,0,0,coasting,,\n"
+        "0.25,1,9,2.1,2.0,0,0,0,confirmed,,\n"
+        "0.5,2,5,0.5,1.0,0,0,0,confirmed,,\n"
+    )
+    full = read_tracks_csv(tr)
+    once = full.confirmed()
+    twice = read_tracks_csv(tr, confirmed_only=True)
+    assert len(full) == 5 and len(once) == 3
+    assert list(once.row) == list(twice.row) == [0, 4, 3]
+    assert once.ids == twice.ids == ("5", "5", "9")
+    assert list(once.code) == list(twice.code) and once.raw == twice.raw
+    np.testing.assert_array_equal(once.t, twice.t)
+    np.testing.assert_array_equal(once.x, twice.x)
+    assert read_tracks_csv(tmp_path / "tracks.csv").where(np.zeros(5, dtype=bool)).ids == ()
