@@ -1444,6 +1444,12 @@ class Services:
     def _track_ids(self, rid: int) -> set[int]:
         return set(self._points(rid))
 
+    def labelled_runs(self, sid: int) -> dict[int, int]:
+        """Run id -> number of labelled tracks, for the runs of session ``sid`` that have labels
+        (one query; raises `NotFound` for an unknown session)."""
+        self.store.session_row(sid)
+        return self.store.labelled_track_counts(sid)
+
     def labels(self, rid: int, history: bool = False) -> LabelsOut:
         self.store.run_row(rid)
         cur = [LabelOut(track_id=r["track_id"], label=r["label"], changed_at=r["changed_at"]) for r in self.store.current_labels(rid)]

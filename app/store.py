@@ -360,6 +360,15 @@ class Store:
             (rid,),
         )
 
+    def labelled_track_counts(self, sid: int) -> dict[int, int]:
+        """Run id -> number of labelled tracks, for the runs of session ``sid`` with labels."""
+        rows = self.db.query(
+            "SELECT run_id, COUNT(DISTINCT track_id) AS n FROM labels WHERE session_id = ? "
+            "GROUP BY run_id",
+            (sid,),
+        )
+        return {int(r["run_id"]): int(r["n"]) for r in rows}
+
     def label_history(self, rid: int) -> list[sqlite3.Row]:
         return self.db.query(
             "SELECT track_id, label, changed_at FROM labels WHERE run_id = ? ORDER BY id", (rid,)

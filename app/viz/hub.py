@@ -74,6 +74,9 @@ class ServicesBackend:
     def labels(self, rid: int) -> dict[int, str]:
         return {int(lab.track_id): str(lab.label) for lab in self.services.labels(rid).labels}
 
+    def labelled_runs(self, sid: int) -> dict[int, int]:
+        return self.services.labelled_runs(sid)
+
     def set_label(self, rid: int, track_id: int, label: str | None) -> None:
         if label is None:
             label = "unsure"

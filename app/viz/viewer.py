@@ -1053,18 +1053,9 @@ class SessionViewer:
     def _labelled_runs(self) -> dict[int, int]:
         """Tracks labelled in each run of the session that has labels (run id -> count)."""
         try:
-            runs = self.backend.runs(self.sid)
-        except LookupError:
+            return self.backend.labelled_runs(self.sid)
+        except LookupError:  # session deleted meanwhile
             return {}
-        out: dict[int, int] = {}
-        for r in runs:
-            try:
-                n = len(self.backend.labels(int(r["id"])))
-            except LookupError:  # deleted meanwhile
-                continue
-            if n:
-                out[int(r["id"])] = n
-        return out
 
     def _labelled_elsewhere(self) -> int | None:
         """The run to offer when the run shown has no labels: the run shown before it if that

@@ -344,3 +344,29 @@ def test_cancelling_the_live_run_ends_it_after_its_frames(settings: Settings, pn
         assert svc.live_run_id(sid) not in (None, rid)
     finally:
         svc.close()
+
+
+def test_labelled_runs_counts_each_runs_labelled_tracks_in_one_query(settings: Settings, png_frames: list[bytes]) -> None:
+    """The Label tab's run note: tracks labelled per run of a session (a relabelled track counts
+    once; runs without labels and other sessions' runs are absent)."""
+    from app.store import NotFound
+
+    svc = Services.open(settings)
+    svc.start()
+    try:
+        files = [UploadFile(f"{i}.png", d) for i, d in enumerate(png_frames)]
+        sid = svc.import_upload("a", files).session.id
+        other = svc.import_upload("b", files).session.id
+        r1 = svc.wait_run(svc.create_run(sid).id).id
+        r2 = svc.wait_run(svc.create_run(sid).id).id
+        r3 = svc.wait_run(svc.create_run(other).id).id
+        assert svc.labelled_runs(sid) == {}
+        svc.set_labels(r1, {1: "noise", 2: "pedestrian"})
+        svc.set_label(r1, 1, "pedestrian")  # relabelled: still one track
+        svc.set_label(r3, 1, "noise")
+        assert svc.labelled_runs(sid) == {r1: 2} and r2 not in svc.labelled_runs(sid)
+        assert svc.labelled_runs(other) == {r3: 1}
+        with pytest.raises(NotFound, match="session 9999 not found"):
+            svc.labelled_runs(9999)
+    finally:
+        svc.close()
