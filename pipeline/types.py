@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from pipeline.detect.types import DetectionResult
@@ -32,5 +33,5 @@ class FrameResult:
     name: str
     detection: DetectionResult
     tracks: tuple[Track, ...]
-    predictions: dict[int, Prediction] = field(default_factory=dict)
-    timings_ms: dict[str, float] = field(default_factory=dict)
+    predictions: Mapping[int, Prediction] = field(default_factory=dict)
+    timings_ms: Mapping[str, float] = field(default_factory=dict)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -157,7 +157,7 @@ class DetectionResult:
     removed: tuple[Removal, ...]
     detections: tuple[Detection, ...]
     warming_up: bool
-    timings_ms: dict[str, float] = field(default_factory=dict)
+    timings_ms: Mapping[str, float] = field(default_factory=dict)
     layers: LazyLayers = field(default_factory=LazyLayers, repr=False, compare=False)
 
     @property

@@ -3,6 +3,7 @@ serial pass of the same pipeline over the same frames, never "wall minus stage t
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 from typing import Any
@@ -28,8 +29,8 @@ class SleepyPipeline(Pipeline):
     def finish(self, part: PartialResult) -> FrameResult:
         r = super().finish(part)
         time.sleep(SLEEP_S)
-        r.timings_ms["total"] += 2 * SLEEP_S * 1e3
-        return r
+        timings = {**r.timings_ms, "total": r.timings_ms["total"] + 2 * SLEEP_S * 1e3}
+        return dataclasses.replace(r, timings_ms=timings)
 
 
 def test_rerun_overhead_is_not_negative_from_overlapping_stages(tmp_path: Path) -> None:
