@@ -39,9 +39,20 @@ FAVICON = "favicon.svg"
 STATIC_TYPES = {".html": "text/html", ".css": "text/css", ".js": "text/javascript", ".png": "image/png", ".svg": "image/svg+xml"}
 
 
+KEY_GUARD_JS = "viser_keys.js"
+
+
 def client_html() -> str:
-    """The viser client page (a single self-contained HTML file shipped in the wheel)."""
-    return CLIENT_HTML.read_text(encoding="utf-8")
+    """The viser client page (a single self-contained HTML file shipped in the wheel), with
+    ``static/viser_keys.js`` inlined first in its ``<head>``: camera keys pressed on a GUI
+    widget (a focused slider's ArrowRight) move the widget, not the map."""
+    html = CLIENT_HTML.read_text(encoding="utf-8")
+    guard = (STATIC_DIR / KEY_GUARD_JS).read_text(encoding="utf-8")
+    head = html.find("<head>")
+    if head < 0:
+        raise RuntimeError(f"{CLIENT_HTML}: no <head> to put {KEY_GUARD_JS} in (viser changed?)")
+    at = head + len("<head>")
+    return f"{html[:at]}\n<script>\n{guard}</script>{html[at:]}"
 
 
 def _hub(conn: Request | WebSocket) -> VizHub:

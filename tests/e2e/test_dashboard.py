@@ -170,6 +170,55 @@ def test_threshold_slider_changes_params_and_starts_rerun(live_server: LiveServe
     screenshot(page, "tune_rerun")
 
 
+def grid_rows(png: bytes, box: tuple[int, int, int, int]) -> tuple[int, ...]:
+    """Rows of the screenshot inside ``box`` (x0, y0, x1, y1) crossed by a horizontal grid line
+    of the map: >= 150 light-grey pixels. Top-down, the 0.5 m grid gives one row per line;
+    once the camera turns, the lines slant and no row has that many. Track labels, overlays
+    and the grey frame image do not make such rows, so a redraw of the frame changes nothing."""
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(np.int32)
+    x0, y0, x1, y1 = box
+    r, g, b = (img[y0:y1, x0:x1, k] for k in range(3))
+    grey = (r > 110) & (g > 110) & (b > 110) & (abs(r - g) < 20) & (abs(g - b) < 20)
+    return tuple(int(y) for y in np.flatnonzero(grey.sum(axis=1) >= 150))
+
+
+def test_arrow_key_on_a_focused_slider_moves_the_slider_not_the_map(live_server: LiveServer, open_browser: Callable[..., Any]) -> None:
+    """viser 1.1.1's client turns the camera on the arrow keys unless the focus is in an
+    <input>; a slider thumb is a <div role="slider">, so ArrowRight on a focused slider used to
+    move the slider *and* turn the map (no grid line stayed level). static/viser_keys.js stops
+    camera keys whose target is a GUI widget."""
+    page = open_browser()
+    page.goto(f"{live_server.url}/viser/s/{live_server.session_id}/")
+    wait_viewer(page)
+    dismiss_notice(page)
+    thumb = page.locator(f'[id="{control_id(page, "Trail length (s)")}"] [role=slider]')
+    value = float(thumb.get_attribute("aria-valuenow"))
+    roi = (10, 10, 840, 740)  # the map, left of the GUI panel (1280 x 760 viewport)
+
+    def rows() -> tuple[int, ...]:
+        return grid_rows(page.screenshot(), roi)
+
+    def settled() -> tuple[int, ...] | None:  # the initial top-down camera, drawn twice alike
+        first = rows()
+        time.sleep(0.5)
+        return first if len(first) >= 5 and rows() == first else None
+
+    level = poll(settled, 30, "the map's grid drawn level")
+    thumb.focus()
+    page.keyboard.down("ArrowRight")  # held: viser's camera turns 0.1 deg per ms while held
+    time.sleep(1.0)
+    page.keyboard.up("ArrowRight")
+    assert float(thumb.get_attribute("aria-valuenow")) == value + 0.5  # one slider step
+    time.sleep(1.0)
+    assert rows() == level, "the map turned while the slider had the focus"
+    # with the focus on the map, the camera keys still turn it
+    page.mouse.click(400, 700)
+    page.keyboard.down("ArrowRight")
+    time.sleep(1.0)
+    page.keyboard.up("ArrowRight")
+    poll(lambda: len(rows()) < len(level) // 2, 10, "the camera to turn on ArrowRight with the focus on the map")
+
+
 def start_stream(page: Any, source: int, rate: float) -> None:
     page.locator("#live-source").select_option(str(source))
     page.locator("#live-rate").fill(str(rate))
