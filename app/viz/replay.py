@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 import viser
 
 from app.viz import draw
+from app.viz.quiet import viser_quiet
 from app.viz.scene import SceneLayers, set_top_down_camera
 
 if TYPE_CHECKING:
@@ -23,7 +24,8 @@ def replay_html(viewer: SessionViewer, start: int = 0, stop: int | None = None, 
     n = len(viewer.times)
     stop = n if stop is None else max(0, min(stop, n))
     start = max(0, min(start, stop))
-    scratch = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    with viser_quiet():
+        scratch = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     try:
         set_top_down_camera(scratch.initial_camera, viewer.sensor, viewport=(1200, 760), panel_px=0)
         layers = SceneLayers(scratch, viewer.sensor, jpeg_quality=75)
@@ -41,4 +43,5 @@ def replay_html(viewer: SessionViewer, start: int = 0, stop: int | None = None, 
             serializer.insert_sleep(max(0.0, dt))
         return serializer.as_html(dark_mode=True)
     finally:
-        scratch.stop()
+        with viser_quiet():
+            scratch.stop()

@@ -30,6 +30,7 @@ from app.viz import draw, params_ui, tables
 from app.viz.adapt import view_from_json
 from app.viz.backend import VizBackend
 from app.viz.layers import LayerCache, lower_thread_priority, yield_while
+from app.viz.quiet import viser_quiet
 from app.viz.scene import SceneLayers, set_top_down_camera
 from pipeline.config import SensorConfig
 from pipeline.frames import decode_png
@@ -78,7 +79,8 @@ class SessionViewer:
         info = backend.session(sid)
         self.info = info
         self.sensor = SensorConfig.model_validate(info["sensor"])
-        self.server = viser.ViserServer(host=host, port=0, label=f"EchoTrack · {info['name']}", verbose=False)
+        with viser_quiet():
+            self.server = viser.ViserServer(host=host, port=0, label=f"EchoTrack · {info['name']}", verbose=False)
         self.port = self.server.get_port()
         self._lock = threading.RLock()
         self._render_cv = threading.Condition()
@@ -1160,4 +1162,5 @@ class SessionViewer:
         with self._render_cv:
             self._render_cv.notify_all()
         self._render_thread.join(timeout=5.0)  # let a frame being drawn finish first
-        self.server.stop()
+        with viser_quiet():
+            self.server.stop()

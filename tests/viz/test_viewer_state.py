@@ -136,3 +136,16 @@ def test_a_session_without_runs_says_how_to_make_one_and_runs_are_named_by_their
         if viewer is not None:
             viewer.close()
         svc.close()
+
+
+def test_a_viewer_prints_no_viser_banner(two_runs: tuple[Services, int, int, int], capsys: pytest.CaptureFixture[str]) -> None:
+    """viser 1.1.1 prints its internal URL (a bare client on a random port, not the dashboard)
+    when a server starts and "(viser) Server stopped" when it stops, whatever ``verbose``; the
+    app's own URL is the only one a user should see."""
+    svc, sid, _, _ = two_runs
+    capsys.readouterr()
+    viewer = SessionViewer(ServicesBackend(svc), sid)
+    viewer.close()
+    out = capsys.readouterr()
+    assert "viser" not in out.out and f"{viewer.port}" not in out.out, out.out
+    assert "viser" not in out.err, out.err
