@@ -79,6 +79,10 @@ def serve(argv: Sequence[str]) -> int:
     threading.Thread(target=announce, daemon=True).start()
     try:
         server.run()
+    except KeyboardInterrupt:
+        # uvicorn shuts down gracefully on Ctrl-C / SIGINT (runs stopped, database closed),
+        # then raises the signal again: a stop asked for, not a crash to show a traceback for
+        print("EchoTrack: stopped", flush=True)
     finally:
         trimmer.stop()
     return 0

@@ -9,6 +9,7 @@ import hashlib
 import io
 import json
 import os
+import signal
 import socket
 import struct
 import subprocess
@@ -28,6 +29,7 @@ from app.cli import main as cli_main
 from app.main import create_app
 from tests.app.conftest import make_zip
 from tests.reliability.conftest import BIG, N_FRAMES, Crash, db_check, small_settings, wait_for
+from tests.reliability.server import start_server
 
 
 def test_sigkill_during_a_run_and_a_stream(crash: Crash) -> None:
@@ -151,6 +153,28 @@ def test_viewer_reconnect_gets_its_view_back(crash: Crash, frames: list[bytes]) 
                         got.append(vw.recv(timeout=1.0))
                 sizes.append(sum(len(m) for m in got))
         assert sizes[0] > 1000 and sizes[1] >= 0.5 * sizes[0], sizes
+
+
+# ---- Ctrl-C ---------------------------------------------------------------------------------
+def test_ctrl_c_stops_the_server_cleanly(tmp_path: Path) -> None:
+    """SIGINT (Ctrl-C in the terminal of ``make run``) shuts the server down and exits 0 with
+    one line, not a KeyboardInterrupt traceback through uvicorn (exit -2 before); the data dir
+    is left consistent and opens again."""
+    data, log = tmp_path / "data", tmp_path / "server.log"
+    srv = start_server(data, log)
+    assert httpx.post(f"{srv.url}/api/sessions", json={"name": "kept"}).status_code == 201
+    srv.proc.send_signal(signal.SIGINT)
+    assert srv.proc.wait(timeout=60) == 0
+    assert srv.proc.stdout is not None
+    assert srv.proc.stdout.read().strip().endswith("EchoTrack: stopped")
+    srv.proc.stdout.close()
+    err = log.read_text()
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err[-2000:]
+    again = start_server(data, tmp_path / "again.log")
+    try:
+        assert [s["name"] for s in httpx.get(f"{again.url}/api/sessions").json()] == ["kept"]
+    finally:
+        again.stop()
 
 
 # ---- disk full, read-only ------------------------------------------------------------------
