@@ -21,7 +21,8 @@ so a frame costs one LSTM step per track, batched over tracks.
 from __future__ import annotations
 
 import pickle
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -319,7 +320,10 @@ class LSTMPredictor:
 
     The forecast for a history is the model's output at its last row after running over the
     history's last gap-free sequence (rows after the last step > max_gap_s). Cold starts (no
-    cached state) process at most ``max_cold_rows`` rows of that sequence.
+    cached state) process at most ``max_cold_rows`` rows of that sequence. ``threads``: torch
+    threads while it predicts (1: these are tiny batches, and more threads only contend with
+    the rest of the pipeline); the process's setting is put back after each call (None =
+    use whatever it is).
     """
 
     name = "lstm"
@@ -382,9 +386,20 @@ class LSTMPredictor:
         model, norm, meta = load_checkpoint(DEFAULT_MODEL_PATH if path is None else path)
         return cls(model, norm, meta, **kw)
 
-    def _set_threads(self) -> None:
-        if self._threads is not None and torch.get_num_threads() != self._threads:
-            torch.set_num_threads(self._threads)
+    @contextmanager
+    def _torch_threads(self) -> Iterator[None]:
+        """torch's (process-wide) thread count set to ``threads`` meanwhile, then put back, so
+        other torch users in the process keep theirs (None: left alone)."""
+        want = self._threads
+        have = torch.get_num_threads()
+        if want is None or want == have:
+            yield
+            return
+        torch.set_num_threads(want)
+        try:
+            yield
+        finally:
+            torch.set_num_threads(have)
 
     def predict(self, histories: Sequence[History]) -> NDArray[np.float64]:
         """(N, 2) positions (m) at t_last + horizon; one batched LSTM step per known track.
@@ -397,7 +412,6 @@ class LSTMPredictor:
         out = np.empty((n, 2))
         if n == 0:
             return out
-        self._set_threads()
         cache = self._cache
         d = cache.d
         gen = cache.gen
@@ -435,7 +449,7 @@ class LSTMPredictor:
                         warm_rows.append([t2[1], x2[1], y2[1], t2[0], x2[0], y2[0], vx, vy])
                         continue
             cold_i.append(i)
-        with torch.inference_mode():
+        with self._torch_threads(), torch.inference_mode():
             if warm_i:
                 r = np.array(warm_rows)
                 dt_w = r[:, 0] - r[:, 3]
@@ -530,9 +544,9 @@ class LSTMPredictor:
 
     def predict_sequences(self, seqs: Sequence[TrackSequence]) -> list[NDArray[np.float64]]:
         """Per sequence (L, 2) causal +1 s positions (m) from a whole-sequence forward."""
-        self._set_threads()
         feats = [sequence_to_features(s, self.norm) for s in seqs]
-        outs = run_sequences(self.model, feats)
+        with self._torch_threads():
+            outs = run_sequences(self.model, feats)
         return [
             s.features[:, :2] + o.astype(np.float64) * self.norm.disp_scale
             for s, o in zip(seqs, outs, strict=True)
