@@ -14,6 +14,7 @@ from typing import Any, Literal, TypeVar
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from pipeline.detect.params import DetectParams
+from pipeline.paramsbase import ParamsModel
 from pipeline.predict.params import PredictorParams
 from pipeline.track.params import TrackerParams
 
@@ -100,7 +101,7 @@ class SensorConfig(BaseModel):
         return validate_mapping(cls, load_mapping(Path(path)), path)
 
 
-class Params(BaseModel):
+class Params(ParamsModel):
     """Root parameter model of the pipeline: one sub-model per stage.
 
     Defaults are the dissertation's values, except ``tracker.kind``: ``kalman`` (issue 4: the
@@ -108,8 +109,6 @@ class Params(BaseModel):
     stage model checks its own cross-field rules. ``Params.model_validate_json`` /
     ``model_dump_json`` round-trip exactly; unknown fields are rejected.
     """
-
-    model_config = ConfigDict(extra="forbid")
 
     detect: DetectParams = Field(default_factory=DetectParams)
     tracker: TrackerParams = Field(default_factory=TrackerParams)

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
+
+from pipeline.paramsbase import ParamsModel
 
 
-class _Stage(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+class _Stage(ParamsModel):
+    """Strict, assignment-validated params (`pipeline.paramsbase.ParamsModel`)."""
 
 
 class PreprocessParams(_Stage):

@@ -5,7 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
+
+from pipeline.paramsbase import ParamsModel
 
 # training losses and best-epoch rules of `pipeline.predict.train` (here, torch-free, so the
 # command-line parser can offer them without importing torch)
@@ -15,7 +17,7 @@ SELECT = ("loss", "hit")
 DEFAULT_MODEL_PATH = Path(__file__).with_name("default_lstm.pt")
 
 
-class PredictorParams(BaseModel):
+class PredictorParams(ParamsModel):
     """Which predictor runs online in the pipeline, and the baselines' settings.
 
     kind: "lstm" (the shipped or a given checkpoint), "cv" (constant velocity), "kalman"
@@ -27,8 +29,6 @@ class PredictorParams(BaseModel):
     white-acceleration process noise and centroid measurement noise; kalman_reset_gap_s: a gap
     longer than this restarts the filter.
     """
-
-    model_config = ConfigDict(extra="forbid")
 
     kind: Literal["lstm", "cv", "kalman", "none"] = "lstm"
     model_path: str | None = Field(default=None, description="LSTM checkpoint; None = the shipped default")

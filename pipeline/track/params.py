@@ -9,11 +9,13 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
+
+from pipeline.paramsbase import ParamsModel
 
 
-class _Kind(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+class _Kind(ParamsModel):
+    """Strict, assignment-validated params (`pipeline.paramsbase.ParamsModel`)."""
 
 
 class NearestParams(_Kind):
@@ -274,10 +276,9 @@ class KalmanParams(_Kind):
         return self
 
 
-class TrackerParams(BaseModel):
+class TrackerParams(ParamsModel):
     """Tracker selection and settings; `kind` picks the implementation."""
 
-    model_config = ConfigDict(extra="forbid")
 
     kind: Literal["nearest", "kalman"] = "kalman"
     nearest: NearestParams = Field(default_factory=lambda: NearestParams())
