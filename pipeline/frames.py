@@ -6,6 +6,8 @@ Sensor naming ``[YYYY-MM-DD HH-MM-SS-mmm].png`` gives the timestamps; other name
 
 from __future__ import annotations
 
+import math
+import numbers
 import re
 import struct
 import sys
@@ -42,6 +44,52 @@ class FrameDecodeError(FrameError):
 
 class FrameSizeError(FrameError):
     """The decoded image does not have the sensor configuration's size."""
+
+
+class FrameTypeError(FrameError):
+    """An in-memory image is not a 2-D uint8 gray array (wrong dtype or number of axes)."""
+
+
+class FrameTimeError(FrameError):
+    """A frame's time is not a finite number of seconds, or not after the previous frame's."""
+
+
+def frame_label(name: str, index: int) -> str:
+    """How errors name a frame: its file name, else ``frame <index>``."""
+    return name or f"frame {index}"
+
+
+def check_gray_image(image: object, label: str, sensor: SensorConfig) -> NDArray[np.uint8]:
+    """``image`` as the (H, W) uint8 array the detector takes, or a `FrameError` naming
+    ``label`` and what was expected: `FrameTypeError` for a dtype other than uint8 or other
+    than 2 axes (a colour (H, W, 3) array included: convert it with `to_gray_u8` or
+    `ArraySource`), `FrameSizeError` for another (H, W) than the sensor's."""
+    arr = np.asarray(image)
+    want = f"a 2-D ({sensor.height}, {sensor.width}) uint8 gray image"
+    if arr.ndim != 2:
+        hint = " (a colour image: convert it with pipeline.frames.to_gray_u8)" if arr.ndim == 3 else ""
+        raise FrameTypeError(f"{label}: image has shape {arr.shape}, expected {want}{hint}")
+    if arr.shape != (sensor.height, sensor.width):
+        raise FrameSizeError(
+            f"{label}: image is {arr.shape[1]} x {arr.shape[0]} px, expected {sensor.width} x "
+            f"{sensor.height} px for sensor config {sensor.name!r}"
+        )
+    if arr.dtype != np.uint8:
+        hint = " (scale a [0, 1] float image by 255 first)" if arr.dtype.kind == "f" else ""
+        raise FrameTypeError(f"{label}: image dtype {arr.dtype}, expected uint8 gray levels 0-255{hint}")
+    return arr
+
+
+def check_frame_time(t: float, label: str, previous: float | None = None) -> None:
+    """`FrameTimeError` naming ``label`` unless ``t`` is a finite number of seconds after
+    ``previous`` (None: the first frame)."""
+    if not isinstance(t, numbers.Real) or isinstance(t, bool) or not math.isfinite(t):
+        raise FrameTimeError(f"{label}: time {t!r} s, expected a finite number of seconds")
+    if previous is not None and not t > previous:
+        raise FrameTimeError(
+            f"{label}: time {t:g} s is not after the previous frame's {previous:g} s "
+            "(frames must come in increasing time order)"
+        )
 
 
 class FrameConversionWarning(UserWarning):
@@ -94,6 +142,10 @@ class Frame:
     image: NDArray[np.uint8] = field(repr=False)
     name: str = ""
     timestamp: datetime | None = None
+
+    def __post_init__(self) -> None:
+        # a NaN time would pass every later ordering check (t <= nan is False) and lose tracks
+        check_frame_time(self.t, frame_label(self.name, self.index))
 
 
 def _sensor_name_parts(name: str) -> tuple[datetime | None, str | None] | None:
@@ -434,11 +486,16 @@ class ZipSource(FrameSource):
 
 
 class ArraySource(FrameSource):
-    """In-memory frames (for streams and tests): arrays of shape (H, W) uint8 with optional times."""
+    """In-memory frames (tests, or a recording held in memory): arrays of shape (H, W) uint8
+    (16-bit, (H, W, 1), RGB and RGBA arrays are converted to 8-bit gray with a
+    `FrameConversionWarning`), with optional times in seconds (finite, strictly increasing;
+    default: spaced at the sensor's frame rate from 0). Everything is checked here, before
+    the first frame is used. The images are held in a list; for a live stream, build each
+    `Frame` as it arrives and give it to `pipeline.runner.Pipeline.process`."""
 
     def __init__(
         self,
-        images: Iterable[NDArray[np.uint8]],
+        images: Iterable[NDArray[np.generic]],
         sensor: SensorConfig,
         times: Sequence[float] | None = None,
     ):
@@ -446,17 +503,31 @@ class ArraySource(FrameSource):
         self.images = [np.asarray(im) for im in images]
         for i, im in enumerate(self.images):
             name = f"array[{i}]"
+            if im.ndim not in (2, 3):
+                raise FrameTypeError(
+                    f"{name}: image has shape {im.shape}, expected (H, W) gray or (H, W, 3 | 4) colour"
+                )
             if im.shape[:2] != (sensor.height, sensor.width):
                 raise FrameSizeError(
-                    f"{name}: image is {im.shape[1] if im.ndim > 1 else '?'} x {im.shape[0]} px, "
+                    f"{name}: image is {im.shape[1]} x {im.shape[0]} px, "
                     f"expected {sensor.width} x {sensor.height} px"
                 )
+            if im.dtype not in (np.uint8, np.uint16):
+                hint = " (scale a [0, 1] float image by 255 and cast to uint8)" if im.dtype.kind == "f" else ""
+                raise FrameTypeError(f"{name}: image dtype {im.dtype}, expected uint8 (or uint16){hint}")
         if times is None:
             self.times = [i * sensor.frame_interval for i in range(len(self.images))]
         else:
             if len(times) != len(self.images):
                 raise FrameError(f"times: {len(times)} values for {len(self.images)} images")
-            self.times = [float(t) for t in times]
+            self.times = []
+            for i, t in enumerate(times):
+                try:
+                    value = float(t)
+                except (TypeError, ValueError):
+                    raise FrameTimeError(f"times[{i}]: {t!r} is not a number of seconds") from None
+                check_frame_time(value, f"times[{i}]", self.times[-1] if self.times else None)
+                self.times.append(value)
 
     def __len__(self) -> int:
         return len(self.images)

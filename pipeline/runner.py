@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from pipeline.config import Params, SensorConfig
 from pipeline.detect.step import DetectState, blur_image, detect_step, init_detect_state
 from pipeline.detect.types import DetectionResult
-from pipeline.frames import Frame, open_session
+from pipeline.frames import Frame, check_frame_time, frame_label, open_session
 from pipeline.outputs import check_output_folder, replace_on_success
 from pipeline.predict.api import make_predictor
 from pipeline.predict.step import PredictState, init_predict_state, predict_step
@@ -47,19 +47,34 @@ class PartialResult:
 
 
 class Pipeline:
-    """Stateful wrapper over the pure steps: ``process(frame) -> FrameResult``."""
+    """Stateful wrapper over the pure steps: ``process(frame) -> FrameResult``.
+
+    ``sensor``: the sensor configuration the frames come from; ``params``: the root params (a
+    deep copy is kept, so changing the caller's object later changes nothing here);
+    ``predictor``: the +1 s predictor to use, or None for the one ``params.predictor``
+    describes (``kind = "none"`` for no prediction). Frames must come in increasing time
+    order; a frame that is refused (`pipeline.frames.FrameError`: wrong image, or a time not
+    after the previous frame's) leaves every state as it was. `reset` starts afresh (e.g.
+    after the sensor's clock restarted).
+    """
 
     def __init__(self, sensor: SensorConfig, params: Params, predictor: Predictor | None = None):
         self.sensor = sensor
-        self.params = params
-        self.detect_state: DetectState = init_detect_state(sensor, params.detect)
-        self.track_state: TrackState = init_track_state(params.tracker)
+        self.params = params.model_copy(deep=True)
         self.predictor: Predictor | None = (
-            predictor if predictor is not None else make_predictor(params.predictor)
+            predictor if predictor is not None else make_predictor(self.params.predictor)
         )
-        self._protected = np.zeros((0, 2), dtype=np.float64)
-        self._protect_radius = params.tracker.protect_radius_m
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every frame seen: fresh detection, tracker and prediction states (track IDs
+        start from 1 again). The predictor is kept: its caches of per-track states are keyed
+        by track ID and last row, which later frames match only for an identical history."""
+        self.detect_state: DetectState = init_detect_state(self.sensor, self.params.detect)
+        self.track_state: TrackState = init_track_state(self.params.tracker)
         self.predict_state: PredictState = init_predict_state()
+        self._protected = np.zeros((0, 2), dtype=np.float64)
+        self._protect_radius = self.params.tracker.protect_radius_m
 
     def process(self, frame: Frame) -> FrameResult:
         """Run one frame through detection, tracking and prediction."""
@@ -77,8 +92,9 @@ class Pipeline:
         i's prediction can overlap frame i+1's detection. ``process`` = ``finish(detect_track)``.
         ``blurred``: this frame's `blur` computed beforehand (e.g. on a prefetch thread).
         """
+        check_frame_time(frame.t, frame_label(frame.name, frame.index), self.track_state.t)
         t0 = time.perf_counter()
-        self.detect_state, det = detect_step(
+        detect_state, det = detect_step(
             self.detect_state,
             frame,
             self.params.detect,
@@ -88,10 +104,12 @@ class Pipeline:
             blurred=blurred,
         )
         t1 = time.perf_counter()
-        self.track_state, out = track_step(self.track_state, det.detections, frame.t, self.params.tracker)
+        track_state, out = track_step(self.track_state, det.detections, frame.t, self.params.tracker)
+        t2 = time.perf_counter()
+        # only now, with both steps through: a refused frame changes nothing
+        self.detect_state, self.track_state = detect_state, track_state
         self._protected = out.protected_xy
         self._protect_radius = out.protect_radius_m
-        t2 = time.perf_counter()
         return PartialResult(frame, det, out.tracks, (t1 - t0) * 1e3, (t2 - t1) * 1e3)
 
     def finish(self, part: PartialResult) -> FrameResult:

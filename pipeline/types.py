@@ -24,8 +24,10 @@ class FrameResult:
     """Everything the dashboard draws and the CSVs hold for one frame.
 
     index: frame index in the session; t: seconds since the first frame; name: frame file name.
-    detection: all detection layers; tracks: confirmed tracks; predictions: one per track id
-    (empty when prediction is off); timings_ms: per stage ("detect", "track", "predict", ...).
+    detection: all detection layers; tracks: the tracker's reported tracks, hit this frame
+    (``status == "confirmed"``) or coasting on their prediction (``"coasting"``); predictions:
+    track id -> +horizon forecast, for the tracks hit this frame only (empty when prediction
+    is off); timings_ms: wall milliseconds per stage ("detect", "track", "predict", ...).
     """
 
     index: int

@@ -56,7 +56,7 @@ from pipeline.detect.types import (
     PixelBox,
     Removal,
 )
-from pipeline.frames import Frame, FrameSizeError
+from pipeline.frames import Frame, check_gray_image, frame_label
 from pipeline.geometry import bearing_span, px_to_m
 
 
@@ -354,15 +354,7 @@ def detect_step(
         t_prev = now
 
     shape = (sensor.height, sensor.width)
-    image = np.asarray(frame.image)
-    if image.shape != shape:
-        raise FrameSizeError(
-            f"{frame.name or f'frame {frame.index}'}: image is "
-            f"{image.shape[1] if image.ndim > 1 else '?'} x {image.shape[0]} px, "
-            f"expected {sensor.width} x {sensor.height} px"
-        )
-    if image.dtype != np.uint8:
-        raise ValueError(f"{frame.name or f'frame {frame.index}'}: image dtype {image.dtype}, expected uint8")
+    image = check_gray_image(frame.image, frame_label(frame.name, frame.index), sensor)
     if state.scores.shape != shape:
         raise ValueError(
             f"detection state is for {state.scores.shape[1]} x {state.scores.shape[0]} px frames, "

@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pipeline.detect.types import Detection
+from pipeline.frames import check_frame_time
 from pipeline.track import kalman_math as km
 from pipeline.track.associate import optimal_assignment
 from pipeline.track.params import KalmanParams
@@ -218,8 +219,8 @@ def kalman_step(
     state: KalmanState, detections: Sequence[Detection], t: float, p: KalmanParams
 ) -> tuple[KalmanState, TrackOutput]:
     """Advance the tracker by one frame at time ``t`` (s) with this frame's detections."""
-    if state.t is not None and t <= state.t:
-        raise ValueError(f"frame time {t} s is not after the previous frame's {state.t} s")
+    check_frame_time(t, "tracker", state.t)
+    t = float(t)
     r2 = p.meas_sigma_m**2
     R = np.eye(2) * r2
     n_det = len(detections)

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pipeline.detect.types import Detection
+from pipeline.frames import check_frame_time
 from pipeline.track.associate import greedy_nearest, pairwise_distances
 from pipeline.track.params import NearestParams
 from pipeline.track.types import Track, TrackOutput
@@ -60,8 +61,8 @@ def nearest_step(
     state: NearestState, detections: Sequence[Detection], t: float, p: NearestParams
 ) -> tuple[NearestState, TrackOutput]:
     """Advance the tracker by one frame at time ``t`` (s) with this frame's detections."""
-    if state.t is not None and t <= state.t:
-        raise ValueError(f"frame time {t} s is not after the previous frame's {state.t} s")
+    check_frame_time(t, "tracker", state.t)
+    t = float(t)
     tracks = state.tracks
     det_xy = np.array([(d.x, d.y) for d in detections], dtype=np.float64).reshape(-1, 2)
     trk_xy = np.array([(tr.x, tr.y) for tr in tracks], dtype=np.float64).reshape(-1, 2)
@@ -112,13 +113,13 @@ def nearest_step(
         det_of.append(j)
 
     out_tracks = tuple(
-        Track(
+        Track(  # plain floats, whatever number types the detections carried
             id=tr.id,
-            t=t,
-            x=tr.x,
-            y=tr.y,
-            vx=tr.vx,
-            vy=tr.vy,
+            t=float(t),
+            x=float(tr.x),
+            y=float(tr.y),
+            vx=float(tr.vx),
+            vy=float(tr.vy),
             status="confirmed" if tr.misses == 0 else "coasting",
             hits=tr.hits,
             misses=tr.misses,
