@@ -211,12 +211,13 @@ def test_arrow_key_on_a_focused_slider_moves_the_slider_not_the_map(live_server:
     assert float(thumb.get_attribute("aria-valuenow")) == value + 0.5  # one slider step
     time.sleep(1.0)
     assert rows() == level, "the map turned while the slider had the focus"
-    # with the focus on the map, the camera keys still turn it
-    page.mouse.click(400, 700)
+    # anywhere else (here a button just clicked, which keeps the focus) the arrows still turn it
+    page.get_by_role("button", name="Pause", exact=True).first.click()
+    assert page.evaluate("document.activeElement.tagName") == "BUTTON"
     page.keyboard.down("ArrowRight")
     time.sleep(1.0)
     page.keyboard.up("ArrowRight")
-    poll(lambda: len(rows()) < len(level) // 2, 10, "the camera to turn on ArrowRight with the focus on the map")
+    poll(lambda: len(rows()) < len(level) // 2, 10, "the camera to turn on ArrowRight with the focus on a button")
 
 
 def start_stream(page: Any, source: int, rate: float) -> None:
