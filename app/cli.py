@@ -81,7 +81,12 @@ def serve(argv: Sequence[str]) -> int:
         server.run()
     except KeyboardInterrupt:
         # uvicorn shuts down gracefully on Ctrl-C / SIGINT (runs stopped, database closed),
-        # then raises the signal again: a stop asked for, not a crash to show a traceback for
+        # then raises the signal again: a stop asked for, not a crash to show a traceback for.
+        # A second Ctrl-C during that shutdown forces the exit and skips it.
+        if server.force_exit:
+            print("EchoTrack: forced stop (shutdown skipped: runs in flight resume or are "
+                  "marked interrupted on the next start)", flush=True)
+            return 130
         print("EchoTrack: stopped", flush=True)
     finally:
         trimmer.stop()

@@ -67,7 +67,10 @@ def check_gray_image(image: object, label: str, sensor: SensorConfig) -> NDArray
     arr = np.asarray(image)
     want = f"a 2-D ({sensor.height}, {sensor.width}) uint8 gray image"
     if arr.ndim != 2:
-        hint = " (a colour image: convert it with pipeline.frames.to_gray_u8)" if arr.ndim == 3 else ""
+        hint = (
+            " (a colour image: convert it with pipeline.frames.to_gray_u8, which takes OpenCV's "
+            "BGR / BGRA channel order)" if arr.ndim == 3 else ""
+        )
         raise FrameTypeError(f"{label}: image has shape {arr.shape}, expected {want}{hint}")
     if arr.shape != (sensor.height, sensor.width):
         raise FrameSizeError(
@@ -87,7 +90,7 @@ def check_frame_time(t: float, label: str, previous: float | None = None) -> Non
         raise FrameTimeError(f"{label}: time {t!r} s, expected a finite number of seconds")
     if previous is not None and not t > previous:
         raise FrameTimeError(
-            f"{label}: time {t:g} s is not after the previous frame's {previous:g} s "
+            f"{label}: time {float(t):g} s is not after the previous frame's {float(previous):g} s "
             "(frames must come in increasing time order)"
         )
 
@@ -487,11 +490,12 @@ class ZipSource(FrameSource):
 
 class ArraySource(FrameSource):
     """In-memory frames (tests, or a recording held in memory): arrays of shape (H, W) uint8
-    (16-bit, (H, W, 1), RGB and RGBA arrays are converted to 8-bit gray with a
-    `FrameConversionWarning`), with optional times in seconds (finite, strictly increasing;
-    default: spaced at the sensor's frame rate from 0). Everything is checked here, before
-    the first frame is used. The images are held in a list; for a live stream, build each
-    `Frame` as it arrives and give it to `pipeline.runner.Pipeline.process`."""
+    (16-bit, (H, W, 1), and colour (H, W, 3) / (H, W, 4) arrays in OpenCV's BGR / BGRA channel
+    order are converted to 8-bit gray with a `FrameConversionWarning`), with optional times in
+    seconds (finite, strictly increasing; default: spaced at the sensor's frame rate from 0).
+    Shapes, dtypes, channels and times are checked here, before the first frame is used. The
+    images are held in a list; for a live stream, build each `Frame` as it arrives and give it
+    to `pipeline.runner.Pipeline.process`."""
 
     def __init__(
         self,
@@ -503,9 +507,10 @@ class ArraySource(FrameSource):
         self.images = [np.asarray(im) for im in images]
         for i, im in enumerate(self.images):
             name = f"array[{i}]"
-            if im.ndim not in (2, 3):
+            if im.ndim not in (2, 3) or (im.ndim == 3 and im.shape[2] not in (1, 3, 4)):
                 raise FrameTypeError(
-                    f"{name}: image has shape {im.shape}, expected (H, W) gray or (H, W, 3 | 4) colour"
+                    f"{name}: image has shape {im.shape}, expected (H, W) gray, (H, W, 1), or "
+                    "(H, W, 3 | 4) BGR / BGRA colour"
                 )
             if im.shape[:2] != (sensor.height, sensor.width):
                 raise FrameSizeError(

@@ -182,3 +182,48 @@ def test_the_package_exports_the_library_names_lazily() -> None:
     code = "import sys, pipeline; print(sorted(m for m in ('cv2', 'torch', 'numpy') if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]", out.stdout
+
+
+def test_a_refused_assignment_leaves_the_params_as_they_were() -> None:
+    """Pydantic marks a field as set before the cross-field check refuses it; an
+    ``exclude_unset`` dump (how partial params are merged over a preset) then carried it."""
+    from pipeline.detect.params import PatsParams
+
+    pats = PatsParams()
+    with pytest.raises(ValidationError):
+        pats.red_min = pats.blue_min  # red_min must be above blue_min
+    assert pats.red_min == PatsParams().red_min
+    assert pats.model_fields_set == set() and pats.model_dump(exclude_unset=True) == {}
+    pats.red_min = 6
+    assert pats.model_dump(exclude_unset=True) == {"red_min": 6}
+
+
+def test_odd_number_types_for_times() -> None:
+    from fractions import Fraction
+
+    tracker = Tracker(TrackerParams())
+    tracker.update([], Fraction(1, 1))
+    with pytest.raises(FrameTimeError, match="tracker: time 0.5 s is not after the previous frame's 1 s"):
+        tracker.update([], Fraction(1, 2))
+    with pytest.raises(FrameTimeError, match="expected a finite number of seconds"):
+        tracker.update([], True)  # type: ignore[arg-type]
+    tracker.update([], np.float32(1.25))
+
+
+def test_array_source_refuses_a_channel_count_it_cannot_convert(sensor: SensorConfig) -> None:
+    with pytest.raises(FrameTypeError, match=r"array\[1\]: image has shape \(350, 600, 2\), expected .* BGR / BGRA"):
+        ArraySource([np.zeros((350, 600), np.uint8), np.zeros((350, 600, 2), np.uint8)], sensor)
+
+
+def test_viser_quiet_nests_and_restores_the_console() -> None:
+    import rich
+
+    from app.viz.quiet import viser_quiet
+
+    console = rich.get_console()
+    assert console.quiet is False
+    with viser_quiet():
+        with viser_quiet():  # nested on one thread: no deadlock
+            assert console.quiet is True
+        assert console.quiet is True
+    assert console.quiet is False

@@ -12,17 +12,39 @@ from contextlib import contextmanager
 
 import rich
 
-_LOCK = threading.Lock()
+
+class _Mute:
+    """Reference-counted mute of rich's global console: the lock guards only the count, never
+    a viser call, so viewers start and stop in parallel and nesting cannot deadlock."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.depth = 0
+        self.before = False
+
+    def enter(self) -> None:
+        with self.lock:
+            console = rich.get_console()
+            if self.depth == 0:
+                self.before = console.quiet
+                console.quiet = True
+            self.depth += 1
+
+    def exit(self) -> None:
+        with self.lock:
+            self.depth -= 1
+            if self.depth == 0:
+                rich.get_console().quiet = self.before
+
+
+_MUTE = _Mute()
 
 
 @contextmanager
 def viser_quiet() -> Iterator[None]:
     """Mute rich's global console meanwhile (the app prints nothing else through rich)."""
-    with _LOCK:
-        console = rich.get_console()
-        before = console.quiet
-        console.quiet = True
-        try:
-            yield
-        finally:
-            console.quiet = before
+    _MUTE.enter()
+    try:
+        yield
+    finally:
+        _MUTE.exit()
