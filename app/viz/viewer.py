@@ -43,6 +43,9 @@ log = logging.getLogger(__name__)
 MIN_RENDER_INTERVAL_S = 0.2
 # a streamed frame whose image layers are late is drawn without them after this long
 LIVE_LAYER_WAIT_S = 0.5
+#: while a live run is shown, its track list, Label and Metrics panels are rebuilt at most this
+#: often (s) from the frames streamed in, and once more when the run ends
+LIVE_TABLES_EVERY_S = 1.0
 RAW_CACHE_FRAMES = 16
 SPEEDS = ("0.25x", "0.5x", "1x", "2x", "4x", "8x")
 NONE_OPT = "—"
@@ -88,6 +91,8 @@ class SessionViewer:
         self._last_render = 0.0
         self._closed = False
         self._closing = threading.Event()
+        self._live_tables_at = 0.0  # time.monotonic() of the last live track-list rebuild
+        self._live_tables_dirty = False  # live frames came in since
 
         # State.
         self.times: list[float] = backend.frame_times(sid)
@@ -308,8 +313,13 @@ class SessionViewer:
         lower_thread_priority()
         while not self._closed:
             try:
-                ev = self._events.get(timeout=1.0)
+                ev = self._events.get(timeout=LIVE_TABLES_EVERY_S)
             except queue.Empty:
+                if self._live_tables_dirty:
+                    try:
+                        self._refresh_live_tables()
+                    except Exception:  # noqa: BLE001 - as for events: keep the viewer going
+                        log.exception("viewer %s: refreshing the live track list failed", self.sid)
                 continue
             try:
                 self._handle_event(ev)
@@ -353,6 +363,10 @@ class SessionViewer:
                     return
                 if self.follow_live:
                     self.index = idx
+                self._live_tables_dirty = True
+                tables_due = time.monotonic() - self._live_tables_at >= LIVE_TABLES_EVERY_S
+            if tables_due:  # else the event loop catches up once the stream pauses (<= 1 s)
+                self._refresh_live_tables()
             self._update_frame_slider()
             if self.follow_live:
                 cache = self.layer_cache
@@ -365,6 +379,9 @@ class SessionViewer:
             total = max(1, int(ev.payload.get("total", 1)))
             self.gui_progress.value = 100.0 * done / total  # type: ignore[misc]
             self.gui_run_status.content = f"Re-running (run {ev.run_id}): {done}/{total} frames"
+        elif kind in ("run_done", "run_cancelled", "run_failed") and ev.run_id is not None and ev.run_id == self.run_id and ev.run_id != self.pending_run_id:
+            self._refresh_live_tables()  # the run shown (a live one) ended: its final tracks
+            self._refresh_run_dropdown()
         elif kind == "run_done":
             if ev.run_id == self.pending_run_id:
                 self.pending_run_id = None
@@ -397,6 +414,20 @@ class SessionViewer:
                 self._load_metrics(self.run_id, results)
             self._refresh_panels()
             self.request_render()
+
+    def _refresh_live_tables(self) -> None:
+        """Track list, Label and Metrics panels of the run shown from the results it has now
+        (a live run's grow with every streamed frame; batch runs are loaded whole)."""
+        rid = self.run_id
+        with self._lock:
+            self._live_tables_at = time.monotonic()
+            self._live_tables_dirty = False
+            if rid is None:
+                return
+            results = list(self.results)
+            self.rows = tables.track_rows(results, self.labels)
+        self._load_metrics(rid, results)
+        self._refresh_panels()
 
     def _on_layer_progress(self, done: int, total: int) -> None:
         if self._closed:

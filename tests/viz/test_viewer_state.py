@@ -149,3 +149,40 @@ def test_a_viewer_prints_no_viser_banner(two_runs: tuple[Services, int, int, int
     out = capsys.readouterr()
     assert "viser" not in out.out and f"{viewer.port}" not in out.out, out.out
     assert "viser" not in out.err, out.err
+
+
+def test_a_streamed_run_fills_the_track_list_and_label_panel(tmp_path: Path, png_frames: list[bytes]) -> None:  # noqa: F811
+    """The Label and Metrics tabs of a streamed session stayed at "0 tracks" (the track list
+    was built only when a run was loaded), so its tracks could not be labelled or selected."""
+    svc = Services.open(Settings(data_dir=tmp_path / "data", samples_dir=None, workers=1))
+    svc.start()
+    try:
+        sid = svc.create_session("stream").id
+        viewer = SessionViewer(ServicesBackend(svc), sid)
+        try:
+            for i, data in enumerate(png_frames):
+                svc.add_frame(sid, data, t=0.25 * i, wait=True)
+            live = svc.get_session(sid).live_run_id
+            assert live is not None
+
+            def shown() -> bool:
+                return (
+                    viewer.run_id == live and {r.id for r in viewer.rows} == {1, 2}
+                    and viewer.gui_counts.content.startswith("2 tracks")
+                )
+
+            deadline = time.monotonic() + 20
+            while not shown() and time.monotonic() < deadline:
+                time.sleep(0.1)
+            assert viewer.run_id == live and {r.id for r in viewer.rows} == {1, 2}, viewer.rows
+            assert viewer.gui_counts.content.startswith("2 tracks"), viewer.gui_counts.content
+            svc.cancel_run(live)  # the stream ends: the panels hold the run's final tracks
+            deadline = time.monotonic() + 20
+            while svc.get_run(live).status == "running" and time.monotonic() < deadline:
+                time.sleep(0.1)
+            time.sleep(0.5)
+            assert {r.id for r in viewer.rows} == {1, 2}
+        finally:
+            viewer.close()
+    finally:
+        svc.close()
