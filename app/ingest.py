@@ -12,7 +12,8 @@ after the last frame's) is logged as an ERROR and the file skipped. The session 
 when it does not exist, and again when it is deleted on the server while the watcher runs (a
 404 for the session: the frame is resent to the new session, logged as a WARNING; if the
 session cannot be made again the watcher stops with `SessionLost`, never dropping frames
-silently). Files whose names the session already holds (``GET /frames`` ``names``: e.g.
+silently). Stopping the watcher (Ctrl-C) ends the session's live run, as the landing page's
+Stop does, so the dashboard no longer shows the session as live. Files whose names the session already holds (``GET /frames`` ``names``: e.g.
 ``--existing`` after a restart of the watcher) are not sent again: one INFO line says how many.
 """
 
@@ -226,6 +227,23 @@ class Ingester:
         """A 404 about the session itself (``session N not found``), not about something else."""
         return f"session {self.session_id} not found" in self._detail(r)
 
+    def finish(self) -> int | None:
+        """End the session's live run (``POST /api/runs/{rid}/cancel``: the frames already sent
+        are processed first), so the dashboard no longer shows the session as live once the
+        watcher stops. Returns the run id, or None when no live run was receiving frames."""
+        if self.session_id is None:
+            return None
+        r = self.client.get(f"/api/sessions/{self.session_id}")
+        if r.status_code == 404:
+            return None
+        r.raise_for_status()
+        rid = r.json().get("live_run_id")
+        if rid is None:
+            return None
+        self.client.post(f"/api/runs/{int(rid)}/cancel").raise_for_status()
+        log.info("live run %s of session %r ended", rid, self.session)
+        return int(rid)
+
     def run(self, stop: Event, poll_s: float = 0.1) -> None:
         """Poll until ``stop`` is set."""
         while not stop.is_set():
@@ -274,4 +292,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         except SessionLost as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 1
+        try:
+            rid = ing.finish()
+        except httpx.HTTPError as exc:
+            print(f"warning: could not end the live run of session {sid} ({exc}); the server "
+                  "ends it on its next restart", file=sys.stderr)
+        else:
+            if rid is not None:
+                print(f"stopped: live run {rid} of session {ing.session_id} ended", flush=True)
     return 0

@@ -217,6 +217,28 @@ def test_ingest_recreates_its_session_when_it_is_deleted(
     assert client.get(f"/api/sessions/{ing.session_id}/frames").json()["names"] == names[1:]
 
 
+def test_ingest_finish_ends_the_live_run(client: TestClient, png_frames: list[bytes], tmp_path: Path) -> None:
+    """Ctrl-C on ``app ingest`` left the session's live run "running" (a red "live" badge in
+    the dashboard) until the server restarted; finishing ends it after its frames."""
+    watch = tmp_path / "sensor"
+    watch.mkdir()
+    ing = Ingester(watch, "robot", client)
+    assert ing.finish() is None  # nothing sent yet: nothing to end
+    assert ing.scan_once() == []
+    names = [f"[2025-06-01 12-30-05-{ms:03d}].png" for ms in (0, 250, 500)]
+    for n, data in zip(names, png_frames, strict=False):
+        (watch / n).write_bytes(data)
+    ing.scan_once()
+    assert ing.scan_once() == names
+    rid = client.get(f"/api/sessions/{ing.session_id}").json()["live_run_id"]
+    assert rid is not None
+    assert ing.finish() == rid
+    assert client.get(f"/api/sessions/{ing.session_id}").json()["live_run_id"] is None
+    run = client.get(f"/api/runs/{rid}").json()
+    assert run["status"] == "done" and run["done"] == 3, run
+    assert ing.finish() is None
+
+
 def test_ingest_existing_skips_frames_the_session_already_holds(
     client: TestClient, png_frames: list[bytes], tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
