@@ -181,7 +181,7 @@ async function startLive() {
       method: "POST", headers: { "Content-Type": "application/json" },
       body: JSON.stringify({ name: `live-${source.name}-${stamp}`, sensor: source.sensor }),
     });
-    // the live pipeline runs the params of the source's newest run (what the viewer showed)
+    // the live pipeline runs the params of the source's newest batch run (what its viewer shows first)
     const shownRun = source.latest_run_id || source.last_run_id;
     if (shownRun) {
       const run = await api(`/api/runs/${shownRun}`);
@@ -222,8 +222,22 @@ async function startLive() {
         if (live.stopped) showStopped(live);
       }
     };
-    state.live.timer = setInterval(tick, 1000 / rate);
-    tick();
+    // paced by a schedule, not setInterval: an interval tick that comes while a frame is still
+    // in flight is skipped and never made up (4 Hz gave 2.4-3 frames/s); here each frame is
+    // due 1/rate after the previous one's due time, sent at once if that has passed
+    const period = 1000 / rate;
+    let due = performance.now();
+    const loop = async () => {
+      const live = state.live;
+      if (!live || live.stopped) return;
+      await tick();
+      if (state.live !== live || live.stopped) return;
+      due += period;
+      const now = performance.now();
+      if (due < now - 1000) due = now; // far behind (a busy machine): no burst to catch up
+      live.timer = setTimeout(loop, Math.max(0, due - now));
+    };
+    loop();
   } catch (e) {
     status.classList.add("err");
     status.textContent = `Could not start: ${e.message}`;
@@ -234,7 +248,7 @@ async function startLive() {
 // gives the final count (showStopped, from the tick), so nothing overwrites it afterwards.
 function stopLive(msg = "stopped", isError = false) {
   const live = state.live;
-  if (live && live.timer) clearInterval(live.timer);
+  if (live && live.timer) clearTimeout(live.timer);
   state.live = null;
   $("#live-start").disabled = false;
   $("#live-stop").disabled = true;

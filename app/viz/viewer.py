@@ -43,6 +43,17 @@ log = logging.getLogger(__name__)
 MIN_RENDER_INTERVAL_S = 0.2
 # a streamed frame whose image layers are late is drawn without them after this long
 LIVE_LAYER_WAIT_S = 0.5
+#: the Layers legend: every colour the map uses (app/viz/draw.py)
+LEGEND = (
+    "**Image**: red = persistent (PaTS s ≥ red_min), blue = transient; yellow tint = Otsu mask; "
+    "purple = exclusion mask.  \n"
+    "**Boxes**: light red = red clusters, orange = occlusion boxes, cyan = candidate clusters.  \n"
+    "**Points**: white = detections (pink: a live red cluster, a standing walker); green = ground "
+    "truth; magenta = +1 s prediction with its 0.3 m tolerance circle.  \n"
+    "**Tracks**: ID label, trail and velocity arrow in the track's own colour (green once "
+    "labelled pedestrian, grey noise, orange unsure); yellow ring = selected track. Click a "
+    "track in the map to select it."
+)
 #: while a live run is shown, its track list, Label and Metrics panels are rebuilt at most this
 #: often (s) from the frames streamed in, and once more when the run ends
 LIVE_TABLES_EVERY_S = 1.0
@@ -608,11 +619,7 @@ class SessionViewer:
                 for key in draw.ALL_LAYERS:
                     self.gui_layers[key] = gui.add_checkbox(draw.LAYER_TITLES[key], initial_value=key in draw.DEFAULT_ON)
                 self.gui_trail = gui.add_slider("Trail length (s)", min=0.5, max=20.0, step=0.5, initial_value=3.0)
-            gui.add_markdown(
-                "Red = persistent (PaTS s ≥ red_min), blue = transient; magenta = +1 s prediction with "
-                "0.3 m tolerance circle; green = ground truth; yellow ring = selected track. "
-                "Click a track in the map to select it."
-            )
+            gui.add_markdown(LEGEND)
 
         @self.gui_play.on_click
         def _(ev: viser.GuiEvent) -> None:
@@ -811,6 +818,7 @@ class SessionViewer:
             self.gui_presenter = gui.add_checkbox("Presenter mode", initial_value=False)
             gui.add_markdown("Clean layers, autoplay loop and large labels for an audience.")
             export = gui.add_button("Export standalone HTML replay", icon=viser.Icon.DOWNLOAD)
+            self.gui_export_status = gui.add_markdown("")
             gui.add_markdown(
                 f"Or download it directly: [replay.html](/viser/s/{self.sid}/replay.html) "
                 "(plays offline in any browser)."
@@ -827,8 +835,14 @@ class SessionViewer:
                 return
             from app.viz.replay import replay_html
 
+            self.gui_export_status.content = f"Building the replay of {len(self.times)} frames ..."
             html = replay_html(self, 0, None, 300)
             ev.client.send_file_download(f"echotrack-session-{self.sid}-replay.html", html.encode("utf-8"))
+            # viser 1.1.1 offers the file as a link in a notification (no automatic download)
+            self.gui_export_status.content = (
+                f"Replay ready ({len(html) / 1e6:.1f} MB): click the file link in the notification "
+                "to save it."
+            )
 
         self._refresh_presets()
         self._refresh_run_dropdown()
@@ -1104,7 +1118,10 @@ class SessionViewer:
         """Which run the labels and the export belong to; a way back to a run with labels."""
         rid = self.run_id
         if rid is None:
-            self.gui_label_run.content = "_No run shown yet: labels belong to a run._"
+            self.gui_label_run.content = (
+                "_No run shown yet: labels belong to a run. Make one in the Tune tab (*Re-run now*, "
+                "or *Load preset* `tracking_tuned`)._"
+            )
             self.gui_show_labelled.visible = False
             return
         name = self.run.get("name")
