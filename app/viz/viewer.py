@@ -387,9 +387,13 @@ class SessionViewer:
                 self.request_render(LIVE_LAYER_WAIT_S if fed else 0.0)
         elif kind in ("run_progress", "run_started") and ev.run_id == self.pending_run_id:
             done = int(ev.payload.get("done", 0))
-            total = max(1, int(ev.payload.get("total", 1)))
+            known = int(ev.payload.get("total", 0))
+            total = max(1, known)
             self.gui_progress.value = 100.0 * done / total  # type: ignore[misc]
-            self.gui_run_status.content = f"Re-running (run {ev.run_id}): {done}/{total} frames"
+            self.gui_run_status.content = (
+                f"Re-running (run {ev.run_id}): {done}/{known} frames" if known > 1
+                else f"Re-running (run {ev.run_id}): starting"
+            )
         elif kind in ("run_done", "run_cancelled", "run_failed") and ev.run_id is not None and ev.run_id == self.run_id and ev.run_id != self.pending_run_id:
             self._refresh_live_tables()  # the run shown (a live one) ended: its final tracks
             self._refresh_run_dropdown()
