@@ -698,9 +698,11 @@ def axis_ticks(sensor: SensorConfig) -> tuple[Label, ...]:
         out.append(Label(key=f"x{xm}", text=f"{xm} m", x=float(xm), y=-0.12))
     for ym in range(1, math.floor(sensor.fov_y[1]) + 1):
         out.append(Label(key=f"y{ym}", text=f"{ym} m", x=sensor.fov_x[0] - 0.3, y=float(ym)))
-    out.append(Label(key="xname", text="x (m) →", x=sensor.fov_x[1] - 0.4, y=-0.3))
+    # the axis name and the sensor's label sit one row below the metre labels, so they stay
+    # apart when presenter mode doubles the font
+    out.append(Label(key="xname", text="x (m) →", x=sensor.fov_x[1] - 0.4, y=-0.42))
     out.append(Label(key="yname", text="y (m) ↑", x=sensor.fov_x[0] - 0.35, y=sensor.fov_y[1] + 0.2))
-    out.append(Label(key="sensor", text="sensor", x=0.0, y=-0.25))
+    out.append(Label(key="sensor", text="sensor", x=0.0, y=-0.42))
     return tuple(out)
 
 
