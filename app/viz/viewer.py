@@ -328,7 +328,7 @@ class SessionViewer:
             except queue.Empty:
                 if self._live_tables_dirty:
                     try:
-                        self._refresh_live_tables()
+                        self._refresh_tables()
                     except Exception:  # noqa: BLE001 - as for events: keep the viewer going
                         log.exception("viewer %s: refreshing the live track list failed", self.sid)
                 continue
@@ -377,7 +377,7 @@ class SessionViewer:
                 self._live_tables_dirty = True
                 tables_due = time.monotonic() - self._live_tables_at >= LIVE_TABLES_EVERY_S
             if tables_due:  # else the event loop catches up once the stream pauses (<= 1 s)
-                self._refresh_live_tables()
+                self._refresh_tables()
             self._update_frame_slider()
             if self.follow_live:
                 cache = self.layer_cache
@@ -391,12 +391,11 @@ class SessionViewer:
             total = max(1, known)
             self.gui_progress.value = 100.0 * done / total  # type: ignore[misc]
             self.gui_run_status.content = (
-                f"Re-running (run {ev.run_id}): {done}/{known} frames" if known > 1
-                else f"Re-running (run {ev.run_id}): starting"
+                f"Re-running (run {ev.run_id}): {done}/{known} frames" if known > 0
+                else f"Re-running (run {ev.run_id}): starting"  # run_started has no total
             )
         elif kind in ("run_done", "run_cancelled", "run_failed") and ev.run_id is not None and ev.run_id == self.run_id and ev.run_id != self.pending_run_id:
-            self._refresh_live_tables()  # the run shown (a live one) ended: its final tracks
-            self._refresh_run_dropdown()
+            self._refresh_tables()  # the run shown (a live one) ended: its final tracks
         elif kind == "run_done":
             if ev.run_id == self.pending_run_id:
                 self.pending_run_id = None
@@ -422,26 +421,20 @@ class SessionViewer:
                     self.labels.pop(tid, None)
                 else:
                     self.labels[tid] = str(lab)
-                self.rows = tables.track_rows(self.results, self.labels)
-            if self.run_id is not None:
-                with self._lock:
-                    results = list(self.results)
-                self._load_metrics(self.run_id, results)
-            self._refresh_panels()
+            self._refresh_tables()
             self.request_render()
 
-    def _refresh_live_tables(self) -> None:
-        """Track list, Label and Metrics panels of the run shown from the results it has now
-        (a live run's grow with every streamed frame; batch runs are loaded whole)."""
+    def _refresh_tables(self) -> None:
+        """Track list, Label and Metrics panels of the run shown from the results and labels it
+        has now (after a label change; a live run's results grow with every streamed frame)."""
         rid = self.run_id
         with self._lock:
             self._live_tables_at = time.monotonic()
             self._live_tables_dirty = False
-            if rid is None:
-                return
             results = list(self.results)
             self.rows = tables.track_rows(results, self.labels)
-        self._load_metrics(rid, results)
+        if rid is not None:
+            self._load_metrics(rid, results)
         self._refresh_panels()
 
     def _on_layer_progress(self, done: int, total: int) -> None:

@@ -115,7 +115,7 @@ def nearest_step(
     out_tracks = tuple(
         Track(  # plain floats, whatever number types the detections carried
             id=tr.id,
-            t=float(t),
+            t=t,
             x=float(tr.x),
             y=float(tr.y),
             vx=float(tr.vx),
