@@ -40,18 +40,25 @@ def state_key(hist: History, end: int) -> Key:
     return b"".join(parts)
 
 
-def tail_keys(hist: History) -> tuple[Key, Key | None]:
-    """`state_key` of the whole history and of all but its last row (None for one row), built
-    from one ``tolist`` of the last two rows when the history has a key (the online hot path)."""
-    n = hist.t.shape[0]
-    if hist.key is None:
-        return state_key(hist, n), (state_key(hist, n - 1) if n >= 2 else None)
-    k = hist.key
+def tail_rows(hist: History) -> tuple[list[float], list[float], list[float], Key, Key | None]:
+    """The last two rows' t, x, y (lists of 1 or 2 values, one ``tolist`` each) and the
+    `state_key` of the whole history and of all but its last row (None for one row); with
+    ``hist.key`` the keys are built from those lists (the online hot path)."""
     t2 = hist.t[-2:].tolist()
     x2 = hist.x[-2:].tolist()
     y2 = hist.y[-2:].tolist()
+    if hist.key is None:
+        n = hist.t.shape[0]
+        return t2, x2, y2, state_key(hist, n), (state_key(hist, n - 1) if n >= 2 else None)
+    k = hist.key
     last = (k, t2[-1], x2[-1], y2[-1])
-    return last, ((k, t2[0], x2[0], y2[0]) if n >= 2 else None)
+    return t2, x2, y2, last, ((k, t2[0], x2[0], y2[0]) if len(t2) == 2 else None)
+
+
+def tail_keys(hist: History) -> tuple[Key, Key | None]:
+    """`state_key` of the whole history and of all but its last row (None for one row)."""
+    _, _, _, last, prev = tail_rows(hist)
+    return last, prev
 
 
 class StateCache(Generic[S]):

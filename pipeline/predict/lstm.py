@@ -32,7 +32,7 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
-from pipeline.predict.cache import Key, tail_keys
+from pipeline.predict.cache import Key, tail_rows
 from pipeline.predict.dataset import (
     DEFAULT_MAX_GAP_S,
     TrackSequence,
@@ -422,10 +422,7 @@ class LSTMPredictor:
         cold_i: list[int] = []
         keys: list[Key] = []
         for i, hist in enumerate(histories):
-            t2 = hist.t[-2:].tolist()
-            x2 = hist.x[-2:].tolist()
-            y2 = hist.y[-2:].tolist()
-            key, prev_key = tail_keys(hist)
+            t2, x2, y2, key, prev_key = tail_rows(hist)
             keys.append(key)
             hit = d.get(key)
             if hit is not None:
