@@ -546,10 +546,7 @@ class Services:
                         f"session {sid}: run {rid} did not stop within {job_timeout_s:g} s "
                         "after cancel; nothing was deleted, try again"
                     ) from exc
-            with self._live_lock:
-                live = self._live.pop(sid, None)
-            if live is not None:
-                live.stop(drain=False)
+            self._stop_live(sid, drain=False)
             with self._cursors_lock:
                 for rid in [r for r, c in self._cursors.items() if c.session_id == sid]:
                     self._cursors.pop(rid, None)
@@ -1114,12 +1111,21 @@ class Services:
         # under the frame lock, so no frame is being queued to the old pipeline meanwhile
         with self.store.frame_lock(sid):
             self.store.set_session_field(sid, "live_params", params.model_dump_json())
-            with self._live_lock:
-                live = self._live.pop(sid, None)
-            if live is not None:  # frames still queued get frame_failed (they stay stored)
-                live.stop(drain=False)
+            live = self._stop_live(sid, drain=False)  # queued frames get frame_failed (stored)
         if live is not None:
             self._live_run_done(sid, live.run_id)
+
+    def _stop_live(self, sid: int, drain: bool, rid: int | None = None) -> LiveSession | None:
+        """Take the session's live pipeline out (only if it runs ``rid``, when given) and stop
+        it (`LiveSession.stop`); the caller holds the session's frame lock, so no frame is
+        queued to it meanwhile. Returns the stopped session, or None when there was none."""
+        with self._live_lock:
+            live = self._live.get(sid)
+            if live is None or (rid is not None and live.run_id != rid):
+                return None
+            self._live.pop(sid)
+        live.stop(drain=drain)
+        return live
 
     def _live_run_done(self, sid: int, rid: int) -> None:
         """Record a stopped live run as done and tell viewers (``run_done``)."""
@@ -1321,14 +1327,7 @@ class Services:
         if row["kind"] == "live":
             sid = int(row["session_id"])
             with self.store.frame_lock(sid):
-                with self._live_lock:
-                    live = self._live.get(sid)
-                    if live is not None and live.run_id == rid:
-                        self._live.pop(sid)
-                    else:
-                        live = None
-                if live is not None:
-                    live.stop(drain=True)
+                live = self._stop_live(sid, drain=True, rid=rid)
             if live is not None:
                 self._live_run_done(sid, rid)
             return self.get_run(rid)
