@@ -6,13 +6,14 @@ VENV := .venv
 VPY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: run test venv bench lint clean
+.PHONY: run test venv bench lint clean lock
 
-$(STAMP): requirements.txt requirements-dev.txt requirements-nodeps.txt pyproject.toml
+# Installs exactly the locked versions (hashes checked); re-runs only when a lock file changes.
+$(STAMP): requirements.lock requirements-nodeps.lock
 	@test -x $(VPY) || $(PY) -m venv $(VENV) || python3 -m venv $(VENV)
-	$(VPY) -m pip install -q -r requirements-dev.txt
-	$(VPY) -m pip install -q --no-deps -r requirements-nodeps.txt
-	$(VPY) -m pip install -q --no-deps -e .
+	$(VPY) -m pip install -q --require-hashes --no-deps -r requirements.lock
+	$(VPY) -m pip install -q --require-hashes --no-deps -r requirements-nodeps.lock
+	$(VPY) -m pip install -q --no-deps --no-build-isolation -e .
 	@touch $(STAMP)
 
 venv: $(STAMP)
@@ -39,3 +40,9 @@ clean:
 .PHONY: samples
 samples: $(STAMP)
 	$(VPY) -m pipeline.sim.samples
+
+# Re-pin every dependency to the newest versions that pyproject.toml's ranges allow (docs/install.md).
+lock: $(STAMP)
+	$(VPY) -m piptools compile -q --extra dev --generate-hashes --strip-extras --allow-unsafe \
+		--upgrade -o requirements.lock pyproject.toml
+	$(VPY) tools/lock_nodeps.py requirements-nodeps.in requirements-nodeps.lock
