@@ -88,7 +88,7 @@ def faint_echoes(
     # work on the (sparse) pixels above the low threshold only: labels, areas, strong members
     w = blurred.shape[1]
     flat = np.flatnonzero(low.view(bool))
-    labs = np.asarray(lab).ravel()[flat]
+    labs = np.asarray(lab, dtype=np.intp).ravel()[flat]
     ok = np.bincount(labs, minlength=n) >= min_pixels
     ok[labs[strong.ravel()[flat]]] = False
     ok[0] = False

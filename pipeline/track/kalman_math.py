@@ -18,6 +18,7 @@ H_POS: F64 = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]])
 def cv_transition(dt: ArrayLike) -> F64:
     """Constant-velocity transition matrix for elapsed time ``dt`` (s): shape (..., 4, 4)."""
     d = np.asarray(dt, dtype=np.float64)
+    F: F64
     if d.ndim == 0:
         F = np.eye(4)
     else:
