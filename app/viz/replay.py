@@ -7,19 +7,45 @@ embeds the recording in the viser client page, which plays it offline in any bro
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from collections.abc import Mapping, Sequence
+from typing import Protocol
 
+import numpy as np
 import viser
+from numpy.typing import NDArray
 
 from app.viz import draw
 from app.viz.quiet import viser_quiet
 from app.viz.scene import SceneLayers, set_top_down_camera
-
-if TYPE_CHECKING:
-    from app.viz.viewer import SessionViewer
+from pipeline.config import SensorConfig
 
 
-def replay_html(viewer: SessionViewer, start: int = 0, stop: int | None = None, max_width: int = 300) -> str:
+class ReplaySource(Protocol):
+    """What a replay reads from a session viewer (`app.viz.viewer.SessionViewer`): its frame
+    times (s), sensor, scene layers shown, the run's frame views and labels, the trail length
+    (s), the ground truth, and the composed image of a frame."""
+
+    @property
+    def times(self) -> Sequence[float]: ...
+    @property
+    def sensor(self) -> SensorConfig: ...
+    @property
+    def scene(self) -> SceneLayers: ...
+    @property
+    def views(self) -> Sequence[draw.FrameView]: ...
+    @property
+    def labels(self) -> Mapping[int, str]: ...
+    @property
+    def trail_seconds(self) -> float: ...
+    @property
+    def _gt_tracks(self) -> Mapping[int, NDArray[np.float64]]: ...
+
+    def _position(self, index: int) -> int | None: ...
+    def _gt_history(self, t: float) -> dict[int, NDArray[np.float64]]: ...
+    def compose(self, index: int) -> NDArray[np.uint8]: ...
+
+
+def replay_html(viewer: ReplaySource, start: int = 0, stop: int | None = None, max_width: int = 300) -> str:
     """HTML document replaying frames [start, stop) of ``viewer``'s run with its current layers."""
     n = len(viewer.times)
     stop = n if stop is None else max(0, min(stop, n))

@@ -1,0 +1,176 @@
+"""The GUI panels' contents: run / preset / track dropdowns, the Label panel (counts, which
+run holds the labels), the plots and the Metrics panel.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from app.viz import tables
+from app.viz.viewer.base import (
+    NONE_OPT,
+)
+from app.viz.viewer.playback import PlaybackMixin
+
+
+class PanelsMixin(PlaybackMixin):
+    """Refreshing the panels from the shown run."""
+
+    def _refresh_panels(self) -> None:
+        self._refresh_run_dropdown()
+        self._refresh_label_panel()
+        self._refresh_plots()
+        self._refresh_metrics()
+        self._update_frame_slider()
+
+    def _refresh_run_dropdown(self) -> None:
+        try:
+            runs = self.backend.runs(self.sid)
+        except LookupError:
+            return
+        opts = tuple(f"run {r['id']} · {r.get('status', '')}" + (f" · {r['name']}" if r.get("name") else "") for r in runs) or (NONE_OPT,)
+        cur = next((o for o in opts if self.run_id is not None and o.startswith(f"run {self.run_id} ")), opts[0])
+        self._suppress = True
+        try:
+            self.gui_run.options = opts
+            self.gui_run.value = cur  # type: ignore[misc]
+        finally:
+            self._suppress = False
+
+    def _refresh_presets(self, select: str | None = None) -> None:
+        names = tuple(self.backend.presets()) or (NONE_OPT,)
+        self.gui_preset_list.options = names
+        if select is not None and select in names:
+            self.gui_preset_list.value = select  # type: ignore[misc]
+
+    def _refresh_track_dropdown(self) -> None:
+        rows = self.rows
+        if self.gui_unlabelled.value:
+            rows = [r for r in rows if r.label is None]
+        opts = (NONE_OPT,) + tuple(str(r.id) for r in rows)
+        if self.selected is not None and str(self.selected) not in opts:
+            opts = opts + (str(self.selected),)
+        self._suppress = True
+        try:
+            self.gui_track.options = opts
+            self.gui_track.value = str(self.selected) if self.selected is not None else NONE_OPT  # type: ignore[misc]
+        finally:
+            self._suppress = False
+
+    def _refresh_label_panel(self) -> None:
+        rows = self.rows
+        self._refresh_track_dropdown()
+        sel = next((r for r in rows if r.id == self.selected), None)
+        if sel is None:
+            self.gui_track_info.content = "_Select a track (click it in the map or pick it here)._"
+        else:
+            self.gui_track_info.content = (
+                f"**ID {sel.id}** · label: **{sel.label or 'unlabelled'}** · {sel.n_points} frames "
+                f"({sel.duration_s:.1f} s) · mean {sel.mean_speed:.2f} m/s · path {sel.path_m:.1f} m  \n"
+                f"Suggested: _{sel.suggestion}_ ({sel.reason}); not applied until you click."
+            )
+        counts = tables.label_counts(rows)
+        share = tables.noise_share(counts)
+        pm = self._pedestrian_prediction_metrics()
+        self.gui_counts.content = (
+            f"{counts['total']} tracks · {counts['pedestrian']} pedestrian · {counts['noise']} noise · "
+            f"{counts['unsure']} unsure · {counts['unlabelled']} unlabelled  \n"
+            f"Noise-ID share: **{tables.fmt(share * 100 if share is not None else None, 1)} %**"
+            + (f"  \n+1 s RMSE / hit rate (pedestrians): {pm}" if pm else "")
+        )
+        self.gui_track_table.content = tables.track_table_md(rows, self.selected)
+        self._refresh_label_run(counts["pedestrian"])
+
+    def _labelled_elsewhere(self) -> int | None:
+        """The run to offer when the run shown has no labels: the run shown before it if that
+        one has labels, else the newest run with labels."""
+        counts = {k: v for k, v in self._label_counts.items() if k != self.run_id}
+        if self.labels or not counts:
+            return None
+        if self.prev_run_id in counts:
+            return self.prev_run_id
+        return max(counts)
+
+    def _refresh_label_run(self, pedestrians: int) -> None:
+        """Which run the labels and the export belong to; a way back to a run with labels."""
+        rid = self.run_id
+        if rid is None:
+            self.gui_label_run.content = (
+                "_No run shown yet: labels belong to a run. Make one in the Tune tab (*Re-run now*, "
+                "or *Load preset* `tracking_tuned`)._"
+            )
+            self.gui_show_labelled.visible = False
+            return
+        name = self.run.get("name")
+        head = f"**Labels of run {rid}**" + (f" ({name})" if name else "") + f": {len(self.labels)} tracks labelled."
+        other = self._labelled_elsewhere()
+        if other is None:
+            self.gui_label_run.content = head + " Labels belong to one run: a re-run has new track IDs and starts unlabelled."
+            self.gui_show_labelled.visible = False
+        else:
+            n = self._label_counts.get(other, 0)
+            self.gui_label_run.content = (
+                f"{head}  \n**Run {other} has {n} labelled track{'s' if n != 1 else ''}**: labels belong to one "
+                "run (track IDs differ between runs), so they are not carried over to this one."
+            )
+            self.gui_show_labelled.label = f"Show run {other} (its {n} label{'s' if n != 1 else ''})"
+            self.gui_show_labelled.visible = True
+        note = "" if pedestrians else " (no pedestrian labels in this run yet: the dataset CSV has only its header)"
+        self.gui_export.content = (
+            f"[Export labelled dataset of run {rid} (CSV)](/api/runs/{rid}/export.csv) · "
+            f"[tracks.csv](/api/runs/{rid}/tracks.csv){note}"
+        )
+
+    def _pedestrian_prediction_metrics(self) -> str:
+        """+1 s RMSE / hit rate on pedestrian-labelled tracks: the backend's scores (this run and
+        the cv / kalman baselines) when present, else the per-frame estimate from the results."""
+        ped = {tid for tid, lab in self.labels.items() if lab == "pedestrian"}
+        if not ped:
+            return ""
+        m = self.metrics.get(self.run_id or -1, {})
+        pred = m.get("prediction") if isinstance(m, dict) else None
+        if isinstance(pred, dict) and pred.get("online"):
+            parts = []
+            for name in ("online", "cv", "kalman"):
+                p = pred.get(name) or {}
+                if p.get("rmse_m") is not None:
+                    hr = p.get("hit_rate")
+                    parts.append(
+                        f"{'this run' if name == 'online' else name} **{p['rmse_m']:.3f} m** / "
+                        f"{tables.fmt(hr * 100 if isinstance(hr, float) else None, 0)} %"
+                    )
+            if parts:
+                return " · ".join(parts)
+        _, err = tables.prediction_errors(self.results, only_ids=ped)
+        good = err[~np.isnan(err)]
+        return f"≈ **{float(np.sqrt(np.mean(good**2))):.3f} m** ({len(good)} frames)" if len(good) else ""
+
+    def _refresh_plots(self) -> None:
+        res = self.results
+        if len(res) < 2:
+            return
+        t, d, k = tables.frame_series(res)
+        self.gui_counts_plot.data = (t, d, k)
+        te, err = tables.prediction_errors(res)
+        ok = ~np.isnan(err)
+        if ok.sum() >= 2:
+            self.gui_err_plot.data = (te[ok], err[ok])
+
+    def _refresh_metrics(self) -> None:
+        rid, prev = self.run_id, self.prev_run_id
+        if rid is None:
+            return
+        cur = self.metrics.get(rid)
+        self.gui_metrics.content = f"#### Run {rid} metrics\n" + tables.metrics_md(cur)
+        if prev is None:
+            try:
+                runs = [r for r in self.backend.runs(self.sid) if r["id"] != rid and r.get("status") == "done"]
+            except LookupError:
+                runs = []
+            if runs:
+                prev = int(runs[-1]["id"])
+        if prev is not None and prev not in self.metrics:
+            self._load_metrics(prev)
+        self.gui_compare.content = tables.compare_md(
+            self.metrics.get(prev) if prev is not None else None, cur, f"run {prev}" if prev else "—", f"run {rid}"
+        )
