@@ -1,5 +1,4 @@
-"""The state and helpers shared by every part of `Services` (see app/services/__init__.py).
-"""
+"""The state and helpers shared by every part of `Services` (see app/services/__init__.py)."""
 
 from __future__ import annotations
 
@@ -47,7 +46,6 @@ class _LayerCursor:
         self.next_index = first_index
         self.last: Any = None
         self.lock = threading.Lock()
-
 
 
 class ServicesCore:

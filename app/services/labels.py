@@ -1,5 +1,7 @@
 """Track labels (pedestrian / noise / unsure): read a run's labels (with history) and store
-them (`set_label`, `set_labels`: validated, all or nothing, ``label_changed`` events).
+them (`set_label`, `set_labels`: validated, all or nothing, ``label_changed`` events; the
+rows are written by `app.store.Store.set_labels`, history kept). The dashboard's Label tab
+calls these through `app.viz.viewer.actions`.
 """
 
 from __future__ import annotations

@@ -86,7 +86,6 @@ def _deep_merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, A
     return out
 
 
-
 class ParamsMixin:
     """Default params, their JSON schema and validation of a request's params."""
 

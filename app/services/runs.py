@@ -147,7 +147,6 @@ def _prefetch(
         yield fr, fut.result()
 
 
-
 class RunsMixin(SessionsMixin):
     """Batch runs and their per-frame results."""
 

@@ -46,7 +46,6 @@ def sample_run_fingerprint(params: Params | None = None) -> str:
     return h.hexdigest()
 
 
-
 class SamplesMixin(UploadsMixin, RunsMixin):
     """The bundled sample sessions."""
 

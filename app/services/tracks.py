@@ -1,5 +1,4 @@
-"""Tracks of a run: its track rows (cached once the run has finished), with their labels.
-"""
+"""Tracks of a run: its track rows (cached once the run has finished), with their labels."""
 
 from __future__ import annotations
 

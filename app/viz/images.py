@@ -34,7 +34,6 @@ class LayerImages:
     blue_mask: NDArray[np.bool_] = field(repr=False)
 
 
-
 def noise_map(masks: Sequence[NDArray[np.bool_]] | NDArray[np.bool_]) -> NDArray[np.float32]:
     """Per-pixel temporal activity (Fig. 11): the share of frames in which a pixel is foreground.
 

@@ -1,5 +1,4 @@
-"""The viewer's shared state, constants and small helpers (see app/viz/viewer/__init__.py).
-"""
+"""The viewer's shared state, constants and small helpers (see app/viz/viewer/__init__.py)."""
 
 from __future__ import annotations
 
@@ -73,7 +72,6 @@ def _slim(result: dict[str, Any]) -> dict[str, Any]:
     # the tables only count the detections (their positions are in the FrameView)
     out["detections"] = (None,) * len(result.get("detections") or ())
     return out
-
 
 
 class ViewerBase:

@@ -1,5 +1,4 @@
-"""The GUI: the View, Tune, Label, Metrics and Demo tabs and their controls (`_build_gui`).
-"""
+"""The GUI: the View, Tune, Label, Metrics and Demo tabs and their controls (`_build_gui`)."""
 
 from __future__ import annotations
 
