@@ -11,12 +11,19 @@ from pipeline.track.types import Track
 
 @dataclass(frozen=True)
 class Prediction:
-    """A +horizon forecast for one track: position (m) at t + horizon_s."""
+    """A +horizon forecast for one track: position (m) at t + horizon_s.
+
+    sigma_m: the forecast's spread, a per-axis 1-sigma (m) of an isotropic Gaussian around
+    (x, y) from the predictor's own uncertainty (the imm filter's mixture covariance); the
+    circle of radius 2.45 sigma_m holds the true position about 95 % of the time. None when
+    the predictor has no spread (cv, kalman, stay, the LSTMs).
+    """
 
     track_id: int
     x: float
     y: float
     horizon_s: float
+    sigma_m: float | None = None
 
 
 @dataclass(frozen=True)

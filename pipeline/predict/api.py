@@ -7,13 +7,13 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from pipeline.predict.cv import ConstantVelocityPredictor
+from pipeline.predict.cv import ConstantVelocityPredictor, StayPutPredictor
 from pipeline.predict.dataset import TrackTable, segment_starts
 from pipeline.predict.kalman import KalmanPredictor
 from pipeline.predict.params import PredictorParams
 from pipeline.predict.types import History, Predictor
 
-KINDS = ("lstm", "cv", "kalman")
+KINDS = ("imm", "lstm", "lstm_dissertation", "cv", "kalman", "stay")
 
 
 def make_predictor(params: PredictorParams) -> Predictor | None:
@@ -26,6 +26,21 @@ def make_predictor(params: PredictorParams) -> Predictor | None:
         return None
     if params.kind == "cv":
         return ConstantVelocityPredictor(params.horizon_s, params.max_gap_s)
+    if params.kind == "stay":
+        return StayPutPredictor(params.horizon_s)
+    if params.kind == "imm":
+        from pipeline.predict.bank import BankPredictor
+        from pipeline.predict.imm import IMMSettings
+
+        i = params.imm
+        members = [IMMSettings(**m.model_dump(), reset_gap_s=params.kalman_reset_gap_s) for m in i.members]
+        return BankPredictor(params.horizon_s, members, forget=i.forget, spread_scale=i.spread_scale)
+    if params.kind == "lstm_dissertation":
+        from pipeline.predict.lstm_dissertation import DissertationLSTMPredictor
+
+        if abs(params.horizon_s - 1.0) > 1e-9:
+            raise ValueError(f"lstm_dissertation forecasts 1.0 s ahead, params ask for {params.horizon_s} s")
+        return DissertationLSTMPredictor.load(params.model_path, max_gap_s=params.max_gap_s)
     if params.kind == "kalman":
         return KalmanPredictor(
             params.horizon_s,
@@ -53,26 +68,45 @@ def make_predictor(params: PredictorParams) -> Predictor | None:
 
 
 def predictor_from_name(name: str, params: PredictorParams | None = None) -> Predictor:
-    """``lstm`` | ``cv`` | ``kalman`` | a checkpoint path -> predictor (CLI helper, the value
+    """A kind of `KINDS` | a checkpoint path -> predictor (CLI helper, the value
     of ``--model``; ``params``: the other predictor settings). ``none`` is refused: the
     commands taking ``--model`` need a predictor."""
     p = params or PredictorParams()
     if name == "none":
         raise ValueError(
-            "--model none: this command needs a predictor; expected lstm, cv, kalman or the "
-            "path of a model checkpoint (.pt)"
+            f"--model none: this command needs a predictor; expected one of {', '.join(KINDS)} "
+            "or the path of a model checkpoint (.pt)"
         )
     if name in KINDS:
         pr = make_predictor(p.model_copy(update={"kind": name}))
     else:
         if not Path(name).is_file():
             raise ValueError(
-                f"--model {name}: not lstm, cv, kalman or an existing model file (.pt; relative "
-                "paths are resolved from the working directory)"
+                f"--model {name}: not one of {', '.join(KINDS)} nor an existing model file (.pt; "
+                "relative paths are resolved from the working directory)"
             )
-        pr = make_predictor(p.model_copy(update={"kind": "lstm", "model_path": name}))
+        kind = "lstm"
+        if name.endswith(".pt"):
+            import torch
+
+            try:
+                ck = torch.load(name, map_location="cpu", weights_only=True)
+                if isinstance(ck, dict) and str(ck.get("format", "")).startswith("echotrack-lstm-dissertation"):
+                    kind = "lstm_dissertation"
+            except Exception:  # noqa: BLE001 - the lstm loader reports unreadable files
+                pass
+        pr = make_predictor(p.model_copy(update={"kind": kind, "model_path": name}))
     assert pr is not None
     return pr
+
+
+def spread_table(predictor: Predictor, table: TrackTable) -> NDArray[np.float64] | None:
+    """(N,) sigma_m of every row's causal forecast (m, per-axis 1-sigma), or None when the
+    predictor has no spread."""
+    fast = getattr(predictor, "table_spread", None)
+    if fast is None:
+        return None
+    return np.asarray(fast(table)[1], dtype=np.float64)
 
 
 def predict_table(predictor: Predictor, table: TrackTable) -> NDArray[np.float64]:

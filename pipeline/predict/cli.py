@@ -11,7 +11,7 @@ import numpy as np
 
 from pipeline.predict.params import LOSSES, SELECT, PredictorParams
 
-MODEL_CHOICES = "lstm | cv | kalman | path of a checkpoint (.pt)"
+MODEL_CHOICES = "imm | lstm | lstm_dissertation | cv | kalman | stay | path of a checkpoint (.pt)"
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -21,8 +21,15 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         description="Train (or with --init fine-tune) the displacement LSTM; seeded, early "
         "stopping on --val, checkpoint with metadata.",
     )
-    p.add_argument("--train", required=True, help="training CSV (t,id,x,y[,vx,vy][,x_1s,y_1s,...])")
-    p.add_argument("--val", required=True, help="validation CSV (early stopping, metrics)")
+    p.add_argument(
+        "--recipe", choices=("default", "dissertation"), default="default",
+        help="dissertation: the published Table III model (absolute x, y, vx, vy inputs with "
+        "x/3, (y-0.1)/3.5, v/5, 4 x 80 LSTM, masked MSE, at most 5 epochs) as the "
+        "lstm_dissertation kind; --train/--val default to 90 / 30 min of simulate-trajectories "
+        "(seeds 1 / 2); the other options are the recipe's (only --seed, --threads apply)",
+    )
+    p.add_argument("--train", default=None, help="training CSV (t,id,x,y[,vx,vy][,x_1s,y_1s,...])")
+    p.add_argument("--val", default=None, help="validation CSV (early stopping, metrics)")
     p.add_argument("--out", required=True, help="checkpoint to write (.pt)")
     p.add_argument("--init", default=None, help="checkpoint to fine-tune from")
     p.add_argument("--seed", type=int, default=0)
@@ -64,14 +71,29 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
     e = sub.add_parser(
         "evaluate-prediction",
-        help="RMSE and hit rate of a predictor (an LSTM checkpoint, lstm, cv or kalman) beside cv and kalman",
+        help="the prediction table: every predictor on real-trajectory validation (5 conditions), "
+        "simulated validation and held-out pipeline tracks; or, with --data, one CSV",
+        description="Without --data: RMSE / hit (<= 0.30 m) of every predictor (1 s, causal) on "
+        "the UCY validation people in five conditions, 30 min of simulated validation and, with "
+        "--tracks or --heldout-work, pipeline tracks of held-out rendered sessions; prints the "
+        "markdown table and the default the selection rule picks (docs/prediction.md). With "
+        "--data: --model beside the cv and kalman baselines on one labelled CSV.",
     )
     e.add_argument(
-        "--model", default="lstm",
-        help=f"{MODEL_CHOICES} (default lstm: the shipped model); its row is labelled by the "
-        "predictor's name (lstm, cv, kalman), beside the cv and kalman baselines",
+        "--model", default=None,
+        help=f"with --data: {MODEL_CHOICES} (default: the default kind, PredictorParams().kind)",
     )
-    e.add_argument("--data", required=True, help="labelled CSV (x_1s,y_1s columns, or self-labelled)")
+    e.add_argument("--data", default=None, help="labelled CSV (x_1s,y_1s columns, or self-labelled)")
+    e.add_argument("--tracks", nargs="*", default=(), help="labelled pipeline-track CSVs (label-tracks output) for the held-out row")
+    e.add_argument(
+        "--heldout-work", default=None,
+        help="folder to render, track (--heldout-params) and label the held-out sessions in "
+        "(lab, corridor, crowd, stop_and_go, seed 901, 60 s; reused when present)",
+    )
+    e.add_argument("--heldout-params", default="pipeline/profiles/tracking_tuned.json",
+                   help="params of `track` for the held-out sessions ('' = package defaults)")
+    e.add_argument("--sim-minutes", type=float, default=30.0, help="simulated validation minutes (0: skip)")
+    e.add_argument("--predictors", default=None, help="comma-separated kinds (default: all)")
     e.add_argument("--label", choices=("auto", "columns", "self"), default="auto")
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.set_defaults(func=_evaluate)
@@ -91,7 +113,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     q.add_argument(
         "--model", default=None,
         help=f"{MODEL_CHOICES}; default: the --params file's predictor.kind (and model_path), "
-        "else lstm (the shipped model)",
+        "else the default kind (PredictorParams().kind)",
     )
     q.add_argument(
         "--params", default=None,
@@ -129,7 +151,39 @@ def init_loss(init: str | None, loss: str | None, mse_weight: float | None) -> t
     return (loss or "mse"), (mse_weight or 0.0)
 
 
+def _train_dissertation(args: argparse.Namespace) -> int:
+    from pipeline.predict.benchmark import sim_validation
+    from pipeline.predict.dataset import build_sequences
+    from pipeline.predict.lstm_dissertation import DissertationRecipe, save, train_dissertation
+
+    def seqs(path: str | None, minutes: float, seed: int, role: str) -> tuple[list, str]:  # type: ignore[type-arg]
+        if path is not None:
+            from pipeline.predict.dataset import read_tracks_csv
+
+            return build_sequences(read_tracks_csv(path, confirmed_only=True)), path
+        return build_sequences(sim_validation(minutes, seed, velocities=True)), (
+            f"simulate-trajectories --minutes {minutes:g} --seed {seed} ({role})"
+        )
+
+    tr, tr_src = seqs(args.train, 90.0, 1, "training")
+    va, va_src = seqs(args.val, 30.0, 2, "validation")
+    model, rec = train_dissertation(tr, va, DissertationRecipe(seed=args.seed, threads=args.threads))
+    meta = {
+        "command": "python -m pipeline " + " ".join(sys.argv[1:]),
+        "data": {"train": tr_src, "val": va_src, "train_sequences": len(tr), "val_sequences": len(va)},
+        "training": rec,
+    }
+    save(args.out, model, meta)
+    print(f"saved {args.out}: best epoch {rec['best_epoch']} of {len(rec['history'])}, "
+          f"{rec['train_time_s']:.0f} s, val RMSE {rec['history'][-1]['val_rmse_m']:.3f} m (last epoch)")
+    return 0
+
+
 def _train(args: argparse.Namespace) -> int:
+    if args.recipe == "dissertation":
+        return _train_dissertation(args)
+    if args.train is None or args.val is None:
+        raise ValueError("train: --train and --val are required (except with --recipe dissertation)")
     from pipeline.predict.evaluate import format_table, train_and_save
     from pipeline.predict.lstm import Arch
     from pipeline.predict.train import TrainConfig
@@ -160,11 +214,29 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _evaluate_all(args: argparse.Namespace) -> int:
+    from pipeline.predict.benchmark import PREDICTORS, evaluate_all, heldout_tracks, markdown
+
+    tracks = [str(t) for t in args.tracks]
+    if args.heldout_work:
+        tracks += [str(p) for p in heldout_tracks(args.heldout_work, args.heldout_params or None)]
+    names = PREDICTORS if args.predictors is None else tuple(n.strip() for n in args.predictors.split(","))
+    ev = evaluate_all(names, tracks=tracks, sim_minutes=args.sim_minutes)
+    if args.json:
+        print(json.dumps(ev, sort_keys=True))
+    else:
+        print(markdown(ev))
+        print(f"\ndefault by the rule (lowest mean real-trajectory RMSE, never above kalman): {ev['default']}")
+    return 0
+
+
 def _evaluate(args: argparse.Namespace) -> int:
+    if args.data is None:
+        return _evaluate_all(args)
     from pipeline.predict.api import predictor_from_name
     from pipeline.predict.evaluate import baselines, evaluate_data, format_table
 
-    model = predictor_from_name(args.model)
+    model = predictor_from_name(args.model or PredictorParams().kind)
     preds = {model.name: model, **{k: v for k, v in baselines().items() if k != model.name}}
     ev = evaluate_data(args.data, preds, label=args.label)
     if ev["labelled_rows"] == 0:
@@ -182,7 +254,7 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def _predict(args: argparse.Namespace) -> int:
-    from pipeline.predict.api import predict_table, predictor_from_name
+    from pipeline.predict.api import predict_table, predictor_from_name, spread_table
     from pipeline.predict.dataset import read_tracks_csv, split_unreported, write_rows
 
     settings = PredictorParams()
@@ -197,16 +269,19 @@ def _predict(args: argparse.Namespace) -> int:
                 f"{args.params}: predictor.kind: 'none' runs no predictor; predict needs one "
                 f"(give --model {MODEL_CHOICES}, or another kind)"
             )
-        name = settings.model_path if settings.kind == "lstm" and settings.model_path else settings.kind
+        lstm_kinds = ("lstm", "lstm_dissertation")
+        name = settings.model_path if settings.kind in lstm_kinds and settings.model_path else settings.kind
     predictor = predictor_from_name(name, settings)
     full = read_tracks_csv(args.tracks)
     has_status = "status" in full.header
     table = split_unreported(full.confirmed(), full) if has_status else full
     pred = predict_table(predictor, table)
+    sigma = spread_table(predictor, table)
     by_row = {int(r): k for k, r in enumerate(table.row)}
     header = list(full.header)
     cols = []
-    for c in ("x_pred_1s", "y_pred_1s"):
+    names = ("x_pred_1s", "y_pred_1s") + (("sigma_pred_1s",) if sigma is not None else ())
+    for c in names:
         if c not in header:
             header.append(c)
         cols.append(header.index(c))
@@ -218,6 +293,8 @@ def _predict(args: argparse.Namespace) -> int:
         k = by_row.get(r)
         cells[cols[0]] = "" if k is None else f"{pred[k, 0]:.4f}"
         cells[cols[1]] = "" if k is None else f"{pred[k, 1]:.4f}"
+        if sigma is not None:
+            cells[cols[2]] = "" if k is None else f"{sigma[k]:.4f}"
         rows_out[r] = cells
     write_rows(args.out, [header, *rows_out])
     ok = int(np.isfinite(pred).all(axis=1).sum())

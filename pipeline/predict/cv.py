@@ -53,3 +53,23 @@ class ConstantVelocityPredictor:
         """(N, 2) causal prediction for every row of a table (same rule as :meth:`predict`)."""
         vx, vy = velocities_of(table, self.max_gap_s)
         return np.stack([table.x + vx * self.horizon_s, table.y + vy * self.horizon_s], axis=1)
+
+
+class StayPutPredictor:
+    """x(t + h) = x(t): the last position (the no-forecast reference)."""
+
+    name = "stay"
+
+    def __init__(self, horizon_s: float = 1.0) -> None:
+        self.horizon_s = float(horizon_s)
+
+    def predict(self, histories: Sequence[History]) -> NDArray[np.float64]:
+        """(N, 2) last positions (m)."""
+        out = np.empty((len(histories), 2))
+        for i, h in enumerate(histories):
+            out[i] = (h.x[-1], h.y[-1])
+        return out
+
+    def predict_table(self, table: TrackTable) -> NDArray[np.float64]:
+        """(N, 2) each row's own position."""
+        return np.stack([table.x, table.y], axis=1)

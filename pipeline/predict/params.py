@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from pipeline.paramsbase import ParamsModel
 
@@ -17,11 +17,48 @@ SELECT = ("loss", "hit")
 DEFAULT_MODEL_PATH = Path(__file__).with_name("default_lstm.pt")
 
 
+class IMMMember(ParamsModel):
+    """One walk/stand IMM filter of the ``imm`` bank (`pipeline.predict.imm`)."""
+
+    accel_std: float = Field(gt=0.0, le=100.0, description="walk mode white acceleration (m/s^2)")
+    meas_std: float = Field(gt=0.0, le=10.0, description="centroid noise per axis (m)")
+    stand_std: float = Field(gt=0.0, le=10.0, description="standing sway (m per sqrt(s))")
+    start_vel_std: float = Field(gt=0.0, le=10.0, description="speed a stander may start with (m/s)")
+    rate_stop: float = Field(gt=0.0, le=100.0, description="walk -> stand rate (1/s)")
+    rate_start: float = Field(gt=0.0, le=100.0, description="stand -> walk rate (1/s)")
+
+
+# tuned by `python -m pipeline.predict.tune_filters` on the UCY training people (docs/prediction.md)
+IMM_MEMBERS: tuple[dict[str, float], ...] = (
+    {"accel_std": 0.6501, "meas_std": 0.0027, "stand_std": 0.0052, "start_vel_std": 0.0703, "rate_stop": 0.0249, "rate_start": 3.6889},
+    {"accel_std": 0.2812, "meas_std": 0.05, "stand_std": 0.0265, "start_vel_std": 0.0657, "rate_stop": 0.0619, "rate_start": 0.1862},
+    {"accel_std": 0.1929, "meas_std": 0.14, "stand_std": 0.0124, "start_vel_std": 0.0352, "rate_stop": 0.2305, "rate_start": 0.4706},
+    {"accel_std": 0.4888, "meas_std": 0.1396, "stand_std": 0.01, "start_vel_std": 0.1161, "rate_stop": 0.0867, "rate_start": 3.6889},
+    {"accel_std": 0.2, "meas_std": 0.3, "stand_std": 0.01, "start_vel_std": 0.1658, "rate_stop": 0.1769, "rate_start": 2.6349},
+)
+
+
+class IMMParams(ParamsModel):
+    """The ``imm`` predictor: a bank of walk/stand IMM filters weighted by their likelihood
+    (`pipeline.predict.bank`). forget: per-row decay of the members' log-weights;
+    spread_scale: calibration factor of sigma_m (95 % of the tuning rows' errors within
+    2.45 sigma_m)."""
+
+    members: tuple[IMMMember, ...] = Field(
+        default_factory=lambda: tuple(IMMMember(**m) for m in IMM_MEMBERS), min_length=1
+    )
+    forget: float = Field(default=0.95, gt=0.0, le=1.0)
+    spread_scale: float = Field(default=1.0, gt=0.0, le=100.0)
+
+
 class PredictorParams(ParamsModel):
     """Which predictor runs online in the pipeline, and the baselines' settings.
 
-    kind: "lstm" (the shipped or a given checkpoint), "cv" (constant velocity), "kalman"
-    (constant-velocity Kalman filter over the history) or "none" (no prediction).
+    kind: "imm" (walk/stand interacting-multiple-model filter, the default: best on real
+    motion, docs/prediction.md), "lstm" (the shipped or a given checkpoint), "lstm_dissertation"
+    (the dissertation's Table III model, shipped checkpoint or ``model_path``), "cv" (constant
+    velocity), "kalman" (constant-velocity Kalman filter over the history), "stay" (the last
+    position) or "none" (no prediction). imm: the imm filter's settings.
     max_gap_s: a step longer than this between two rows of a track is a time gap (missed
     frames); 0.375 s = 1.5 frames at 4 Hz. Sequences are split there and never treated as
     continuous. An LSTM checkpoint carries the value it was trained with, and ``lstm`` refuses
@@ -30,10 +67,20 @@ class PredictorParams(ParamsModel):
     longer than this restarts the filter.
     """
 
-    kind: Literal["lstm", "cv", "kalman", "none"] = "lstm"
+    kind: Literal["imm", "lstm", "lstm_dissertation", "cv", "kalman", "stay", "none"] = "imm"
     model_path: str | None = Field(default=None, description="LSTM checkpoint; None = the shipped default")
     horizon_s: float = Field(default=1.0, gt=0.0, le=10.0)
     max_gap_s: float = Field(default=0.375, gt=0.0, le=60.0, description="longer steps are gaps (s)")
-    kalman_accel_std: float = Field(default=4.0, gt=0.0, le=100.0, description="m/s^2")
+    kalman_accel_std: float = Field(default=0.5, gt=0.0, le=100.0, description="m/s^2")
     kalman_meas_std: float = Field(default=0.2, gt=0.0, le=10.0, description="m")
     kalman_reset_gap_s: float = Field(default=2.0, gt=0.0, le=600.0, description="s")
+    imm: IMMParams = Field(default_factory=IMMParams)
+
+    @model_validator(mode="after")
+    def _model_path_needs_a_model(self) -> PredictorParams:
+        if self.model_path is not None and self.kind not in ("lstm", "lstm_dissertation"):
+            raise ValueError(
+                f"model_path {self.model_path!r} is only read by kind lstm or lstm_dissertation; "
+                f"kind is {self.kind!r} (set kind, or model_path null)"
+            )
+        return self

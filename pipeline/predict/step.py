@@ -71,7 +71,8 @@ def predict_step(
 
     tracks: the tracker's confirmed tracks of the frame (status "confirmed" = hit, "coasting" =
     missed); predictor: None = histories only, no forecasts. Returns the new state and one
-    `Prediction` per hit track ID (empty without a predictor or without hit tracks).
+    `Prediction` per hit track ID (empty without a predictor or without hit tracks); its
+    ``sigma_m`` comes from the predictor's ``predict_spread`` when it has one.
     """
     live = {tr.id for tr in tracks}
     hists: dict[int, History] = {k: h for k, h in state.histories.items() if k in live}
@@ -81,9 +82,17 @@ def predict_step(
     new = PredictState(MappingProxyType(hists), state.history_len)
     if predictor is None or not hit:
         return new, {}
-    xy = predictor.predict([hists[tr.id] for tr in hit])
+    hs = [hists[tr.id] for tr in hit]
+    spread = getattr(predictor, "predict_spread", None)
+    sig: list[float | None]
+    if spread is not None:
+        xy, sg = spread(hs)
+        sig = [float(v) for v in sg.tolist()]
+    else:
+        xy = predictor.predict(hs)
+        sig = [None] * len(hit)
     h = predictor.horizon_s
     return new, {
-        tr.id: Prediction(track_id=tr.id, x=float(xy[i, 0]), y=float(xy[i, 1]), horizon_s=h)
+        tr.id: Prediction(track_id=tr.id, x=float(xy[i, 0]), y=float(xy[i, 1]), horizon_s=h, sigma_m=sig[i])
         for i, tr in enumerate(hit)
     }

@@ -136,7 +136,7 @@ def test_predict_skips_coasting_rows_like_track(tmp_path: Path, capsys: pytest.C
     assert main(["predict", str(src), "--out", str(out), "--params", str(p)]) == 0
     assert _read(out)[4]["x_pred_1s"] == "2.0000"
     capsys.readouterr()
-    p.write_text(json.dumps({"predictor": {"model_path": "no_such_site.pt"}}))
+    p.write_text(json.dumps({"predictor": {"kind": "lstm", "model_path": "no_such_site.pt"}}))
     assert main(["predict", str(src), "--out", str(out), "--params", str(p)]) == 2
     assert capsys.readouterr().err.startswith(f"error: {p}: predictor.model_path: file 'no_such_site.pt' not found")
 
@@ -188,7 +188,7 @@ def test_model_none_is_refused_alike_and_rows_are_named_by_predictor(
     rng = np.random.default_rng(3)
     data = tmp_path / "va.csv"
     write_csv(str(data), curved_table(rng, 4, 20, noise=0.02), with_targets=True)
-    msg = "error: --model none: this command needs a predictor; expected lstm, cv, kalman or the path of a model checkpoint (.pt)\n"
+    msg = "error: --model none: this command needs a predictor; expected one of imm, lstm, lstm_dissertation, cv, kalman, stay or the path of a model checkpoint (.pt)\n"
     assert main(["predict", str(data), "--out", str(tmp_path / "o.csv"), "--model", "none"]) == 2
     assert capsys.readouterr().err == msg
     assert main(["evaluate-prediction", "--model", "none", "--data", str(data)]) == 2
