@@ -17,55 +17,86 @@ the bank's ``spread_scale``. A restart of the filter (gap > reset_gap_s) resets 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import NDArray
 
 from pipeline.predict.cache import StateCache, state_key, tail_keys
 from pipeline.predict.dataset import TrackTable, segment_starts
-from pipeline.predict.imm import NCOL, IMMSettings, imm_forecast, imm_init, imm_step_ll
+from pipeline.predict.imm import (
+    NCOL,
+    IMMSettings,
+    SettingsArrays,
+    imm_forecast,
+    imm_init,
+    imm_step_ll,
+)
 from pipeline.predict.types import History
 
 FloatArray = NDArray[np.float64]
+FORECAST_ACCEL_STD = 0.5  # m/s^2: the spread's unknown acceleration over the horizon (the tuned kalman's)
 
 
-def bank_init(t: FloatArray, x: FloatArray, y: FloatArray, members: Sequence[IMMSettings]) -> FloatArray:
-    """(B, K * NCOL + K) states after a first measurement (equal weights)."""
-    k = len(members)
-    parts = [imm_init(t, x, y, m) for m in members]
-    return np.concatenate(parts + [np.zeros((t.shape[0], k))], axis=1)
+def _settings(members: tuple[IMMSettings, ...], b: int, memo: dict[int, SettingsArrays]) -> SettingsArrays:
+    got = memo.get(b)
+    if got is None:
+        got = SettingsArrays.tile(tuple(replace(m, spread_scale=1.0) for m in members), b)
+        if len(memo) > 64:
+            memo.clear()
+        memo[b] = got
+    return got
+
+
+def bank_init(t: FloatArray, x: FloatArray, y: FloatArray, members: tuple[IMMSettings, ...],
+              memo: dict[int, SettingsArrays] | None = None) -> FloatArray:
+    """(B, K * NCOL + K) states after a first measurement (equal weights): per track the K
+    members' IMM states (member k in columns k * NCOL .. (k + 1) * NCOL) then K log-weights."""
+    b, k = t.shape[0], len(members)
+    s = _settings(members, b, {} if memo is None else memo)
+    rep = np.repeat
+    st = imm_init(rep(t, k), rep(x, k), rep(y, k), s).reshape(b, k * NCOL)
+    return np.concatenate([st, np.zeros((b, k))], axis=1)
 
 
 def bank_step(st: FloatArray, t: FloatArray, x: FloatArray, y: FloatArray,
-              members: Sequence[IMMSettings], forget: float) -> FloatArray:
-    """One row for B tracks (see :func:`pipeline.predict.imm.imm_step`)."""
-    k = len(members)
+              members: tuple[IMMSettings, ...], forget: float,
+              memo: dict[int, SettingsArrays] | None = None) -> FloatArray:
+    """One row for B tracks (see :func:`pipeline.predict.imm.imm_step`): all B x K member
+    filters in one array step, then the weights."""
+    b, k = t.shape[0], len(members)
+    s = _settings(members, b, {} if memo is None else memo)
+    rep = np.repeat
+    sub = st[:, : k * NCOL].reshape(b * k, NCOL)
+    new, ll, reset = imm_step_ll(sub, rep(t, k), rep(x, k), rep(y, k), s)
+    lw = st[:, k * NCOL :] * forget + ll.reshape(b, k)
+    lw[reset.reshape(b, k)[:, 0]] = 0.0  # every member restarts together (same reset rule)
     out = np.empty_like(st)
-    lw = st[:, k * NCOL :] * forget
-    for j, m in enumerate(members):
-        sub, ll, reset = imm_step_ll(st[:, j * NCOL : (j + 1) * NCOL], t, x, y, m)
-        out[:, j * NCOL : (j + 1) * NCOL] = sub
-        lw[:, j] += ll
-    lw[reset] = 0.0  # every member restarts together (same reset rule)
+    out[:, : k * NCOL] = new.reshape(b, k * NCOL)
     out[:, k * NCOL :] = lw - lw.max(axis=1, keepdims=True)
     return out
 
 
-def bank_forecast(st: FloatArray, h: float, members: Sequence[IMMSettings], spread_scale: float) -> tuple[FloatArray, FloatArray]:
-    """(B, 2) weighted-mean positions at t + h and (B,) sigma_m (m, per-axis 1-sigma)."""
-    k = len(members)
+def bank_forecast(st: FloatArray, h: float, members: tuple[IMMSettings, ...], spread_scale: float,
+                  memo: dict[int, SettingsArrays] | None = None,
+                  forecast_accel_std: float | None = FORECAST_ACCEL_STD) -> tuple[FloatArray, FloatArray]:
+    """(B, 2) weighted-mean positions at t + h and (B,) sigma_m (m, per-axis 1-sigma).
+
+    The spread's motion term is the same for every member (``forecast_accel_std``), so a
+    member that filters with a high accel_std (the clean-track one) does not claim a wider
+    future than a noisy-track one: sigma_m grows with the state uncertainty, i.e. with the
+    track's noise and short history."""
+    b, k = st.shape[0], len(members)
+    s = _settings(members, b, {} if memo is None else memo)
+    xy, sg = imm_forecast(st[:, : k * NCOL].reshape(b * k, NCOL), h, s, forecast_accel_std)
+    xy = xy.reshape(b, k, 2)
+    var = (sg * sg).reshape(b, k)
     lw = st[:, k * NCOL :]
     w = np.exp(lw - lw.max(axis=1, keepdims=True))
     w /= w.sum(axis=1, keepdims=True)
-    means = []
-    vars_ = []
-    for j, m in enumerate(members):
-        xy, sg = imm_forecast(st[:, j * NCOL : (j + 1) * NCOL], h, m)
-        means.append(xy)
-        vars_.append((sg / m.spread_scale) ** 2)
-    mean = sum(w[:, j, None] * means[j] for j in range(k))
-    var = sum(w[:, j] * (vars_[j] + 0.5 * ((means[j] - mean) ** 2).sum(axis=1)) for j in range(k))
-    return np.asarray(mean), spread_scale * np.sqrt(np.asarray(var))
+    mean = np.einsum("bk,bkc->bc", w, xy)
+    d2 = 0.5 * ((xy - mean[:, None, :]) ** 2).sum(axis=2)
+    return mean, spread_scale * np.sqrt((w * (var + d2)).sum(axis=1))
 
 
 class BankPredictor:
@@ -82,15 +113,16 @@ class BankPredictor:
         self.forget = float(forget)
         self.spread_scale = float(spread_scale)
         self._cache: StateCache[FloatArray] = StateCache()
+        self._memo: dict[int, SettingsArrays] = {}
 
     def _init(self, t: FloatArray, x: FloatArray, y: FloatArray) -> FloatArray:
-        return bank_init(t, x, y, self.members)
+        return bank_init(t, x, y, self.members, self._memo)
 
     def _step(self, st: FloatArray, t: FloatArray, x: FloatArray, y: FloatArray) -> FloatArray:
-        return bank_step(st, t, x, y, self.members, self.forget)
+        return bank_step(st, t, x, y, self.members, self.forget, self._memo)
 
     def _forecast(self, st: FloatArray) -> tuple[FloatArray, FloatArray]:
-        return bank_forecast(st, self.horizon_s, self.members, self.spread_scale)
+        return bank_forecast(st, self.horizon_s, self.members, self.spread_scale, self._memo)
 
     def predict_spread(self, histories: Sequence[History]) -> tuple[FloatArray, FloatArray]:
         """(N, 2) positions (m) at t_last + horizon and (N,) sigma_m (m). States are cached
@@ -180,3 +212,6 @@ class IMMPredictor(BankPredictor):
         s = settings or IMMSettings()
         super().__init__(horizon_s, (s,), forget=1.0, spread_scale=s.spread_scale)
         self.settings = s
+
+    def _forecast(self, st: FloatArray) -> tuple[FloatArray, FloatArray]:
+        return bank_forecast(st, self.horizon_s, self.members, self.spread_scale, self._memo, None)

@@ -59,13 +59,14 @@ def frame_cost_ms(
 
 
 def bench(args: argparse.Namespace) -> dict[str, Any]:
-    """``predict_ms_50_tracks`` (CPU ms; wall ms beside) per predictor, and the default LSTM's
-    training time as recorded in its checkpoint (not retrained here)."""
+    """``predict_ms_50_tracks`` (CPU ms; wall ms beside) per predictor (``..._default``: the
+    default kind's, the figure with the 2 ms budget), and the shipped LSTM's training time as
+    recorded in its checkpoint (not retrained here)."""
     out: dict[str, Any] = {}
     ms: dict[str, float] = {}
     wall: dict[str, float] = {}
     seed = int(getattr(args, "seed", 7))
-    for kind in ("cv", "kalman", "lstm"):
+    for kind in ("cv", "kalman", "imm", "lstm", "lstm_dissertation"):
         pr = make_predictor(PredictorParams(kind=kind))  # type: ignore[arg-type]
         assert pr is not None
         c, w = frame_cost_ms(pr, seed=seed)
@@ -80,4 +81,5 @@ def bench(args: argparse.Namespace) -> dict[str, Any]:
     out["predict_ms_50_tracks"] = ms
     out["predict_wall_ms_50_tracks"] = wall
     out["predictor_default"] = PredictorParams().kind
+    out["predict_ms_50_tracks_default"] = ms[PredictorParams().kind]
     return out

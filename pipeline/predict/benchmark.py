@@ -160,3 +160,30 @@ def markdown(ev: Mapping[str, Any]) -> str:
         + " | ".join(f"**{mean_real_rmse(rows, n):.3f}**" for n in names) + " |"
     )
     return "\n".join(lines)
+
+
+def plot(ev: Mapping[str, Any], path: str | Path) -> None:
+    """PNG of RMSE and hit rate per real-trajectory condition, one line per predictor."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = {k: ev["rows"][k] for k in ev.get("order", ev["rows"]) if k.startswith(REAL)}
+    names = [n for n in PREDICTORS if n in next(iter(rows.values()))]
+    labels = [k[len(REAL) + 2 :].replace(", noise", ",\nnoise") for k in rows]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for n in names:
+        style = {"lw": 2.5} if n == ev.get("default") else {"lw": 1.2}
+        axes[0].plot(labels, [rows[k][n]["rmse_m"] for k in rows], marker="o", label=n, **style)
+        axes[1].plot(labels, [100 * rows[k][n]["hit_rate"] for k in rows], marker="o", label=n, **style)
+    axes[0].set_ylabel("RMSE at +1 s (m)")
+    axes[1].set_ylabel("hit rate, error <= 0.30 m (%)")
+    for a in axes:
+        a.grid(alpha=0.3)
+        a.tick_params(axis="x", labelsize=8)
+    axes[0].legend(fontsize=8)
+    fig.suptitle("Real-trajectory validation (UCY validation people, 4 Hz, field of view)")
+    fig.tight_layout()
+    fig.savefig(str(path), dpi=90)
+    plt.close(fig)

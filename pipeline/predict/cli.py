@@ -94,6 +94,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="params of `track` for the held-out sessions ('' = package defaults)")
     e.add_argument("--sim-minutes", type=float, default=30.0, help="simulated validation minutes (0: skip)")
     e.add_argument("--predictors", default=None, help="comma-separated kinds (default: all)")
+    e.add_argument("--plot", default=None, help="also write a PNG of the real-trajectory rows")
     e.add_argument("--label", choices=("auto", "columns", "self"), default="auto")
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.set_defaults(func=_evaluate)
@@ -222,6 +223,10 @@ def _evaluate_all(args: argparse.Namespace) -> int:
         tracks += [str(p) for p in heldout_tracks(args.heldout_work, args.heldout_params or None)]
     names = PREDICTORS if args.predictors is None else tuple(n.strip() for n in args.predictors.split(","))
     ev = evaluate_all(names, tracks=tracks, sim_minutes=args.sim_minutes)
+    if args.plot:
+        from pipeline.predict.benchmark import plot
+
+        plot(ev, args.plot)
     if args.json:
         print(json.dumps(ev, sort_keys=True))
     else:

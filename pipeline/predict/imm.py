@@ -63,7 +63,33 @@ class IMMSettings:
     spread_scale: float = 1.0
 
 
-def imm_init(t: FloatArray, x: FloatArray, y: FloatArray, s: IMMSettings) -> FloatArray:
+@dataclass(frozen=True)
+class SettingsArrays:
+    """`IMMSettings` with one value per state row ((B,) arrays), for stepping rows of
+    different settings (the members of a bank) in one array step."""
+
+    accel_std: FloatArray
+    meas_std: FloatArray
+    stand_std: FloatArray
+    start_vel_std: FloatArray
+    rate_stop: FloatArray
+    rate_start: FloatArray
+    mu_walk0: FloatArray
+    vel_std0: FloatArray
+    reset_gap_s: FloatArray
+    spread_scale: FloatArray
+
+    @classmethod
+    def tile(cls, members: tuple[IMMSettings, ...], b: int) -> SettingsArrays:
+        """Rows b * K + k have member k's settings (K = len(members), b tracks)."""
+        f = cls.__dataclass_fields__
+        return cls(**{k: np.tile(np.array([getattr(m, k) for m in members], dtype=np.float64), b) for k in f})
+
+
+Settings = IMMSettings | SettingsArrays
+
+
+def imm_init(t: FloatArray, x: FloatArray, y: FloatArray, s: Settings) -> FloatArray:
     """(B, NCOL) states after a first measurement at t, x, y (B,)."""
     b = t.shape[0]
     r = s.meas_std**2
@@ -82,7 +108,7 @@ def imm_init(t: FloatArray, x: FloatArray, y: FloatArray, s: IMMSettings) -> Flo
 
 def _axis(
     st: FloatArray, dt: FloatArray, z: FloatArray, cols: tuple[int, int, int, int, int, int, int],
-    w_ww: FloatArray, w_sw: FloatArray, w_ws: FloatArray, w_ss: FloatArray, s: IMMSettings,
+    w_ww: FloatArray, w_sw: FloatArray, w_ws: FloatArray, w_ss: FloatArray, s: Settings,
     out: FloatArray,
 ) -> tuple[FloatArray, FloatArray]:
     """Mix, predict and update one axis; writes ``out``; returns the two modes' innovation
@@ -128,7 +154,7 @@ def _axis(
     return -0.5 * (ew * ew / sw + np.log(sw)), -0.5 * (es * es / ss + np.log(ss))
 
 
-def imm_step(st: FloatArray, t: FloatArray, x: FloatArray, y: FloatArray, s: IMMSettings) -> FloatArray:
+def imm_step(st: FloatArray, t: FloatArray, x: FloatArray, y: FloatArray, s: Settings) -> FloatArray:
     """One row for B tracks: states (B, NCOL), measurement times t and positions x, y (B,)
     -> new states (B, NCOL). Rows after a gap > reset_gap_s (or not after the state's time)
     restart the filter."""
@@ -136,7 +162,7 @@ def imm_step(st: FloatArray, t: FloatArray, x: FloatArray, y: FloatArray, s: IMM
 
 
 def imm_step_ll(
-    st: FloatArray, t: FloatArray, x: FloatArray, y: FloatArray, s: IMMSettings
+    st: FloatArray, t: FloatArray, x: FloatArray, y: FloatArray, s: Settings
 ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
     """:func:`imm_step` plus the measurement's predictive log-likelihood (B,) (up to a
     constant shared by all settings) and the (B,) restart flags."""
@@ -164,15 +190,21 @@ def imm_step_ll(
     out[:, T] = t
     ll = m + np.log(ew + es)
     if reset.any():
-        out[reset] = imm_init(t[reset], x[reset], y[reset], s)
+        out[reset] = imm_init(t, x, y, s)[reset]
         ll[reset] = 0.0
     return out, ll, reset
 
 
-def imm_forecast(st: FloatArray, h: float, s: IMMSettings) -> tuple[FloatArray, FloatArray]:
-    """(B, 2) mixture-mean positions (m) at t + h and (B,) sigma_m (m, per-axis 1-sigma)."""
+def imm_forecast(
+    st: FloatArray, h: float, s: Settings, forecast_accel_std: float | None = None
+) -> tuple[FloatArray, FloatArray]:
+    """(B, 2) mixture-mean positions (m) at t + h and (B,) sigma_m (m, per-axis 1-sigma).
+
+    forecast_accel_std: the white acceleration (m/s^2) the spread assumes over the horizon
+    (None: the filter's own ``accel_std``)."""
     mu = st[:, MU]
-    q = s.accel_std**2 * h**4 * 0.25
+    qa = s.accel_std if forecast_accel_std is None else forecast_accel_std
+    q = qa**2 * h**4 * 0.25
     var = np.zeros(st.shape[0])
     xy = np.empty((st.shape[0], 2))
     for k, (cp, cv, c00, c01, c11, csp, csv) in enumerate(

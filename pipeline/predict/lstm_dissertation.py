@@ -280,12 +280,12 @@ class DissertationLSTMPredictor:
         """(N, 2) positions (m) at t_last + horizon."""
         feats = []
         for h in histories:
-            t = h.t[-self.max_rows :]
-            gaps = np.flatnonzero(np.diff(t) > self.max_gap_s)
-            a = int(gaps[-1]) + 1 if gaps.shape[0] else 0
-            sl = slice(t.shape[0] - (t.shape[0] - a), None)
-            n0 = h.t.shape[0] - t.shape[0]
-            s = slice(n0 + sl.start, None)
+            n = h.t.shape[0]
+            a = max(0, n - self.max_rows)
+            gaps = np.flatnonzero(np.diff(h.t[a:]) > self.max_gap_s)
+            if gaps.shape[0]:
+                a += int(gaps[-1]) + 1  # the last gap-free run only
+            s = slice(a, None)
             feats.append(features(h.t[s], h.x[s], h.y[s], None if h.vx is None else h.vx[s], None if h.vy is None else h.vy[s]))
         threads = torch.get_num_threads()
         torch.set_num_threads(1)

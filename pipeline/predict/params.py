@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field
 
 from pipeline.paramsbase import ParamsModel
 
@@ -48,7 +48,7 @@ class IMMParams(ParamsModel):
         default_factory=lambda: tuple(IMMMember(**m) for m in IMM_MEMBERS), min_length=1
     )
     forget: float = Field(default=0.95, gt=0.0, le=1.0)
-    spread_scale: float = Field(default=1.0, gt=0.0, le=100.0)
+    spread_scale: float = Field(default=0.669, gt=0.0, le=100.0)
 
 
 class PredictorParams(ParamsModel):
@@ -75,12 +75,3 @@ class PredictorParams(ParamsModel):
     kalman_meas_std: float = Field(default=0.2, gt=0.0, le=10.0, description="m")
     kalman_reset_gap_s: float = Field(default=2.0, gt=0.0, le=600.0, description="s")
     imm: IMMParams = Field(default_factory=IMMParams)
-
-    @model_validator(mode="after")
-    def _model_path_needs_a_model(self) -> PredictorParams:
-        if self.model_path is not None and self.kind not in ("lstm", "lstm_dissertation"):
-            raise ValueError(
-                f"model_path {self.model_path!r} is only read by kind lstm or lstm_dissertation; "
-                f"kind is {self.kind!r} (set kind, or model_path null)"
-            )
-        return self

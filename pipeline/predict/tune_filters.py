@@ -3,10 +3,21 @@
 Objective: the mean RMSE (1 s horizon) over the real-trajectory conditions (clean, 0.05 / 0.10
 / 0.15 m noise, 20 % dropped frames with 0.10 m noise) of the UCY *training* people
 (`pipeline.predict.realdata.tuning_tables`); the validation people, on which
-``evaluate-prediction`` reports, are never used. ``kalman``: a grid over accel_std x meas_std;
-``imm``: coordinate descent over its settings from the current defaults (a few passes over a
-multiplicative step set). ``imm``'s spread_scale is then set so that 95 % of the tuning rows'
-errors lie within 2.45 sigma_m. Prints the settings to put into `PredictorParams`.
+``evaluate-prediction`` reports, are never used.
+
+- ``kalman``: a grid over accel_std x meas_std (`KF_ACCEL` x `KF_MEAS`).
+- ``imm`` (the bank, `pipeline.predict.bank`): (1) one IMM filter tuned by coordinate descent
+  (one pass of `STEPS` over its settings) from `IMMSettings`' defaults; (2) from it, one
+  member per noise level (clean, 0.05, 0.10, 0.15 m), each tuned (2 passes) on its own
+  condition starting with meas_std at that level, plus a heavy-smoothing member (meas_std
+  0.3 m, accel_std 0.2 m/s^2); (3) the members tuned jointly as a bank (2 passes, each
+  member's settings x 0.7 / x 1.4); (4) every member's rate_start halved until a standing
+  person with 0.05 m noise is forecast within 0.10 m on >= 98 % of the rows with 1 s of
+  history (the issue's tolerance is 95 %; this costs about 0.3 % of mean RMSE); (5)
+  spread_scale set so that 95 % of the tuning rows' errors lie within 2.45 sigma_m.
+
+Prints the settings that `pipeline.predict.params` holds (IMM_MEMBERS, the kalman defaults).
+Deterministic; runs about 20 min on one core.
 """
 
 from __future__ import annotations
@@ -14,13 +25,13 @@ from __future__ import annotations
 import argparse
 import json
 from collections.abc import Mapping
-from dataclasses import asdict, replace
+from dataclasses import replace
 
 import numpy as np
 
 from pipeline.metrics.prediction import euclidean_errors, rmse
-from pipeline.predict.bank import IMMPredictor
-from pipeline.predict.dataset import TrackTable, targets_of
+from pipeline.predict.bank import BankPredictor, IMMPredictor
+from pipeline.predict.dataset import TrackTable, table_from_arrays, targets_of
 from pipeline.predict.imm import SIGMA_95, IMMSettings
 from pipeline.predict.kalman import KalmanPredictor
 from pipeline.predict.realdata import tuning_tables
@@ -66,10 +77,42 @@ def tune_imm(tables: Mapping[str, TrackTable], start: IMMSettings, passes: int =
     return cur, best
 
 
-def calibrate_spread(tables: Mapping[str, TrackTable], s: IMMSettings, coverage: float = 0.95) -> float:
+def bank_rmse(members: list[IMMSettings], tables: Mapping[str, TrackTable]) -> float:
+    return mean_rmse(BankPredictor(1.0, members).predict_table, tables)
+
+
+def tune_bank(tables: Mapping[str, TrackTable], members: list[IMMSettings], passes: int = 2) -> tuple[list[IMMSettings], float]:
+    """Per-member, per-setting coordinate descent of the whole bank (steps x 0.7, x 1.4)."""
+    best = bank_rmse(members, tables)
+    for _ in range(passes):
+        for j in range(len(members)):
+            for f in IMM_FIELDS:
+                for st in (0.7, 1.4):
+                    cand = list(members)
+                    cand[j] = replace(members[j], **{f: getattr(members[j], f) * st})
+                    r = bank_rmse(cand, tables)
+                    if r < best - 1e-5:
+                        members, best = cand, r
+    return members, best
+
+
+def standing_ok(members: list[IMMSettings], seed: int = 5) -> float:
+    """Share of the rows with >= 1 s of history of 300 standing people (0.05 m noise, 8 s at
+    4 Hz) forecast within 0.10 m of where they stand."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, 8.0, 0.25)
+    n = 300
+    p0 = np.stack([rng.uniform(-3, 3, n), rng.uniform(0.1, 3.6, n)], axis=1)
+    xy = np.repeat(p0, t.shape[0], axis=0) + rng.normal(0.0, 0.05, (n * t.shape[0], 2))
+    tab = table_from_arrays(np.tile(t, n), np.repeat(np.arange(n), t.shape[0]), xy[:, 0], xy[:, 1])
+    err = np.hypot(*(BankPredictor(1.0, members).predict_table(tab) - np.repeat(p0, t.shape[0], axis=0)).T)
+    return float(np.mean(err[np.tile(t, n) >= 1.0] <= 0.10))
+
+
+def calibrate_spread(tables: Mapping[str, TrackTable], members: list[IMMSettings], coverage: float = 0.95) -> float:
     """spread_scale that puts ``coverage`` of the pooled errors within 2.45 sigma_m."""
     ratios = []
-    pr = IMMPredictor(1.0, replace(s, spread_scale=1.0))
+    pr = BankPredictor(1.0, members, spread_scale=1.0)
     for tab in tables.values():
         t1, _ = targets_of(tab, label="auto")
         xy, sg = pr.table_spread(tab)
@@ -78,19 +121,32 @@ def calibrate_spread(tables: Mapping[str, TrackTable], s: IMMSettings, coverage:
     return float(np.quantile(np.concatenate(ratios), coverage))
 
 
+LEVELS = (("clean", 0.02), ("noise 0.05 m", 0.05), ("noise 0.10 m", 0.1), ("noise 0.15 m", 0.15))
+
+
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     ap.add_argument("--seed", type=int, default=3)
-    ap.add_argument("--passes", type=int, default=3)
     args = ap.parse_args(argv)
     tables = tuning_tables(args.seed)
     kf, kr = tune_kalman(tables)
     print(f"kalman: {kf} mean RMSE {kr:.4f} m", flush=True)
-    s, r = tune_imm(tables, IMMSettings(), args.passes)
-    scale = calibrate_spread(tables, s)
-    s = replace(s, spread_scale=round(scale, 3))
-    print(f"imm: mean RMSE {r:.4f} m")
-    print(json.dumps({"kalman": kf, "imm": {k: round(v, 4) for k, v in asdict(s).items()}}, indent=1))
+    s0, r0 = tune_imm(tables, IMMSettings(), 1)
+    print(f"one imm: mean RMSE {r0:.4f} m", flush=True)
+    members = [tune_imm({c: tables[c]}, replace(s0, meas_std=lv), 2)[0] for c, lv in LEVELS]
+    members.append(replace(members[-1], meas_std=0.3, accel_std=0.2))
+    members, rb = tune_bank(tables, members)
+    print(f"bank: mean RMSE {rb:.4f} m", flush=True)
+    while standing_ok(members) < 0.98:
+        members = [replace(m, rate_start=m.rate_start * 0.5) for m in members]
+    print(f"bank after the standing rule: mean RMSE {bank_rmse(members, tables):.4f} m", flush=True)
+    scale = calibrate_spread(tables, members)
+    out = {
+        "kalman": kf,
+        "imm_members": [{k: round(getattr(m, k), 4) for k in IMM_FIELDS} for m in members],
+        "imm_spread_scale": round(scale, 3),
+    }
+    print(json.dumps(out, indent=1))
     return 0
 
 
