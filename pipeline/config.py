@@ -151,13 +151,13 @@ def validate_mapping(cls: type[_M], data: dict[str, Any], path: str | Path, pref
 
 
 def check_file_fields(params: Params, source: str | Path) -> Params:
-    """Refuse params whose file fields name missing files: ``predictor.model_path`` (when the
-    predictor is lstm) and ``detect.exclusion.mask_path``. Relative paths are resolved from
+    """Refuse params whose file fields name missing files: ``predictor.model_path`` (whatever
+    the kind: only lstm and lstm_dissertation read it, but a named file must exist) and
+    ``detect.exclusion.mask_path``. Relative paths are resolved from
     the working directory (not from the params file); the `ConfigFileError` names ``source``
     (the params file), the field and the directory. Returns ``params``."""
     fields: list[tuple[str, str | None]] = [("detect.exclusion.mask_path", params.detect.exclusion.mask_path)]
-    if params.predictor.kind == "lstm":
-        fields.append(("predictor.model_path", params.predictor.model_path))
+    fields.append(("predictor.model_path", params.predictor.model_path))
     for name, value in fields:
         if value is not None and not Path(value).is_file():
             raise ConfigFileError(

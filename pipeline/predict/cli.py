@@ -249,11 +249,11 @@ def _evaluate(args: argparse.Namespace) -> int:
             f"{args.data}: no labelled rows (no confirmed row with a +1 s target, label={args.label}); "
             "expected x_1s,y_1s values or tracks long enough to label themselves"
         )
-    ev["model"] = args.model
+    ev["model"] = args.model or PredictorParams().kind
     if args.json:
         print(json.dumps(ev, sort_keys=True))
     else:
-        print(f"model: {args.model}")
+        print(f"model: {ev['model']}")
         print(format_table(ev))
     return 0
 

@@ -30,11 +30,11 @@ class IMMMember(ParamsModel):
 
 # tuned by `python -m pipeline.predict.tune_filters` on the UCY training people (docs/prediction.md)
 IMM_MEMBERS: tuple[dict[str, float], ...] = (
-    {"accel_std": 0.6501, "meas_std": 0.0027, "stand_std": 0.0052, "start_vel_std": 0.0703, "rate_stop": 0.0249, "rate_start": 3.6889},
-    {"accel_std": 0.2812, "meas_std": 0.05, "stand_std": 0.0265, "start_vel_std": 0.0657, "rate_stop": 0.0619, "rate_start": 0.1862},
-    {"accel_std": 0.1929, "meas_std": 0.14, "stand_std": 0.0124, "start_vel_std": 0.0352, "rate_stop": 0.2305, "rate_start": 0.4706},
+    {"accel_std": 0.6501, "meas_std": 0.0028, "stand_std": 0.0052, "start_vel_std": 0.0703, "rate_stop": 0.0249, "rate_start": 3.6889},
+    {"accel_std": 0.2812, "meas_std": 0.05, "stand_std": 0.0265, "start_vel_std": 0.0656, "rate_stop": 0.0619, "rate_start": 0.1862},
+    {"accel_std": 0.1929, "meas_std": 0.14, "stand_std": 0.0124, "start_vel_std": 0.0352, "rate_stop": 0.2306, "rate_start": 0.4705},
     {"accel_std": 0.4888, "meas_std": 0.1396, "stand_std": 0.01, "start_vel_std": 0.1161, "rate_stop": 0.0867, "rate_start": 3.6889},
-    {"accel_std": 0.2, "meas_std": 0.3, "stand_std": 0.01, "start_vel_std": 0.1658, "rate_stop": 0.1769, "rate_start": 2.6349},
+    {"accel_std": 0.2, "meas_std": 0.3, "stand_std": 0.01, "start_vel_std": 0.1658, "rate_stop": 0.1769, "rate_start": 2.635},
 )
 
 

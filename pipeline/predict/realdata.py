@@ -319,3 +319,44 @@ def validation_tables(seed: int = 1, root: str | Path = UCY_DIR) -> dict[str, Tr
 def tuning_tables(seed: int = 3, root: str | Path = UCY_DIR) -> dict[str, TrackTable]:
     """`condition_tables` of the *training* people (what the filters are tuned on)."""
     return condition_tables(load_split(root)[0], seed, windows_per_10s=1.0)
+
+
+def write_table(table: TrackTable, path: str | Path) -> None:
+    """A table as a dataset CSV (t,id,x,y,x_1s,y_1s; empty label cells = no label), the
+    format `train`, `evaluate-prediction --data` and `predict` read."""
+    from pipeline.predict.dataset import write_rows
+
+    lx, ly = table.targets["x_1s"], table.targets["y_1s"]
+    f = lambda v: "" if not np.isfinite(v) else f"{v:.4f}"  # noqa: E731
+    rows = [["t", "id", "x", "y", "x_1s", "y_1s"]] + [
+        [f"{t:.4f}", i, f"{x:.4f}", f"{y:.4f}", f(a), f(b)]
+        for t, i, x, y, a, b in zip(table.t.tolist(), table.ids, table.x.tolist(), table.y.tolist(),
+                                    lx.tolist(), ly.tolist(), strict=True)
+    ]
+    write_rows(path, rows)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m pipeline.predict.realdata --out DIR``: the real-motion training CSV
+    (augmented, ``real_train.csv``) and one validation CSV per condition (``real_val_*.csv``).
+    Simulated (``simulate-trajectories``) and pipeline-track (``label-tracks``) CSVs have the
+    same columns, so they can be joined with these for training."""
+    import argparse
+    import sys
+
+    ap = argparse.ArgumentParser(description=(main.__doc__ or "").splitlines()[0])
+    ap.add_argument("--out", required=True, help="folder to write the CSVs into")
+    ap.add_argument("--ucy", default=str(UCY_DIR), help="folder with the UCY files")
+    ap.add_argument("--seed", type=int, default=0, help="training augmentation seed (validation: seed 1)")
+    args = ap.parse_args(argv)
+    out = Path(args.out)
+    write_table(train_table(args.seed, args.ucy), out / "real_train.csv")
+    for name, tab in validation_tables(1, args.ucy).items():
+        slug = name.replace(" % dropped, noise ", "drop_n").replace("noise ", "n").replace(" m", "").replace(".", "")
+        write_table(tab, out / f"real_val_{slug}.csv")
+    print(f"{out}: real_train.csv and {len(VAL_CONDITIONS)} real_val_*.csv", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

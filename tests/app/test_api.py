@@ -321,7 +321,7 @@ def test_a_max_gap_the_shipped_lstm_was_not_trained_with_is_refused_before_any_r
     """predictor.max_gap_s other than the shipped LSTM's 0.375 s: 422 naming the field and the
     value it needs, for runs and live params alike; with kind cv the same value is fine."""
     sid = upload(client, session_zip)["session"]["id"]
-    body = {"params": {"predictor": {"max_gap_s": 0.5}}}
+    body = {"params": {"predictor": {"kind": "lstm", "max_gap_s": 0.5}}}
     for method, path in (("POST", f"/api/sessions/{sid}/runs"), ("PUT", f"/api/sessions/{sid}/live")):
         r = client.request(method, path, json=body)
         assert r.status_code == 422, (path, r.text)

@@ -93,3 +93,16 @@ def test_degradations_have_the_configured_size_and_are_seeded() -> None:
     assert d.std(axis=0) == pytest.approx([0.1, 0.1], rel=0.1)
     again = degrade(tracks, cfg, np.random.default_rng(2))
     assert np.array_equal(again.x, tab.x)
+
+
+def test_written_csv_reads_back_with_its_labels(tmp_path: Path) -> None:
+    from pipeline.predict.dataset import read_tracks_csv, targets_of
+    from pipeline.predict.realdata import write_table
+
+    tracks = make_windows([straight()] * 3, WindowConfig(), np.random.default_rng(3))
+    tab = degrade(tracks, WindowConfig(noise_m=(0.05, 0.05)), np.random.default_rng(4))
+    write_table(tab, tmp_path / "d.csv")
+    back = read_tracks_csv(tmp_path / "d.csv")
+    t1, _ = targets_of(back)
+    assert len(back) == len(tab)
+    assert np.allclose(t1, np.stack([tab.targets["x_1s"], tab.targets["y_1s"]], axis=1), atol=1e-4, equal_nan=True)
