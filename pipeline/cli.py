@@ -23,6 +23,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "pipeline.track.cli",
     "pipeline.predict.cli",
     "pipeline.bench",
+    "pipeline.tune.cli",
+    "pipeline.batch",
 )
 
 

@@ -7,6 +7,7 @@ from typing import Literal
 from pydantic import Field, model_validator
 
 from pipeline.paramsbase import ParamsModel
+from pipeline.tune.space import tune_space
 
 
 class _Stage(ParamsModel):
@@ -17,7 +18,7 @@ class PreprocessParams(_Stage):
     """Gaussian blur + Otsu binarisation and near-field suppression."""
 
     blur_sigma_px: float = Field(
-        default=7.0, ge=0.0, le=50.0, description="Gaussian sigma (pixels)"
+        default=7.0, ge=0.0, le=50.0, description="Gaussian sigma (pixels)", json_schema_extra=tune_space(3.0, 12.0)
     )
     near_field_m: float = Field(
         default=1.0, ge=0.0, le=10.0, description="range zeroed in the mask (m)"
@@ -27,7 +28,7 @@ class PreprocessParams(_Stage):
         default=False, description="use cv2.GaussianBlur instead of the equivalent separable filter"
     )
     faint_ratio: float = Field(
-        default=0.0,
+        default=0.0, json_schema_extra=tune_space(0.0, 0.9),
         ge=0.0,
         le=0.95,
         description="isolated faint echoes: connected regions of the blurred image above this "
@@ -59,7 +60,7 @@ class PatsParams(_Stage):
     )
     blue_min: int = Field(default=1, ge=1, le=255, description="blue band is blue_min..red_min-1")
     hold_fraction: float = Field(
-        default=0.6, ge=0.0, le=1.0, description="cluster-aware hold share"
+        default=0.6, ge=0.0, le=1.0, description="cluster-aware hold share", json_schema_extra=tune_space(0.2, 1.0)
     )
     protect_radius_m: float = Field(
         default=0.5, ge=0.0, le=5.0, description="ID-protection radius (m)"
@@ -91,9 +92,9 @@ class PatsParams(_Stage):
 class ClusterParams(_Stage):
     """DBSCAN in metres plus the oriented-extent test."""
 
-    eps_m: float = Field(default=0.15, gt=0.0, le=2.0)
-    min_samples: int = Field(default=15, ge=1, le=10000)
-    min_extent_m: float = Field(default=0.3, ge=0.0, le=10.0)
+    eps_m: float = Field(default=0.15, gt=0.0, le=2.0, json_schema_extra=tune_space(0.08, 0.3))
+    min_samples: int = Field(default=15, ge=1, le=10000, json_schema_extra=tune_space(5, 40, log=True))
+    min_extent_m: float = Field(default=0.3, ge=0.0, le=10.0, json_schema_extra=tune_space(0.1, 0.6))
     algorithm: Literal["grid", "sklearn"] = "grid"
 
 
@@ -114,7 +115,7 @@ class OcclusionParams(_Stage):
 class BoundaryParams(_Stage):
     """Object boundary filter: a rim around red structure where blue pixels are dropped."""
 
-    rim_px: int = Field(default=20, ge=0, le=200)
+    rim_px: int = Field(default=20, ge=0, le=200, json_schema_extra=tune_space(5, 40))
     require_foreground: bool = Field(
         default=False,
         description="candidate pixels must also be foreground in this frame (drops the decaying "
@@ -200,7 +201,7 @@ class LivenessParams(_Stage):
 class ConsolidateParams(_Stage):
     """In-frame consolidation of candidates whose centroids lie within a radius."""
 
-    radius_m: float = Field(default=1.0, ge=0.0, le=10.0)
+    radius_m: float = Field(default=1.0, ge=0.0, le=10.0, json_schema_extra=tune_space(0.2, 1.2))
     representative: Literal["largest", "weighted_mean"] = Field(
         default="largest",
         description=(
@@ -223,7 +224,7 @@ class PositionParams(_Stage):
         ),
     )
     range_offset_m: float = Field(
-        default=0.0,
+        default=0.0, json_schema_extra=tune_space(0.0, 0.2),
         ge=-1.0,
         le=1.0,
         description="move the position this far away from the sensor along the range (the echo "

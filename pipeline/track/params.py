@@ -12,6 +12,7 @@ from typing import Literal
 from pydantic import Field, model_validator
 
 from pipeline.paramsbase import ParamsModel
+from pipeline.tune.space import tune_space
 
 
 class _Kind(ParamsModel):
@@ -25,11 +26,11 @@ class NearestParams(_Kind):
         default=0.0, ge=0.0, le=10.0, description="lower edge of the gate (m)"
     )
     gate_m: float = Field(
-        default=1.2, gt=0.0, le=10.0, description="upper edge of the gate (m per frame)"
+        default=1.2, gt=0.0, le=10.0, description="upper edge of the gate (m per frame)", json_schema_extra=tune_space(0.4, 2.0)
     )
-    confirm_hits: int = Field(default=2, ge=1, le=100, description="consecutive hits to confirm")
+    confirm_hits: int = Field(default=2, ge=1, le=100, description="consecutive hits to confirm", json_schema_extra=tune_space(1, 5))
     max_misses: int = Field(
-        default=4, ge=0, le=100, description="consecutive misses tolerated; the next one retires"
+        default=4, ge=0, le=100, description="consecutive misses tolerated; the next one retires", json_schema_extra=tune_space(1, 10)
     )
     max_coast_s: float = Field(
         default=3.0, gt=0.0, le=600.0,
@@ -37,7 +38,7 @@ class NearestParams(_Kind):
         "that was (a time gap in the recording)",
     )
     protect_radius_m: float = Field(
-        default=0.5, ge=0.0, le=5.0, description="PaTS protection disc (m)"
+        default=0.5, ge=0.0, le=5.0, description="PaTS protection disc (m)", json_schema_extra=tune_space(0.3, 1.2)
     )
 
     @model_validator(mode="after")
@@ -59,7 +60,7 @@ class KalmanParams(_Kind):
         description="gate around the predicted point: chi2 on the innovation or metres",
     )
     gate_chi2: float = Field(
-        default=13.8,
+        default=13.8, json_schema_extra=tune_space(4.0, 40.0, log=True),
         gt=0.0,
         le=100.0,
         description="Mahalanobis gate (squared; 13.8 = 99.9 % for 2 dof)",
@@ -68,15 +69,15 @@ class KalmanParams(_Kind):
         default=0.8, gt=0.0, le=10.0, description="metric gate radius around the prediction"
     )
     max_gate_m: float = Field(
-        default=1.2,
+        default=1.2, json_schema_extra=tune_space(0.6, 2.0),
         gt=0.0,
         le=10.0,
         description="hard metric cap on any association (both gate kinds)",
     )
     meas_sigma_m: float = Field(
-        default=0.12, gt=0.0, le=5.0, description="centroid noise (m, per axis)"
+        default=0.12, gt=0.0, le=5.0, description="centroid noise (m, per axis)", json_schema_extra=tune_space(0.04, 0.4, log=True)
     )
-    accel_sigma: float = Field(default=1.5, gt=0.0, le=50.0, description="process noise (m/s^2)")
+    accel_sigma: float = Field(default=1.5, gt=0.0, le=50.0, description="process noise (m/s^2)", json_schema_extra=tune_space(0.3, 6.0, log=True))
     init_speed_sigma: float = Field(
         default=1.0, gt=0.0, le=20.0, description="prior velocity std of a new track (m/s)"
     )
@@ -89,9 +90,9 @@ class KalmanParams(_Kind):
         le=60.0,
         description="while coasting, the speed halves every this many seconds (0 = pure CV)",
     )
-    confirm_hits: int = Field(default=3, ge=1, le=100, description="consecutive hits to confirm")
+    confirm_hits: int = Field(default=3, ge=1, le=100, description="consecutive hits to confirm", json_schema_extra=tune_space(1, 6))
     min_displacement_m: float = Field(
-        default=0.5,
+        default=0.5, json_schema_extra=tune_space(0.0, 1.0),
         ge=0.0,
         le=10.0,
         description="birth-to-now displacement before a tentative gets an ID",
@@ -106,7 +107,7 @@ class KalmanParams(_Kind):
         default=40, ge=1, le=10000, description="frames a tentative may wait for confirmation"
     )
     max_misses: int = Field(
-        default=4,
+        default=4, json_schema_extra=tune_space(1, 12),
         ge=0,
         le=100,
         description="consecutive misses a confirmed track coasts; the next retires",
@@ -120,7 +121,7 @@ class KalmanParams(_Kind):
         "instead of coasting them far off on their last velocity",
     )
     report_max_misses: int = Field(
-        default=2,
+        default=2, json_schema_extra=tune_space(0, 6),
         ge=0,
         le=100,
         description="a coasting track is reported (and scored) only while its misses are at most "
@@ -148,7 +149,7 @@ class KalmanParams(_Kind):
         description="no new track from a detection this close to a confirmed track (fragments); 0 = off",
     )
     protect_radius_m: float = Field(
-        default=0.7, ge=0.0, le=5.0, description="PaTS protection disc (m)"
+        default=0.7, ge=0.0, le=5.0, description="PaTS protection disc (m)", json_schema_extra=tune_space(0.3, 1.2)
     )
     share_gate_m: float = Field(
         default=0.0,
