@@ -140,16 +140,32 @@ def make_targets(
     return out
 
 
+def _stamp(path: str) -> tuple[str, int, int]:
+    """A cache key that changes when the file does."""
+    st = Path(path).stat()
+    return path, st.st_mtime_ns, st.st_size
+
+
 @functools.lru_cache(maxsize=32)
-def _ground_truth(path: str) -> pd.DataFrame:
+def _ground_truth_cached(key: tuple[str, int, int]) -> pd.DataFrame:
     from pipeline.metrics.tracking import load_ground_truth
 
-    return load_ground_truth(path)
+    return load_ground_truth(key[0])
 
 
 @functools.lru_cache(maxsize=32)
+def _labels_cached(key: tuple[str, int, int]) -> LabelSet:
+    return load_labels(key[0])
+
+
+def _ground_truth(path: str) -> pd.DataFrame:
+    """The ground truth file, read once per worker process while it is unchanged."""
+    return _ground_truth_cached(_stamp(path))
+
+
 def _labels(path: str) -> LabelSet:
-    return load_labels(path)
+    """The labels file, read once per worker process while it is unchanged."""
+    return _labels_cached(_stamp(path))
 
 
 def tracks_frame(rows: list[dict[str, str | int]]) -> pd.DataFrame:
