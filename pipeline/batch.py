@@ -162,10 +162,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 def run(args: argparse.Namespace) -> int:
     from pipeline.track.cli import load_params
+    from pipeline.tune.cli import ray_target
     from pipeline.tune.executor import make_executor
 
     params = load_params(args.params)
-    ex = make_executor(args.ray, args.workers)
+    ex = make_executor(ray_target(args), args.workers)
     t0 = time.perf_counter()
 
     def show(row: BatchRow, k: int, n: int) -> None:

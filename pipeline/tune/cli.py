@@ -22,6 +22,17 @@ def add_ray_argument(p: argparse.ArgumentParser) -> None:
     )
 
 
+def ray_target(args: argparse.Namespace) -> str | None:
+    """``args.ray``, refused when it names an existing path (``--ray SESSION...`` took the
+    first session as the address)."""
+    if args.ray is not None and args.ray != "local" and Path(args.ray).exists():
+        raise ValueError(
+            f"--ray {args.ray}: that is a path, not a Ray address; put --ray after the sessions "
+            "or write --ray local"
+        )
+    return str(args.ray) if args.ray is not None else None
+
+
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser(
         "tune",
@@ -75,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
         labels=tuple(str(s) for s in args.labels) if args.labels else None,
         limit=args.limit,
         seed=args.seed,
-        ray=args.ray,
+        ray=ray_target(args),
         workers=args.workers,
         prune_startup=args.prune_startup,
     )

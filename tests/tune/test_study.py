@@ -125,3 +125,5 @@ def test_cli_errors_name_the_problem(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert "nope: no such session" in capsys.readouterr().err
     assert main(["tune", str(SAMPLES / "lab"), "--out", str(tmp_path / "o"), "--space", "x.*"]) == 2
     assert "'x.*' matches no tunable field" in capsys.readouterr().err
+    assert main(["tune", "--ray", str(SAMPLES / "lab"), str(SAMPLES / "crowd"), "--out", str(tmp_path / "o")]) == 2
+    assert "that is a path, not a Ray address" in capsys.readouterr().err
