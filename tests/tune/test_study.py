@@ -127,3 +127,15 @@ def test_cli_errors_name_the_problem(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert "'x.*' matches no tunable field" in capsys.readouterr().err
     assert main(["tune", "--ray", str(SAMPLES / "lab"), str(SAMPLES / "crowd"), "--out", str(tmp_path / "o")]) == 2
     assert "that is a path, not a Ray address" in capsys.readouterr().err
+
+
+def test_cancel_stops_the_job_and_still_writes_outputs(truth_session: Path, tmp_path: Path) -> None:
+    import threading
+
+    cancel = threading.Event()
+    job = TuneJob(sessions=(str(truth_session),), out_dir=str(tmp_path / "c"), trials=5,
+                  base_params=true_params(), include=("tracker.kalman.confirm_hits",))
+    res = run_tuning(job, progress=lambda e: cancel.set(), cancel=cancel)
+    assert res.cancelled and [t.number for t in res.trials] == [0]
+    assert (res.best_number, res.best_value) == (0, 1.0)
+    assert (tmp_path / "c" / "best_params.json").is_file()
