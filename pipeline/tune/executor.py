@@ -4,8 +4,8 @@
 one is finished and returns it with its `Outcome` (the value, or the error as text: a task
 that raises is reported, never kills the caller). `LocalExecutor` runs each task at submit
 time, in this process (one slot: small jobs, tests, no start-up cost); `RayExecutor` runs them
-as Ray tasks, one CPU each, on a local Ray (``ray.init(num_cpus=N)``) or the cluster at an
-address (``ray://head:10001`` or ``head:6379``). Task functions must be module-level and take
+as Ray tasks, one CPU each, on a local Ray (``ray.init(num_cpus=N)``, workers at normal
+priority) or the cluster at an address (``ray://head:10001`` or ``head:6379``). Task functions must be module-level and take
 and return picklable plain data.
 
 On a cluster the workers import ``pipeline`` from the copy this process ships with the job
@@ -125,6 +125,9 @@ class RayExecutor:
             }
             if address is None:
                 kwargs["num_cpus"] = num_cpus or os.cpu_count() or 1
+                # Ray starts workers at niceness 15 by default: on a machine with other work
+                # they would get a fraction of a core each, and the tasks are the job here
+                kwargs["_system_config"] = {"worker_niceness": 0}
             else:
                 kwargs["address"] = address
             ray.init(**kwargs)

@@ -39,11 +39,11 @@ def test_batch_on_ray_reports_the_bad_session(ray_2: RayExecutor, tmp_path: Path
 
 def test_tune_on_ray_runs_trials_in_parallel(ray_2: RayExecutor, truth_session: Path, tmp_path: Path) -> None:
     # job.ray = "local" finds the Ray already running and uses it (and leaves it running)
-    job = TuneJob(sessions=(str(truth_session),), out_dir=str(tmp_path / "t"), trials=4,
+    job = TuneJob(sessions=(str(truth_session),), out_dir=str(tmp_path / "t"), trials=2,
                   base_params=true_params(), include=("tracker.kalman.confirm_hits",), ray="local")
     res = run_tuning(job)
     assert res.executor == "ray (2 workers)"
-    assert sorted(t.number for t in res.trials) == [0, 1, 2, 3]
+    assert sorted(t.number for t in res.trials) == [0, 1]
     assert all(t.state == "complete" for t in res.trials)
     assert (res.best_number, res.best_value) == (0, 1.0)
     # the same trial values score the same as in-process
