@@ -5,7 +5,7 @@
 - ``batch``: sessions per minute of ``batch`` over ``--batch-sessions`` sessions, the in-process
   serial loop vs a local Ray.
 - ``heldout``: simulated sessions rendered into ``--work`` (kept, re-used): a study of
-  ``--trials`` trials on the training seeds from the package defaults, then the defaults, the
+  ``--trials`` trials on the training seeds from the package defaults (or ``--base PROFILE``), then the defaults, the
   bundled ``tracking_tuned`` profile and the tuned params scored on held-out seeds (HOTA,
   IDF1, noise-ID share, objective).
 
@@ -118,14 +118,17 @@ def bench_heldout(args: argparse.Namespace) -> dict[str, Any]:
     work = Path(args.work)
     train = _render(work, TRAIN, args.seconds)
     held = _render(work, HELDOUT, args.seconds)
-    job = TuneJob(sessions=tuple(train), out_dir=str(work / "heldout_study"), trials=args.trials, seed=args.seed,
-                  ray=args.ray, workers=args.workers)
+    base = Params() if args.base is None else load_profile(args.base)
+    name = "heldout_study" if args.base is None else f"heldout_study_{args.base}"
+    job = TuneJob(sessions=tuple(train), out_dir=str(work / name), trials=args.trials, seed=args.seed,
+                  ray=args.ray, workers=args.workers, base_params=base)
     t0 = time.perf_counter()
     res = run_tuning(job)
     wall = time.perf_counter() - t0
     out: dict[str, Any] = {
         "heldout_train": [Path(s).name for s in train],
         "heldout_test": [Path(s).name for s in held],
+        "heldout_base": args.base or "defaults",
         "heldout_trials_in_study": len(res.trials),
         "heldout_tune_minutes": round(wall / 60.0, 1),
         "heldout_best_train_objective": res.best_value,
@@ -151,6 +154,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--trials", type=int, default=40, help="heldout: trials of the study")
     p.add_argument("--seconds", type=float, default=30.0, help="heldout: length of each simulated session")
     p.add_argument("--ray", default="local", help="heldout: where the study runs (local, an address, or 'none')")
+    p.add_argument("--base", default=None, help="heldout: bundled profile the study starts from (default: package defaults)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
