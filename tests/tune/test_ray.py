@@ -48,4 +48,5 @@ def test_tune_on_ray_runs_trials_in_parallel(ray_2: RayExecutor, truth_session: 
     assert (res.best_number, res.best_value) == (0, 1.0)
     # the same trial values score the same as in-process
     by_hits = {t.values["tracker.kalman.confirm_hits"]: t.value for t in res.trials}
-    assert by_hits[3.0] == 1.0 and all(v is not None and v < 1.0 for k, v in by_hits.items() if k != 3.0)
+    hits = float(true_params().tracker.kalman.confirm_hits)
+    assert by_hits[hits] == 1.0 and all(v is not None and v < 1.0 for k, v in by_hits.items() if k != hits)

@@ -86,7 +86,8 @@ def test_tune_writes_best_params_and_a_resumed_study_continues(truth_session: Pa
     assert report["best"]["number"] == 0 and report["best"]["value"] == 1.0
     assert report["trials"] == {"complete": 2}
     assert (out / "objective.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert "| tracker.kalman.confirm_hits | 3 | 3 |" in (out / "report.md").read_text()
+    hits = Params.load(TUNED).tracker.kalman.confirm_hits
+    assert f"| tracker.kalman.confirm_hits | {hits} | {hits} |" in (out / "report.md").read_text()
     best = load_params(out / "best_params.json")  # what track --params reads
     assert best.tracker == true_params().tracker and best.predictor == Params.load(TUNED).predictor
 
