@@ -127,6 +127,39 @@ def calibration_table(real_dir: str, frames: int = 24, step_s: float = 5.0, seed
     return [(k, a[k], b[k]) for k in a]
 
 
+# the three real frames of the spec (docs/simulator.md): non-zero share 0.107 / 0.095 / 0.067,
+# median non-zero value 35-45; a rendered session's medians must fall in these ranges
+REAL_SHARE_RANGE: tuple[float, float] = (0.067, 0.107)
+REAL_P50_RANGE: tuple[float, float] = (35.0, 45.0)
+
+
+def look_stats(frames: list[NDArray[np.uint8]]) -> dict[str, float]:
+    """How a session looks: median over frames of the non-zero pixel share and of the median
+    non-zero value (0..255), with their 10th-90th percentile spread over frames."""
+    share = np.array([nonzero_share(f) for f in frames])
+    p50 = np.array([nonzero_quantiles(f)[50] for f in frames])
+    return {
+        "share_median": float(np.median(share)),
+        "share_p10": float(np.percentile(share, 10)),
+        "share_p90": float(np.percentile(share, 90)),
+        "p50_median": float(np.median(p50)),
+        "p50_p10": float(np.percentile(p50, 10)),
+        "p50_p90": float(np.percentile(p50, 90)),
+    }
+
+
+def render_look(scene_name: str, seconds: float, seed: int, every: int = 1) -> dict[str, float]:
+    """`look_stats` of every ``every``-th frame of a session of a bundled scene (not written)."""
+    from pipeline.sim.scenes import load_scene
+    from pipeline.sim.session import SceneSimulator, frame_count
+
+    sensor = SensorConfig.model_validate({})
+    sim = SceneSimulator(load_scene(scene_name), sensor, seconds, np.random.default_rng(seed))
+    n = frame_count(seconds, sensor)
+    imgs = [sim.render(i, i * sensor.frame_interval).image for i in range(0, n, every)]
+    return look_stats(imgs)
+
+
 def main(argv: list[str] | None = None) -> int:
     import argparse
 
@@ -137,7 +170,24 @@ def main(argv: list[str] | None = None) -> int:
         help="folder of real 600 x 350 sensor PNGs (the three frames of the spec live outside "
         "the repository, in the workspace's shared/real_frames)",
     )
+    ap.add_argument("--look", nargs="*", default=None, metavar="SCENE",
+                    help="instead: the look of sessions of these scenes (all bundled scenes without names)")
+    ap.add_argument("--seconds", type=float, default=60.0, help="session length for --look (s)")
+    ap.add_argument("--seed", type=int, default=777, help="seed for --look")
     args = ap.parse_args(argv)
+    if args.look is not None:
+        from pipeline.sim.scenes import scene_names
+
+        print(f"| scene ({args.seconds:g} s, seed {args.seed}) | non-zero share median (p10-p90) | median non-zero value median (p10-p90) |")
+        print("|---|---|---|")
+        for name in args.look or scene_names():
+            lk = render_look(name, args.seconds, args.seed)
+            print(
+                f"| {name} | {lk['share_median']:.3f} ({lk['share_p10']:.3f}-{lk['share_p90']:.3f}) | "
+                f"{lk['p50_median']:.1f} ({lk['p50_p10']:.1f}-{lk['p50_p90']:.1f}) |"
+            )
+        print(f"| real frames (3) | {REAL_SHARE_RANGE[0]:.3f}-{REAL_SHARE_RANGE[1]:.3f} | {REAL_P50_RANGE[0]:.0f}-{REAL_P50_RANGE[1]:.0f} |")
+        return 0
     try:
         rows = calibration_table(args.real)
     except ValueError as exc:

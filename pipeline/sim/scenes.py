@@ -15,9 +15,11 @@ from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, model_validator
 
+from pipeline.sim.flows import Flow, flow_plans
 from pipeline.sim.physics import PhysicsParams
+from pipeline.sim.walkers import Goal, Plan, WalkerModel, simulate_walkers
 
 SCENES_DIR = Path(__file__).resolve().parent / "scenes"
 
@@ -104,6 +106,32 @@ class Reflector(BaseModel):
     height: float = 0.6
 
 
+class Clutter(BaseModel):
+    """``count`` small static reflectors (chair and table legs, bags, bins, skirting, floor
+    joints) at uniform random points of ``area``, strengths uniform in ``strength``: weak,
+    scattered echoes that fill the image as in the real frames. The layout is part of the
+    scene: drawn from ``layout_seed`` (the same in every session of the scene)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    name: str = "clutter"
+    count: int = Field(default=20, ge=0, le=500)
+    area: tuple[float, float, float, float] = Field(default=(-3.0, 3.0, 1.0, 4.0), description="x0, x1, y0, y1 (m)")
+    strength: tuple[float, float] = Field(default=(0.05, 0.2))
+    height: tuple[float, float] = Field(default=(0.0, 0.8))
+    shape: Literal["point", "cylinder"] = "point"
+    layout_seed: int = Field(default=0, ge=0)
+
+    @model_validator(mode="after")
+    def _check(self) -> Clutter:
+        x0, x1, y0, y1 = self.area
+        if not (x0 <= x1 and y0 <= y1):
+            raise ValueError(f"area: expected x0 <= x1 and y0 <= y1, got {self.area}")
+        if not 0 <= self.strength[0] <= self.strength[1]:
+            raise ValueError(f"strength: expected 0 <= min <= max, got {self.strength}")
+        return self
+
+
 class Pause(BaseModel):
     """Stand still for ``seconds`` on reaching waypoint ``at`` (index into the waypoints)."""
 
@@ -148,7 +176,8 @@ class Walker(BaseModel):
 
 
 class Scene(BaseModel):
-    """A whole scene: static structure, walkers, physics overrides."""
+    """A whole scene: static structure, walkers (scripted, arriving in a flow, or replayed from
+    a trajectory file), physics overrides."""
 
     model_config = ConfigDict(extra="forbid")
 
@@ -157,7 +186,22 @@ class Scene(BaseModel):
     walls: list[Face] = Field(default_factory=list)
     boxes: list[Box] = Field(default_factory=list)
     reflectors: list[Reflector] = Field(default_factory=list)
+    clutter: list[Clutter] = Field(default_factory=list)
     walkers: list[Walker] = Field(default_factory=list)
+    motion: Literal["social", "schedule"] = Field(
+        default="social",
+        description="social: walkers follow their waypoints as goals with the smooth dynamics of "
+        "`walker_model` (pipeline/sim/walkers.py); schedule: the piecewise-linear paths of "
+        "simulator 1.3 (instant turns), kept apart by `min_separation_m`",
+    )
+    walker_model: WalkerModel = Field(default_factory=WalkerModel)
+    flow: Flow | None = Field(default=None, description="people arriving through doors, visiting places, leaving")
+    trajectories: str | None = Field(
+        default=None,
+        description="replay recorded motion: a t,id,x,y CSV (seconds, sensor metres), relative "
+        "to the scene file; replaces walkers and flow",
+    )
+    _base_dir: Path | None = PrivateAttr(default=None)
     min_separation_m: float = Field(
         default=0.0,
         ge=0.0,
@@ -167,6 +211,27 @@ class Scene(BaseModel):
         "another; 0 = independent paths (walkers may overlap)",
     )
     physics: PhysicsParams = Field(default_factory=PhysicsParams)
+
+    @model_validator(mode="after")
+    def _check_sources(self) -> Scene:
+        if self.trajectories is not None and (self.walkers or self.flow is not None):
+            raise ValueError("trajectories: a replayed scene takes its walkers from the file; remove walkers and flow")
+        return self
+
+    def __eq__(self, other: object) -> bool:
+        """Equal content (the folder a scene was loaded from does not count)."""
+        return isinstance(other, Scene) and self.model_dump() == other.model_dump()
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def trajectories_path(self) -> Path | None:
+        """The trajectory file, resolved against the scene file's folder (or the working directory)."""
+        if self.trajectories is None:
+            return None
+        p = Path(self.trajectories)
+        if not p.is_absolute() and self._base_dir is not None:
+            p = self._base_dir / p
+        return p
 
 
 def scene_names() -> list[str]:
@@ -191,7 +256,9 @@ def load_scene(name_or_path: str | Path) -> Scene:
     except json.JSONDecodeError as exc:
         raise SceneError(f"{p}: not valid JSON: {exc}") from exc
     try:
-        return Scene.model_validate(data)
+        scene = Scene.model_validate(data)
+        scene._base_dir = p.resolve().parent
+        return scene
     except ValidationError as exc:
         parts = []
         for err in exc.errors():
@@ -288,12 +355,104 @@ def build_path(wid: int, spec: Walker, end_s: float, rng: np.random.Generator) -
 
 
 def build_paths(scene: Scene, end_s: float, rng: np.random.Generator) -> list[WalkerPath]:
-    """Paths of all walkers of the scene, ids 1.. in scene order (kept apart by
-    `separate_paths` when the scene's ``min_separation_m`` is set)."""
-    paths = [build_path(i + 1, w, end_s, rng) for i, w in enumerate(scene.walkers)]
-    if scene.min_separation_m > 0.0:
-        paths = separate_paths(paths, scene.min_separation_m, end_s)
-    return paths
+    """Paths of all walkers of the scene up to ``end_s``, ids 1..
+
+    - ``trajectories`` set: the recorded people of the file (`replay_paths`);
+    - ``motion = "social"``: the scripted walkers (scene order) then the flow's arrivals (time
+      order), integrated together by `pipeline.sim.walkers.simulate_walkers`, box edges as
+      obstacles;
+    - ``motion = "schedule"``: the piecewise-linear paths of `build_path` (kept apart by
+      `separate_paths` when ``min_separation_m`` is set).
+    """
+    traj = scene.trajectories_path()
+    if traj is not None:
+        from pipeline.sim.realmotion import read_trajectories
+
+        return replay_paths(read_trajectories(traj))
+    if scene.motion == "schedule":
+        paths = [build_path(i + 1, w, end_s, rng) for i, w in enumerate(scene.walkers)]
+        if scene.min_separation_m > 0.0:
+            paths = separate_paths(paths, scene.min_separation_m, end_s)
+        return paths
+    specs: list[Walker] = []
+    plans: list[Plan] = []
+    for w in scene.walkers:
+        specs.append(w)
+        plans.append(walker_plan(w, end_s, rng))
+    if scene.flow is not None:
+        for pl in flow_plans(scene.flow, end_s, rng, queue_base=0):
+            first = pl.goals[0] if pl.goals else Goal(pl.start[0], pl.start[1])
+            specs.append(Walker(name=f"flow{len(specs) + 1}", start_s=pl.start_s, waypoints=[pl.start, (first.x, first.y)], speed=pl.speed))
+            plans.append(pl)
+    segs: list[list[float]] = []  # walls are the room's edges (with doors in them): boxes only
+    for b in scene.boxes:
+        segs.extend([f.p0[0], f.p0[1], f.p1[0], f.p1[1]] for f in b.faces())
+    obst = np.asarray(segs, dtype=np.float64).reshape(-1, 4)
+    res = simulate_walkers(plans, end_s, scene.walker_model, rng, obst)
+    return [WalkerPath(i + 1, t, xy, sp) for i, ((t, xy), sp) in enumerate(zip(res, specs, strict=True))]
+
+
+def _in_view(p: NDArray[np.float64]) -> bool:
+    return bool(-3.0 <= p[0] <= 3.0 and 0.1 <= p[1] <= 3.6)
+
+
+def walker_plan(spec: Walker, end_s: float, rng: np.random.Generator) -> Plan:
+    """A scripted walker as goals for the social model: its waypoints after the first (pass-by
+    goals, stops where a pause is given), the random part's points of ``area`` (at least
+    ``min_leg_m`` apart, stops with probability ``random_pause_prob``), back and forth with
+    ``repeat``. A last waypoint outside the field of view is an exit (the walker leaves)."""
+    wps = [np.asarray(w, dtype=np.float64) for w in spec.waypoints]
+    pauses = {p.at: p.seconds for p in spec.pauses}
+    speed = spec.speed * (1.0 + rng.uniform(-spec.speed_jitter, spec.speed_jitter))
+    goals: list[Goal] = []
+    if pauses.get(0, 0.0) > 0:
+        goals.append(Goal(float(wps[0][0]), float(wps[0][1]), "stop", pauses[0]))
+    last = wps[0]
+    if spec.random_duration_s > 0:
+        x0, x1, y0, y1 = spec.area
+        t_est = 0.0
+        while t_est < spec.random_duration_s:
+            for _ in range(50):
+                cand = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)])
+                if np.hypot(*(cand - last)) >= spec.min_leg_m:
+                    break
+            t_est += float(np.hypot(*(cand - last))) / speed + 1.0
+            pz = rng.uniform(*spec.random_pause_s) if rng.random() < spec.random_pause_prob else 0.0
+            t_est += pz
+            goals.append(Goal(float(cand[0]), float(cand[1]), "stop" if pz > 0 else "pass", pz))
+            last = cand
+    seq = list(range(1, len(wps)))
+    t_est = 0.0
+    fwd = True
+    while True:
+        for i in seq:
+            pz = pauses.get(i, 0.0)
+            goals.append(Goal(float(wps[i][0]), float(wps[i][1]), "stop" if pz > 0 else "pass", pz))
+            t_est += float(np.hypot(*(wps[i] - last))) / speed + pz
+            last = wps[i]
+        if not spec.repeat or t_est > end_s + spec.start_s or len(wps) < 2:
+            break
+        fwd = not fwd
+        seq = list(range(len(wps) - 2, -1, -1)) if not fwd else list(range(1, len(wps)))
+    if goals and not spec.repeat and not _in_view(np.array([goals[-1].x, goals[-1].y])):
+        g = goals[-1]
+        goals[-1] = Goal(g.x, g.y, "exit")
+    return Plan(spec.start_s, (float(wps[0][0]), float(wps[0][1])), speed, tuple(goals))
+
+
+def replay_paths(tracks: list[Any]) -> list[WalkerPath]:
+    """Walker paths of recorded tracks (`pipeline.sim.realmotion.Track`: id, t (n,), xy (n, 2)):
+    positions interpolated linearly between the samples, the person present from the first
+    to the last sample (a single sample: present for that instant only)."""
+    out = []
+    for tr in tracks:
+        t, xy = np.asarray(tr.t, dtype=np.float64), np.asarray(tr.xy, dtype=np.float64)
+        if t.size == 1:
+            t = np.array([t[0], t[0] + 1e-6])
+            xy = np.concatenate([xy, xy])
+        spec = Walker(name=f"track{tr.id}", start_s=max(0.0, float(t[0])), waypoints=[tuple(xy[0]), tuple(xy[-1])])
+        out.append(WalkerPath(int(tr.id), t, xy, spec))
+    return out
 
 
 def separate_paths(

@@ -17,6 +17,15 @@ from numpy.typing import NDArray
 
 from pipeline.config import SensorConfig
 from pipeline.frames import encode_png, sensor_name
+from pipeline.sim.bodies import (
+    N_PARTS,
+    N_TORSO,
+    _slant,
+    blocked_by_circles,
+    blocked_by_segments,
+    body_points,
+    mirror_point,
+)
 from pipeline.sim.physics import PhysicsParams, absorption, spreading
 from pipeline.sim.render import (
     LABEL_GHOST,
@@ -32,7 +41,17 @@ from pipeline.sim.render import (
 )
 from pipeline.sim.scenes import Face, Scene, WalkerPath, build_paths
 
-SIMULATOR_VERSION = "1.3"
+__all__ = [
+    "N_PARTS",
+    "SceneSimulator",
+    "blocked_by_circles",
+    "blocked_by_segments",
+    "body_points",
+    "mirror_point",
+    "simulate_session",
+]
+
+SIMULATOR_VERSION = "2.0"
 GT_COLUMNS: tuple[str, ...] = ("frame", "t", "id", "x", "y", "vx", "vy", "visible")
 DEFAULT_START = datetime(2025, 6, 1, 12, 0, 0)
 
@@ -62,48 +81,6 @@ class RenderedFrame:
     image: NDArray[np.uint8]
     labels: NDArray[np.uint8]
     truth: tuple[GroundTruth, ...]
-
-
-# ----------------------------------------------------------------------------- geometry helpers
-
-
-def _cross(ax: Arr, ay: Arr, bx: Arr, by: Arr) -> Arr:
-    return np.asarray(ax * by - ay * bx)
-
-
-def blocked_by_segments(px: Arr, py: Arr, owner: NDArray[np.int64], seg: Arr, seg_owner: NDArray[np.int64]) -> NDArray[np.bool_]:
-    """Whether the ray sensor -> point (K points) crosses any segment (E, 4: x0, y0, x1, y1) of another owner."""
-    if seg.shape[0] == 0 or px.size == 0:
-        return np.zeros(px.shape, bool)
-    dx, dy = px[:, None], py[:, None]
-    ax, ay = seg[None, :, 0], seg[None, :, 1]
-    ex, ey = seg[None, :, 2] - ax, seg[None, :, 3] - ay
-    den = _cross(dx, dy, ex, ey)
-    ok = np.abs(den) > 1e-12
-    den = np.where(ok, den, 1.0)
-    t = _cross(ax, ay, ex, ey) / den
-    u = _cross(ax, ay, dx, dy) / den
-    hit = ok & (t > 1e-6) & (t < 1.0 - 1e-3) & (u >= 0.0) & (u <= 1.0) & (owner[:, None] != seg_owner[None, :])
-    return np.asarray(hit.any(axis=1))
-
-
-def blocked_by_circles(px: Arr, py: Arr, owner: NDArray[np.int64], cx: Arr, cy: Arr, rad: Arr, c_owner: NDArray[np.int64]) -> NDArray[np.bool_]:
-    """Whether the ray sensor -> point passes through a circle (walker body) of another owner in front of it."""
-    if cx.size == 0 or px.size == 0:
-        return np.zeros(px.shape, bool)
-    pp = px[:, None] ** 2 + py[:, None] ** 2
-    t = (cx[None, :] * px[:, None] + cy[None, :] * py[:, None]) / np.maximum(pp, 1e-12)
-    ddx = cx[None, :] - t * px[:, None]
-    ddy = cy[None, :] - t * py[:, None]
-    dist = np.hypot(ddx, ddy)
-    plen = np.sqrt(pp)
-    front = (t > 0) & (t * plen < plen - rad[None, :] - 0.02)
-    hit = front & (dist < rad[None, :]) & (owner[:, None] != c_owner[None, :])
-    return np.asarray(hit.any(axis=1))
-
-
-def _slant(px: Arr, py: Arr, h: Arr | float, hs: float) -> Arr:
-    return np.asarray(np.sqrt(px**2 + py**2 + (np.asarray(h) - hs) ** 2))
 
 
 # ----------------------------------------------------------------------------- static scene
@@ -227,6 +204,14 @@ def build_static(scene: Scene, sensor: SensorConfig, renderer: Renderer, rng: np
             add(([gx], [gy], [hs], [gs], [2.0]), bi)
     for ref in scene.reflectors:
         add(([ref.at[0]], [ref.at[1]], [ref.height], [ref.strength], [2.0 if ref.shape == "point" else 1.5]), -2)
+    for cl in scene.clutter:
+        x0, x1, y0, y1 = cl.area
+        n = cl.count
+        lay = np.random.default_rng(cl.layout_seed)  # the scene's fixed layout, not the session's draw
+        add((
+            lay.uniform(x0, x1, n).tolist(), lay.uniform(y0, y1, n).tolist(), lay.uniform(*cl.height, n).tolist(),
+            lay.uniform(*cl.strength, n).tolist(), [2.0 if cl.shape == "point" else 1.5] * n,
+        ), -3)
     x, y, h = np.asarray(X), np.asarray(Y), np.asarray(H)
     owner = np.asarray(OW, dtype=np.int64)
     seg = np.asarray(segs, dtype=np.float64).reshape(-1, 4)
@@ -253,72 +238,6 @@ def build_static(scene: Scene, sensor: SensorConfig, renderer: Renderer, rng: np
     return StaticScene(x[sel], y[sel], owner[sel], fixed, ghosts, src, seg, sego, tuple(mirrors))
 
 
-# ----------------------------------------------------------------------------- walkers
-
-
-N_TORSO = 5
-N_LEG = 2  # points per leg
-N_PARTS = N_TORSO + 2 * N_LEG
-
-
-def body_points(c: Arr, v: Arr, t: float, radius: float, gait_phase0: float) -> tuple[Arr, Arr, Arr, Arr]:
-    """Scatterer points of a walker's body: x, y, height class (0 torso, 1 leg), weight; (N_PARTS,) each.
-
-    Torso: points on the near half of a vertical cylinder; legs: two thin cylinders swinging
-    along the heading with the gait (stride grows with speed; feet together when standing).
-    """
-    beta = math.atan2(-c[1], -c[0])  # direction from body to sensor
-    alpha = np.deg2rad(np.linspace(-60.0, 60.0, N_TORSO))
-    tx = c[0] + radius * np.cos(beta + alpha)
-    ty = c[1] + radius * np.sin(beta + alpha)
-    tw = np.cos(alpha)
-    speed = float(np.hypot(*v))
-    head = np.array([1.0, 0.0]) if speed < 1e-6 else v / speed
-    perp = np.array([-head[1], head[0]])
-    f_step = 0.9 * math.sqrt(max(speed, 0.3) / 1.3)  # gait cycles per second
-    amp = 0.32 * min(speed / 1.3, 1.3)
-    swing = amp * math.sin(2 * math.pi * f_step * t + gait_phase0)
-    lx: list[float] = []
-    ly: list[float] = []
-    for side in (-1.0, 1.0):
-        lc = c + head * (side * swing) + perp * (side * 0.09)
-        b2 = math.atan2(-lc[1], -lc[0])
-        for a in (-0.4, 0.4):
-            lx.append(lc[0] + 0.06 * math.cos(b2 + a))
-            ly.append(lc[1] + 0.06 * math.sin(b2 + a))
-    x = np.concatenate([tx, np.asarray(lx)])
-    y = np.concatenate([ty, np.asarray(ly)])
-    kind = np.concatenate([np.zeros(N_TORSO), np.ones(2 * N_LEG)])
-    w = np.concatenate([tw, np.full(2 * N_LEG, 0.8)])
-    return x, y, kind, w
-
-
-def mirror_point(px: float, py: float, face: Face) -> tuple[float, float] | None:
-    """Mirror image of a point in a face's plane, or None when the face does not reflect it to the sensor."""
-    p0, p1 = np.asarray(face.p0, float), np.asarray(face.p1, float)
-    e = p1 - p0
-    L = float(np.hypot(*e))
-    if L < 1e-6:
-        return None
-    e /= L
-    n = np.array([-e[1], e[0]])
-    p = np.array([px, py])
-    ds, dp = float(np.dot(-p0, n)), float(np.dot(p - p0, n))
-    if ds * dp <= 0:  # not on the sensor's side
-        return None
-    img = p - 2 * dp * n
-    # the ray sensor -> image must cross the face inside its extent
-    den = float(np.dot(img, n))
-    if abs(den) < 1e-9:
-        return None
-    s = float(np.dot(p0, n)) / den
-    q = s * img
-    u = float(np.dot(q - p0, e))
-    if not (0.0 <= s <= 1.0 and 0.0 <= u <= L):
-        return None
-    return float(img[0]), float(img[1])
-
-
 @dataclass
 class SimState:
     """Mutable per-session state: phases of standing walkers' echoes."""
@@ -329,14 +248,23 @@ class SimState:
 class SceneSimulator:
     """Renders a scene frame by frame (thin stateful wrapper; randomness from the rng given)."""
 
-    def __init__(self, scene: Scene, sensor: SensorConfig, seconds: float, rng: np.random.Generator, renderer: Renderer | None = None):
+    def __init__(
+        self,
+        scene: Scene,
+        sensor: SensorConfig,
+        seconds: float,
+        rng: np.random.Generator,
+        renderer: Renderer | None = None,
+        paths: list[WalkerPath] | None = None,
+    ):
         self.scene = scene
         self.sensor = sensor
         self.prm = scene.physics
         self.rng = rng
         self.renderer = renderer if renderer is not None else Renderer(sensor, scene.physics)
         self.static = build_static(scene, sensor, self.renderer, rng)
-        self.paths: list[WalkerPath] = build_paths(scene, seconds + 1.0, rng)
+        # walkers: given paths (e.g. replayed recordings), else the scene's own
+        self.paths: list[WalkerPath] = paths if paths is not None else build_paths(scene, seconds + 1.0, rng)
         self.gait0 = rng.uniform(0, 2 * math.pi, len(self.paths))
         g = self.renderer.grid
         self.splash_phase = np.exp(1j * np.cumsum(rng.normal(0, 0.3, g.theta.size)))
@@ -533,13 +461,16 @@ def simulate_session(
     start: datetime = DEFAULT_START,
     jitter_ms: int = 2,
     only_first: int | None = None,
+    trajectories: str | Path | None = None,
 ) -> dict[str, Any]:
     """Render a whole session into ``out_dir`` and return its session.json dict.
 
     Writes ``frames/[YYYY-MM-DD HH-MM-SS-mmm].png``, ``ground_truth.csv``, ``session.json`` and,
     with ``label_masks``, ``labels/<same name>.png`` (0 background, 1 noise, 2 static, 3 ghost,
     4 near-field splash, 10 + id pedestrian). ``only_first`` renders just the first frames of
-    the same session (to check a long session without rendering all of it).
+    the same session (to check a long session without rendering all of it). ``trajectories``
+    (a ``t,id,x,y`` CSV, `pipeline.sim.realmotion.read_trajectories`) replaces the scene's
+    walkers by the recorded people; the scene gives the static structure.
     """
     cfg = sensor or SensorConfig.model_validate({})
     n = frame_count(seconds, cfg)
@@ -547,7 +478,13 @@ def simulate_session(
         raise ValueError(f"seconds = {seconds:g} gives no frame at {cfg.frame_rate_hz:g} Hz")
     rng = np.random.default_rng(seed)
     offsets = frame_times(n, cfg, jitter_ms, rng)
-    sim = SceneSimulator(scene, cfg, seconds, rng)
+    paths = None
+    if trajectories is not None:
+        from pipeline.sim.realmotion import read_trajectories
+        from pipeline.sim.scenes import replay_paths
+
+        paths = replay_paths(read_trajectories(trajectories))
+    sim = SceneSimulator(scene, cfg, seconds, rng, paths=paths)
     out = Path(out_dir)
     frames_dir = out / "frames"
     frames_dir.mkdir(parents=True, exist_ok=True)
@@ -575,6 +512,7 @@ def simulate_session(
     meta: dict[str, Any] = {
         "sensor": cfg.model_dump(mode="json"),
         "scene": scene.model_dump(mode="json"),
+        "trajectories": None if trajectories is None else Path(trajectories).name,
         "seed": seed,
         "seconds": seconds,
         "frames": n,

@@ -125,7 +125,7 @@ def test_a_walker_behind_another_is_shadowed_and_out_of_fov_is_invisible() -> No
         Walker(waypoints=[(0.0, 3.0)], pauses=[{"at": 0, "seconds": 10.0}]),
         Walker(waypoints=[(0.0, 0.5)], pauses=[{"at": 0, "seconds": 10.0}]),
     ]
-    scene = Scene(name="shadow", walkers=walkers)
+    scene = Scene(name="shadow", walkers=walkers, motion="schedule")
     sim = SceneSimulator(scene, SensorConfig(), 5.0, np.random.default_rng(1))
     fr = sim.render(0, 1.0)
     vis = {g.id: g.visible for g in fr.truth}

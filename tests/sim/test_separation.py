@@ -9,7 +9,7 @@ from pipeline.sim.scenes import Scene, Walker, WalkerPath, build_paths, load_sce
 
 
 def _scene(walkers: list[Walker], sep: float) -> Scene:
-    return Scene(name="t", walkers=walkers, min_separation_m=sep)
+    return Scene(name="t", walkers=walkers, min_separation_m=sep, motion="schedule")
 
 
 def _positions(paths: list[WalkerPath], ts: np.ndarray) -> np.ndarray:
@@ -74,7 +74,9 @@ def test_a_standing_walker_is_walked_around_not_run_over() -> None:
 
 
 def test_separation_is_deterministic_and_keeps_the_active_interval() -> None:
-    sc = load_scene("crowd")
+    area = (-2.3, 2.1, 1.2, 3.3)
+    crowd = [Walker(waypoints=[(-1.5 + 0.6 * i, 1.5 + 0.3 * i)], random_duration_s=18.0, area=area) for i in range(6)]
+    sc = Scene(name="crowd", walkers=crowd, min_separation_m=0.5, motion="schedule")
     a = build_paths(sc, 20.0, np.random.default_rng(5))
     b = build_paths(sc, 20.0, np.random.default_rng(5))
     for p, q in zip(a, b, strict=True):

@@ -83,9 +83,9 @@ def test_bad_scene_json_names_the_field(tmp_path: Path) -> None:
     with pytest.raises(SceneError, match=r"boxes\.0\.specular"):
         load_scene(p)
     data = json.loads(load_scene("lab").model_dump_json())
-    data["walkers"][1]["sped"] = 1.0
+    data["flow"]["places"][1]["sped"] = 1.0
     p.write_text(json.dumps(data))
-    with pytest.raises(SceneError, match=r"walkers\.1\.sped"):
+    with pytest.raises(SceneError, match=r"flow\.places\.1\.sped"):
         load_scene(p)
     with pytest.raises(SceneError, match="unknown scene"):
         load_scene("no_such_scene")
