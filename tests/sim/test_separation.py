@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pipeline.sim.scenes import Scene, Walker, WalkerPath, build_paths, load_scene, separate_paths
+from pipeline.sim.scenes import Scene, Walker, WalkerPath, build_paths, separate_paths
 
 
 def _scene(walkers: list[Walker], sep: float) -> Scene:
