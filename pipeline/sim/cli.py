@@ -20,6 +20,7 @@ from pipeline.sim.realmotion import (
 )
 from pipeline.sim.scenes import load_scene, scene_names
 from pipeline.sim.session import frame_count, simulate_session
+from pipeline.sim.social_trajectories import SocialTrajectoryParams, simulate_social
 from pipeline.sim.trajectories import (
     TrajectoryParams,
     dataset_rows,
@@ -34,7 +35,15 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--minutes", type=positive_float, default=90.0, help="simulated minutes (> 0)")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--out", required=True, help="CSV file to write")
-    p.add_argument("--params", default=None, help="JSON file with TrajectoryParams overrides")
+    p.add_argument(
+        "--model", choices=("social", "dissertation"), default="social",
+        help="social: the smooth social-force walkers of the scenes (default); dissertation: the "
+        "text's random walk (III.D)",
+    )
+    p.add_argument(
+        "--params", default=None,
+        help="JSON file with overrides: SocialTrajectoryParams (social) or TrajectoryParams (dissertation)",
+    )
     p.set_defaults(func=run_trajectories)
 
     q = sub.add_parser("simulate-session", help="render a simulated sensor session with ground truth")
@@ -77,11 +86,18 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 
 def run_trajectories(args: argparse.Namespace) -> int:
-    prm = TrajectoryParams.model_validate({})
-    if args.params:
-        prm = validate_mapping(TrajectoryParams, load_mapping(Path(args.params)), args.params)
     rng = np.random.default_rng(args.seed)
-    trajs = simulate(prm, args.minutes * 60.0, rng)
+    prm = TrajectoryParams.model_validate({})
+    if args.model == "dissertation":
+        if args.params:
+            prm = validate_mapping(TrajectoryParams, load_mapping(Path(args.params)), args.params)
+        trajs = simulate(prm, args.minutes * 60.0, rng)
+    else:
+        sp = SocialTrajectoryParams.model_validate({})
+        if args.params:
+            sp = validate_mapping(SocialTrajectoryParams, load_mapping(Path(args.params)), args.params)
+        prm = TrajectoryParams(x_range=sp.x_range, y_range=sp.y_range, rate_hz=sp.rate_hz)
+        trajs = simulate_social(sp, args.minutes * 60.0, rng)
     write_dataset(dataset_rows(trajs, prm), args.out)
     s = summary(trajs, prm)
     print(

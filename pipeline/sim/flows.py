@@ -142,7 +142,7 @@ def flow_plans(flow: Flow, end_s: float, rng: np.random.Generator, queue_base: i
             goals.append(Goal(xy[0], xy[1], pl.kind, pause, queue_base + pi if pl.kind == "queue" else -1, pl.queue_step))
             est += math.dist(last, xy) / speed + pause + 2.0
             last = xy
-        if rng.uniform() < flow.same_door_prob and door_in.exit:
+        if rng.uniform() < flow.same_door_prob and door_in.exit and goals:
             xi = ei
         else:
             others = [i for i in exits if i != ei] or exits

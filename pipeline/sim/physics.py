@@ -32,7 +32,7 @@ class PhysicsParams(BaseModel):
     ringdown_period_m: float = Field(default=0.09, gt=0.0, description="beat period of the ring-down lobes")
     range_oversample: int = Field(default=5, ge=1, le=20, description="internal range samples per range bin")
     range_limit_m: float = Field(default=5.0, gt=1.0, description="internal polar grid reaches this range")
-    fringe_depth: float = Field(default=0.45, ge=0.0, le=1.0, description="residual-carrier fringe modulation")
+    fringe_depth: float = Field(default=0.6, ge=0.0, le=1.0, description="residual-carrier fringe modulation")
     # propagation and scattering
     floor_reflection: float = Field(default=0.35, ge=0.0, le=1.0)
     shadow_factor: float = Field(default=0.12, ge=0.0, le=1.0, description="amplitude left behind an occluder")
@@ -42,7 +42,7 @@ class PhysicsParams(BaseModel):
     glint_points: int = Field(default=3, ge=1, le=10, description="sub-glints of a specular zone")
     glint_spread_m: float = Field(default=0.12, ge=0.0, description="spread of the sub-glints along the face")
     facet_spacing_m: float = Field(default=0.06, gt=0.01)
-    facet_lobe_exponent: float = Field(default=4.0, ge=0.0, description="diffuse facets ~ cos(incidence)^n")
+    facet_lobe_exponent: float = Field(default=1.5, ge=0.0, description="diffuse facets ~ cos(incidence)^n")
     # pedestrians
     torso_strength: float = Field(default=0.35, ge=0.0)
     leg_strength: float = Field(default=0.2, ge=0.0)

@@ -21,6 +21,7 @@ SAMPLES: tuple[tuple[str, float, int], ...] = (
     ("corridor", 60.0, 2),
     ("crowd", 60.0, 3),
     ("stop_and_go", 60.0, 4),
+    ("ucy_zara", 60.0, 5),  # real motion replayed (scene ucy_zara: a window of crowds_zara03)
 )
 
 

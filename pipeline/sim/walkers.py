@@ -40,12 +40,13 @@ class WalkerModel(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     dt_s: float = Field(default=0.05, gt=0.0, le=0.25, description="integration step (s)")
-    tau_s: float = Field(default=0.8, gt=0.0, description="relaxation time towards the desired velocity (s)")
-    max_accel: float = Field(default=1.0, gt=0.0, description="bound on |acceleration| (m/s^2)")
-    max_turn_deg_s: float = Field(default=60.0, gt=0.0, description="bound on the turn rate while walking (deg/s)")
-    stop_decel: float = Field(default=0.5, gt=0.0, description="deceleration planned towards a stop (m/s^2)")
+    tau_s: float = Field(default=1.5, gt=0.0, description="relaxation time towards the desired velocity (s)")
+    brake_tau_s: float = Field(default=0.3, gt=0.0, description="relaxation time while braking for a stop (s)")
+    max_accel: float = Field(default=0.8, gt=0.0, description="bound on |acceleration| (m/s^2)")
+    max_turn_deg_s: float = Field(default=45.0, gt=0.0, description="bound on the turn rate while walking (deg/s)")
+    stop_decel: float = Field(default=0.35, gt=0.0, description="deceleration planned towards a stop (m/s^2)")
     arrive_m: float = Field(default=0.1, gt=0.0, description="a stop is reached within this distance")
-    blocked_m: float = Field(default=0.8, gt=0.0, description="...or within this distance when held back below 0.1 m/s")
+    blocked_m: float = Field(default=0.8, gt=0.0, description="...or within this distance when held back below 0.1 m/s for 1 s")
     pass_radius_m: float = Field(default=0.6, gt=0.0, description="a pass-by goal is done within this distance (corners cut)")
     sway_deg: float = Field(default=2.0, ge=0.0, description="sd of the slow random turn of the desired heading (deg)")
     sway_tc_s: float = Field(default=3.0, gt=0.0, description="correlation time of the sway (s)")
@@ -100,6 +101,7 @@ class _Agent:
     done: bool = False
     sway: float = 0.0
     sfl: float = 0.0
+    slow_s: float = 0.0
     ts: list[float] = field(default_factory=list)
     xs: list[F64] = field(default_factory=list)
 
@@ -195,8 +197,13 @@ def simulate_walkers(
                 e = np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]]) / dist
             else:
                 e = np.zeros(2)
-            acc = (v0 * e - ag.v) / prm.tau_s
-            acc = acc + _social(a_idx, P, V, standing, e, prm) + _segment_push(ag.p, seg, prm)
+            # braking for a planned stop follows the stopping profile closely (people plan
+            # their stops); otherwise the velocity relaxes with tau_s
+            tau = prm.brake_tau_s if stops and v0 < float(np.hypot(*ag.v)) else prm.tau_s
+            acc = (v0 * e - ag.v) / tau
+            # people in a queue accept being close to the one ahead
+            f_soc = _social(a_idx, P, V, standing, e, prm) * (0.2 if goal.kind == "queue" else 1.0)
+            acc = acc + f_soc + _segment_push(ag.p, seg, prm)
             am = float(np.hypot(*acc))
             if am > prm.max_accel:
                 acc *= prm.max_accel / am
@@ -215,14 +222,19 @@ def simulate_walkers(
                 v *= vmax / sp_new
             new_v[i] = v
             # goal bookkeeping
-            if goal.kind == "pass" and ag.gi < len(ag.plan.goals) - 1 and dist < prm.pass_radius_m:
+            if goal.kind == "pass" and ag.gi < len(ag.plan.goals) - 1 and dist < prm.pass_radius_m and not stops:
                 ag.gi += 1
                 _join_queue(ag, i, queues)
-            elif goal.kind == "exit" and dist < 2 * prm.arrive_m:
-                ag.done = True
-            elif stops and (dist < prm.arrive_m or (dist < prm.blocked_m and sp_new < 0.1)):
+            elif goal.kind == "exit" and (dist < 2 * prm.arrive_m or (dist < prm.pass_radius_m and float(np.dot(ag.v, d)) <= 0.0)):
+                ag.done = True  # reached, or passing it (no circling round an exit point)
+            ag.slow_s = ag.slow_s + dt if sp_new < 0.1 else 0.0
+            if goal.kind == "queue":  # a queue slot moves up: only being there counts
+                arrived = dist < 2 * prm.arrive_m
+            else:
+                arrived = dist < prm.arrive_m or (dist < prm.blocked_m and ag.slow_s > 1.0)
+            if stops and arrived:
                 if goal.kind == "queue" and queues.get(goal.queue, [i])[0] != i:
-                    pass  # waiting behind someone: stays at its slot
+                    new_v[i] = _brake(ag.v, prm.max_accel * dt)  # waits at its slot behind someone
                 elif goal.pause_s > 0 or goal.kind == "queue":
                     ag.pause_left = max(goal.pause_s, dt)
                     new_v[i] = _brake(ag.v, prm.max_accel * dt)
