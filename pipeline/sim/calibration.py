@@ -174,14 +174,15 @@ def main(argv: list[str] | None = None) -> int:
                     help="instead: the look of sessions of these scenes (all bundled scenes without names)")
     ap.add_argument("--seconds", type=float, default=60.0, help="session length for --look (s)")
     ap.add_argument("--seed", type=int, default=777, help="seed for --look")
+    ap.add_argument("--every", type=int, default=1, help="--look: use every N-th frame")
     args = ap.parse_args(argv)
     if args.look is not None:
         from pipeline.sim.scenes import scene_names
 
-        print(f"| scene ({args.seconds:g} s, seed {args.seed}) | non-zero share median (p10-p90) | median non-zero value median (p10-p90) |")
+        print(f"| scene ({args.seconds:g} s, seed {args.seed}, every {args.every}. frame) | non-zero share median (p10-p90) | median non-zero value median (p10-p90) |")
         print("|---|---|---|")
         for name in args.look or scene_names():
-            lk = render_look(name, args.seconds, args.seed)
+            lk = render_look(name, args.seconds, args.seed, max(1, args.every))
             print(
                 f"| {name} | {lk['share_median']:.3f} ({lk['share_p10']:.3f}-{lk['share_p90']:.3f}) | "
                 f"{lk['p50_median']:.1f} ({lk['p50_p10']:.1f}-{lk['p50_p90']:.1f}) |"

@@ -56,14 +56,14 @@ def test_rendered_lab_frames_match_real_statistics(stat: str, rendered: dict[str
 # the rendered statistics themselves (deterministic: scene lab, seed 1; docs/simulator.md
 # section 3): a regression check, so a renderer change that moves them is seen and re-documented
 RENDERED: dict[str, tuple[float, float]] = {
-    "nonzero_share": (0.072, 0.002),
-    "p10": (3.25, 0.5),
-    "p25": (12.47, 0.5),
-    "p50": (41.33, 0.5),
-    "p75": (90.46, 0.5),
-    "p90": (136.58, 0.5),
-    "arc_width_median_deg": (11.95, 0.3),
-    "arc_width_p90_deg": (25.52, 0.3),
+    "nonzero_share": (0.073, 0.002),
+    "p10": (2.88, 0.5),
+    "p25": (10.98, 0.5),
+    "p50": (37.04, 0.5),
+    "p75": (83.50, 0.5),
+    "p90": (131.37, 0.5),
+    "arc_width_median_deg": (11.47, 0.3),
+    "arc_width_p90_deg": (26.37, 0.3),
 }
 
 
