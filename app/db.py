@@ -92,6 +92,42 @@ MIGRATIONS: tuple[str, ...] = (
         updated_at REAL NOT NULL
     );
     """,
+    # 2: labels carried to a new run of a session (suggestions), auto-tune jobs; adds tables only
+    """
+    CREATE TABLE label_suggestions (
+        run_id INTEGER NOT NULL REFERENCES runs(id) ON DELETE CASCADE,
+        track_id INTEGER NOT NULL,
+        label TEXT NOT NULL,
+        source_run_id INTEGER NOT NULL,
+        source_track_id INTEGER NOT NULL,
+        overlap REAL NOT NULL,
+        status TEXT NOT NULL DEFAULT 'carried',
+        created_at REAL NOT NULL,
+        PRIMARY KEY (run_id, track_id)
+    ) WITHOUT ROWID;
+    CREATE TABLE autotune_jobs (
+        id INTEGER PRIMARY KEY AUTOINCREMENT,
+        session_id INTEGER NOT NULL REFERENCES sessions(id) ON DELETE CASCADE,
+        objective TEXT NOT NULL,
+        metric TEXT NOT NULL,
+        budget INTEGER NOT NULL,
+        preset TEXT,
+        config TEXT NOT NULL,
+        status TEXT NOT NULL,
+        trials_done INTEGER NOT NULL DEFAULT 0,
+        best_value REAL,
+        best_number INTEGER,
+        best_values TEXT NOT NULL DEFAULT '{}',
+        best_params TEXT,
+        history TEXT NOT NULL DEFAULT '[]',
+        error TEXT,
+        applied_preset TEXT,
+        applied_run_id INTEGER,
+        created_at REAL NOT NULL,
+        finished_at REAL
+    );
+    CREATE INDEX autotune_jobs_session ON autotune_jobs(session_id);
+    """,
 )
 
 

@@ -12,6 +12,7 @@ from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 from fastapi.responses import RedirectResponse
+from fastapi_offline import FastAPIOffline
 
 from app import app_version
 from app.api import api_router
@@ -48,7 +49,9 @@ def create_app(
             app.state.viz.close()
             services.close()
 
-    app = FastAPI(
+    # /docs and /redoc with Swagger UI / ReDoc served from the fastapi-offline package at
+    # /static-offline-docs (no CDN: the API docs work without internet, like the dashboard)
+    app = FastAPIOffline(
         title="EchoTrack",
         version=app_version(),
         description="Pedestrian detection, tracking and +1 s prediction from ultrasonic frames.",

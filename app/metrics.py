@@ -15,6 +15,10 @@ from app import results as R
 from pipeline.config import SensorConfig
 
 GT_COLUMNS = ("frame", "t", "id", "x", "y", "vx", "vy", "visible")
+#: keys of `pipeline.metrics.tracking.TrackingScores` renamed in the app's tracking metrics:
+#: gt_noise_id_share = track IDs matched to ground truth in under half of their rows / all
+#: track IDs (not `app.schemas.LabelCounts.labelled_noise_share`, which counts labels)
+GT_RENAMES = {"noise_id_share": "gt_noise_id_share", "noise_ids": "gt_noise_ids"}
 
 
 def tracking_metrics(
@@ -26,7 +30,8 @@ def tracking_metrics(
     """CLEAR MOT / identity / HOTA scores (`pipeline.metrics.tracking.evaluate`) of a run's
     track rows against the session's ground truth, by the rules of ``evaluate-tracking``:
     every reported row (coasting ones too, as in ``tracks.csv``), ground truth that is
-    invisible or outside the sensor's image area is don't-care."""
+    invisible or outside the sensor's image area is don't-care. Keys as ``TrackingScores``
+    except `GT_RENAMES` (``gt_noise_id_share``, ``gt_noise_ids``)."""
     import pandas as pd
 
     from pipeline.metrics.tracking import evaluate, sensor_fov
@@ -42,7 +47,9 @@ def tracking_metrics(
         done = {int(fr["index"]) for fr in frames}
         gt = gt[gt["frame"].isin(done)]
     scores = evaluate(tracks, gt, radius=radius_m, fov=sensor_fov(sensor)).as_dict()
-    return {k: (float(v) if isinstance(v, float) else v) for k, v in scores.items()}
+    # one name per figure in the app: the ground-truth noise-ID share is not the labelled one
+    renamed = {GT_RENAMES.get(k, k): v for k, v in scores.items()}
+    return {k: (float(v) if isinstance(v, float) else v) for k, v in renamed.items()}
 
 
 def baseline_errors(

@@ -58,12 +58,6 @@ class SessionCreate(BaseModel):
             raise ValueError(f"sensor geometry out of range ({exc})") from exc
 
 
-class UploadOut(_Out):
-    upload_id: str
-    session: SessionOut
-    warnings: list[str] = Field(default_factory=list)
-
-
 class FramesInfo(_Out):
     session_id: int
     count: int
@@ -194,6 +188,13 @@ class RunOut(_Out):
     finished_at: float | None
 
 
+class UploadOut(_Out):
+    upload_id: str
+    session: SessionOut
+    warnings: list[str] = Field(default_factory=list)
+    run: RunOut | None = Field(None, description="the run with the default settings started on upload, if any")
+
+
 class ResultsOut(_Out):
     run_id: int
     start: int
@@ -214,9 +215,27 @@ class TrackPoint(_Out):
     y_pred_1s: float | None
 
 
+class SuggestionOut(_Out):
+    """A label carried to a track of a new run from a labelled track of an earlier run of the
+    same session (`Services.carry_labels`). status: ``carried`` (waiting), ``accepted`` (the
+    user took it: it is a normal label now), ``changed`` (the user gave the track another
+    label)."""
+
+    track_id: int
+    label: Label
+    source_run_id: int
+    source_track_id: int
+    overlap: float = Field(description="share of this track's frames within match_radius_m of the source track")
+    status: Literal["carried", "accepted", "changed"]
+    created_at: float
+
+
 class TrackOut(_Out):
     id: int
-    label: Label | None
+    label: Label | None = Field(description="the user's label (an accepted carried label counts); null when none")
+    suggested: SuggestionOut | None = Field(
+        None, description="a label carried from an earlier run of the session, waiting to be accepted or changed"
+    )
     first_frame: int
     last_frame: int
     t_start: float
@@ -239,10 +258,53 @@ class LabelOut(_Out):
     changed_at: float
 
 
+class CarryCounts(_Out):
+    """Carried labels of one run: carried = suggestions made (any status), pending = still
+    waiting, accepted = taken as they were, changed = the user chose another label."""
+
+    carried: int = 0
+    pending: int = 0
+    accepted: int = 0
+    changed: int = 0
+
+
+class CarryOut(_Out):
+    """The outcome of carrying labels to a run (`Services.carry_labels`)."""
+
+    run_id: int
+    source_run_ids: list[int] = Field(description="the labelled runs of the session the labels came from")
+    match_radius_m: float
+    min_overlap: float
+    suggestions: list[SuggestionOut] = Field(description="every suggestion of the run (all statuses)")
+    counts: CarryCounts
+
+
 class LabelsOut(_Out):
     run_id: int
     labels: list[LabelOut] = Field(description="current label of each labelled track")
     history: list[LabelOut] | None = Field(None, description="every change, oldest first")
+    suggestions: list[SuggestionOut] = Field(
+        default_factory=list, description="labels carried from earlier runs (all statuses)"
+    )
+    carried: CarryCounts = Field(default_factory=CarryCounts)
+
+
+class AcceptPut(BaseModel):
+    """Accept carried labels: the listed tracks, or every pending one when ``track_ids`` is null."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    track_ids: list[int] | None = None
+
+
+class CarryPost(BaseModel):
+    """Carry labels again (pending suggestions are replaced; accepted / changed ones and the
+    user's labels stay). ``source_run_ids``: only from these runs (default: every labelled run
+    of the session other than this one)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    source_run_ids: list[int] | None = None
 
 
 class LabelPut(BaseModel):
@@ -282,9 +344,12 @@ class LabelCounts(_Out):
     noise: int
     unsure: int
     unlabelled: int
-    noise_id_share: float | None = Field(
-        description="noise / (pedestrian + noise) among labelled tracks; None when none"
+    labelled_noise_share: float | None = Field(
+        description="noise / (pedestrian + noise) of the run's labelled track IDs (unsure and "
+        "unlabelled excluded; carried suggestions not yet accepted excluded); null when no track "
+        "is labelled pedestrian or noise"
     )
+    carried: CarryCounts = Field(default_factory=CarryCounts)
 
 
 class PredictionScore(_Out):
@@ -296,7 +361,11 @@ class PredictionScore(_Out):
 class MetricsOut(_Out):
     run_id: int
     counts: LabelCounts
-    tracking: dict[str, float | int | None] | None
+    tracking: dict[str, float | int | None] | None = Field(
+        description="scores against the session's ground truth (`pipeline.metrics.tracking`); "
+        "its gt_noise_id_share = track IDs matched to ground truth in under half of their rows / "
+        "all track IDs"
+    )
     tracking_note: str | None = None
     prediction: dict[str, PredictionScore] | None = Field(
         None, description="'online' (the run's predictions), 'cv', 'kalman' on pedestrian tracks"
@@ -306,3 +375,85 @@ class MetricsOut(_Out):
 
 class ErrorOut(_Out):
     detail: str
+
+
+# ---- auto-tune --------------------------------------------------------------------------------
+TuneObjective = Literal["gt", "labels"]
+TuneStatus = Literal["queued", "running", "done", "failed", "cancelled"]
+
+
+class AutotuneCreate(BaseModel):
+    """Start an auto-tune job. objective: ``gt`` (the session's ground truth) or ``labels``
+    (its labelled runs); null picks gt when the session has ground truth, else labels.
+    trials: the trial budget. metric: what a trial maximises (minus 0.5 x the noise-ID share).
+    preset: the preset the trials start from (default: the package defaults). limit: first N
+    frames only (null: all)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    objective: TuneObjective | None = None
+    trials: int = Field(20, ge=1, le=500)
+    metric: Literal["hota", "idf1"] = "hota"
+    preset: str | None = Field(None, max_length=100)
+    limit: int | None = Field(None, ge=5, le=200_000)
+    seed: int = Field(0, ge=0, le=2**31 - 1)
+
+
+class TrialOut(_Out):
+    """One trial: value (objective; null when it failed), best_so_far (the best complete trial's
+    value up to this one), values: the sampled params by dotted path."""
+
+    number: int
+    state: str
+    value: float | None
+    best_so_far: float | None
+    noise_id_share: float | None
+    values: dict[str, float]
+    error: str | None = None
+
+
+class AutotuneOut(_Out):
+    """An auto-tune job of a session and its progress (history: every trial, for the plot)."""
+
+    id: int
+    session_id: int
+    objective: TuneObjective
+    metric: str
+    status: TuneStatus
+    budget: int = Field(description="trials asked for")
+    trials_done: int
+    best_value: float | None
+    best_number: int | None
+    best_values: dict[str, float] = Field(default_factory=dict)
+    history: list[TrialOut] = Field(default_factory=list)
+    error: str | None
+    preset: str | None = Field(None, description="the preset the trials started from")
+    applied_preset: str | None = Field(None, description="set by apply: the preset the best params went to")
+    applied_run_id: int | None = Field(None, description="set by apply: the re-run with the best params")
+    created_at: float
+    finished_at: float | None
+
+
+class AutotuneApply(BaseModel):
+    """Save the best params as preset ``preset`` (default ``autotune-<job id>``) and re-run the
+    session with it."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    preset: str | None = Field(None, min_length=1, max_length=64)
+
+
+class AutotuneApplied(_Out):
+    autotune: AutotuneOut
+    preset: PresetOut
+    run: RunOut
+
+
+class AutotuneOptions(_Out):
+    """What auto-tune can use on a session: ground truth, labelled runs (run id -> labelled
+    tracks), and the objective picked when none is given (null: neither is available)."""
+
+    session_id: int
+    has_ground_truth: bool
+    labelled_runs: dict[int, int]
+    default_objective: TuneObjective | None

@@ -70,12 +70,12 @@ PAGE_CSP = (
     "img-src 'self' data: blob:; connect-src 'self' {ws}; frame-src 'self'; "
     "frame-ancestors 'self'; base-uri 'self'; object-src 'none'; form-action 'self'"
 )
-# FastAPI's /docs and /redoc load Swagger UI / ReDoc from jsDelivr.
+# /docs and /redoc: Swagger UI / ReDoc served from this origin (fastapi-offline, app/main.py);
+# their pages start them with an inline script; ReDoc runs a blob: worker.
 DOCS_CSP = (
-    "default-src 'self'; script-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net; "
-    "style-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net https://fonts.googleapis.com; "
-    "img-src 'self' data: https://fastapi.tiangolo.com https://cdn.redoc.ly; "
-    "font-src 'self' https://fonts.gstatic.com; worker-src 'self' blob:; "
+    "default-src 'self'; script-src 'self' 'unsafe-inline'; "
+    "style-src 'self' 'unsafe-inline'; img-src 'self' data: blob:; "
+    "font-src 'self' data:; worker-src 'self' blob:; "
     "frame-ancestors 'self'; base-uri 'self'; object-src 'none'"
 )
 # JSON, CSV and PNG answers are never rendered as pages.

@@ -374,6 +374,69 @@ class Store:
             "SELECT track_id, label, changed_at FROM labels WHERE run_id = ? ORDER BY id", (rid,)
         )
 
+    # ---- carried labels (suggestions) ---------------------------------------------------------
+    def replace_suggestions(self, rid: int, rows: Sequence[tuple[int, str, int, int, float]]) -> float:
+        """Replace the run's pending (``carried``) suggestions by ``rows`` (track_id, label,
+        source_run_id, source_track_id, overlap) in one transaction; accepted / changed ones
+        stay, and a row for a track that has one of those is skipped. Returns the time stamp."""
+        now = time.time()
+        with self.db.transaction() as c:
+            c.execute("DELETE FROM label_suggestions WHERE run_id = ? AND status = 'carried'", (rid,))
+            c.executemany(
+                "INSERT OR IGNORE INTO label_suggestions(run_id, track_id, label, source_run_id, "
+                "source_track_id, overlap, status, created_at) VALUES(?, ?, ?, ?, ?, ?, 'carried', ?)",
+                [(rid, int(t), lab, int(sr), int(st), float(ov), now) for t, lab, sr, st, ov in rows],
+            )
+        return now
+
+    def suggestions(self, rid: int) -> list[sqlite3.Row]:
+        return self.db.query(
+            "SELECT track_id, label, source_run_id, source_track_id, overlap, status, created_at "
+            "FROM label_suggestions WHERE run_id = ? ORDER BY track_id",
+            (rid,),
+        )
+
+    def set_suggestion_status(self, rid: int, statuses: Mapping[int, str]) -> None:
+        with self.db.transaction() as c:
+            c.executemany(
+                "UPDATE label_suggestions SET status = ? WHERE run_id = ? AND track_id = ?",
+                [(st, rid, int(t)) for t, st in statuses.items()],
+            )
+
+    # ---- auto-tune jobs ---------------------------------------------------------------------
+    AUTOTUNE_FIELDS = frozenset({
+        "status", "trials_done", "best_value", "best_number", "best_values", "best_params",
+        "history", "error", "applied_preset", "applied_run_id", "finished_at",
+    })
+
+    def create_autotune(
+        self, sid: int, objective: str, metric: str, budget: int, preset: str | None, config_json: str
+    ) -> int:
+        cur = self.db.execute(
+            "INSERT INTO autotune_jobs(session_id, objective, metric, budget, preset, config, status, "
+            "created_at) VALUES(?, ?, ?, ?, ?, ?, 'queued', ?)",
+            (sid, objective, metric, int(budget), preset, config_json, time.time()),
+        )
+        return int(cur.lastrowid or 0)
+
+    def autotune_row(self, tid: int) -> sqlite3.Row:
+        row = self.db.query_one("SELECT * FROM autotune_jobs WHERE id = ?", (tid,))
+        if row is None:
+            raise NotFound(f"auto-tune job {tid} not found")
+        return row
+
+    def autotune_rows(self, sid: int | None = None) -> list[sqlite3.Row]:
+        if sid is None:
+            return self.db.query("SELECT * FROM autotune_jobs ORDER BY id")
+        return self.db.query("SELECT * FROM autotune_jobs WHERE session_id = ? ORDER BY id", (sid,))
+
+    def update_autotune(self, tid: int, **fields: Any) -> None:
+        bad = set(fields) - self.AUTOTUNE_FIELDS
+        if bad:
+            raise ValueError(f"not auto-tune job fields: {sorted(bad)}")
+        cols = ", ".join(f"{k} = ?" for k in fields)
+        self.db.execute(f"UPDATE autotune_jobs SET {cols} WHERE id = ?", (*fields.values(), tid))
+
     # ---- presets ----------------------------------------------------------------------------
     def put_preset(self, name: str, params_json: str) -> None:
         now = time.time()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
-from app.api import params, runs, sessions, streams
+from app.api import autotune, params, runs, sessions, streams
 
 
 def api_router() -> APIRouter:
@@ -14,4 +14,5 @@ def api_router() -> APIRouter:
     router.include_router(streams.router)
     router.include_router(runs.router)
     router.include_router(params.router)
+    router.include_router(autotune.router)
     return router

@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, Query
 from fastapi.responses import PlainTextResponse
 
 from app.api.deps import ERRORS, MAX_ID, RunId, SessionId, TrackId, get_services, params_in_body
 from app.schemas import (
+    AcceptPut,
+    CarryCounts,
+    CarryOut,
+    CarryPost,
     LabelOut,
     LabelPut,
     LabelsOut,
@@ -17,6 +21,7 @@ from app.schemas import (
     ResultsOut,
     RunCreate,
     RunOut,
+    SuggestionOut,
     TracksOut,
 )
 from app.services import Services
@@ -24,6 +29,11 @@ from app.services import Services
 router = APIRouter(tags=["runs"])
 Svc = Annotated[Services, Depends(get_services)]
 CSV: dict[int | str, dict[str, Any]] = {200: {"content": {"text/csv": {}}, "description": "CSV"}}
+TEXT: dict[int | str, dict[str, Any]] = {200: {"content": {"text/plain": {}}, "description": "text"}}
+LabelFilter = Annotated[
+    Literal["pedestrian", "noise", "unsure", "unlabelled"] | None,
+    Query(description="only the tracks the user labelled so (unlabelled: no user label)"),
+]
 
 
 @router.post("/sessions/{sid}/runs", response_model=RunOut, status_code=202, responses=ERRORS)
@@ -66,7 +76,9 @@ def tracks(rid: RunId, svc: Svc, points: bool = True) -> TracksOut:
 
 @router.get("/runs/{rid}/tracks.csv", response_class=PlainTextResponse, responses={**ERRORS, **CSV})
 def tracks_csv(rid: RunId, svc: Svc) -> PlainTextResponse:
-    """t,frame,id,x,y,vx,vy,v,status,x_pred_1s,y_pred_1s (the shared pipeline-tracks format)."""
+    """t,frame,id,x,y,vx,vy,v,status,x_pred_1s,y_pred_1s (the shared pipeline-tracks format),
+    then label (user label, else a pending carried one, else empty) and label_source
+    (user / carried / empty)."""
     return PlainTextResponse(
         svc.tracks_csv(rid), media_type="text/csv",
         headers={"Content-Disposition": f'attachment; filename="run-{rid}-tracks.csv"'},
@@ -74,11 +86,23 @@ def tracks_csv(rid: RunId, svc: Svc) -> PlainTextResponse:
 
 
 @router.get("/runs/{rid}/export.csv", response_class=PlainTextResponse, responses={**ERRORS, **CSV})
-def export_csv(rid: RunId, svc: Svc) -> PlainTextResponse:
-    """Pedestrian-labelled tracks: t,id,x,y,vx,vy,x_025s,y_025s,x_1s,y_1s."""
+def export_csv(rid: RunId, svc: Svc, label: LabelFilter = None) -> PlainTextResponse:
+    """The labelled dataset: every track row,
+    t,frame,id,x,y,vx,vy,status,x_025s,y_025s,x_1s,y_1s,label,label_source (``?label=pedestrian``:
+    the training set of ``pipeline train``)."""
     return PlainTextResponse(
-        svc.export_csv(rid), media_type="text/csv",
+        svc.export_csv(rid, label), media_type="text/csv",
         headers={"Content-Disposition": f'attachment; filename="run-{rid}-dataset.csv"'},
+    )
+
+
+@router.get("/runs/{rid}/mot.txt", response_class=PlainTextResponse, responses={**ERRORS, **TEXT})
+def mot_txt(rid: RunId, svc: Svc, label: LabelFilter = None) -> PlainTextResponse:
+    """MOTChallenge text: frame,id,bb_left,bb_top,w,h,conf,x,y,z per track row; frame = index + 1,
+    a 0.5 m box centred on the world position (m), conf 1 confirmed / 0.5 coasting, z = 0."""
+    return PlainTextResponse(
+        svc.mot_txt(rid, label), media_type="text/plain",
+        headers={"Content-Disposition": f'attachment; filename="run-{rid}-mot.txt"'},
     )
 
 
@@ -100,3 +124,27 @@ def put_labels(rid: RunId, body: LabelsPut, svc: Svc) -> LabelsOut:
 @router.get("/runs/{rid}/metrics", response_model=MetricsOut, responses=ERRORS)
 def metrics(rid: RunId, svc: Svc) -> MetricsOut:
     return svc.metrics(rid)
+
+
+@router.get("/runs/{rid}/suggestions", response_model=list[SuggestionOut], responses=ERRORS)
+def suggestions(rid: RunId, svc: Svc) -> list[SuggestionOut]:
+    """Labels carried to this run from earlier labelled runs of its session (every status)."""
+    return svc.suggestions(rid)
+
+
+@router.get("/runs/{rid}/carried", response_model=CarryCounts, responses=ERRORS)
+def carried(rid: RunId, svc: Svc) -> CarryCounts:
+    """How many labels were carried to this run: carried, pending, accepted, changed."""
+    return svc.carry_counts(rid)
+
+
+@router.post("/runs/{rid}/carry", response_model=CarryOut, responses=ERRORS)
+def carry(rid: RunId, body: CarryPost, svc: Svc) -> CarryOut:
+    """Carry labels to this run again (done on its own when a batch run finishes)."""
+    return svc.carry_labels(rid, body.source_run_ids)
+
+
+@router.post("/runs/{rid}/suggestions/accept", response_model=LabelsOut, responses=ERRORS)
+def accept(rid: RunId, body: AcceptPut, svc: Svc) -> LabelsOut:
+    """Accept carried labels (the listed tracks, or all pending ones): they become labels."""
+    return svc.accept_suggestions(rid, body.track_ids)

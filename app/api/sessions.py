@@ -39,6 +39,11 @@ UPLOAD_BODY: dict[str, Any] = {
                         "name": {"type": "string", "description": "session name"},
                         "sensor": {"type": "string", "description": "optional SensorConfig JSON"},
                         "upload_id": {"type": "string", "description": "optional id for progress events"},
+                        "default_run": {
+                            "type": "boolean", "default": True,
+                            "description": "start a run with the default settings (as sample sessions "
+                            "get); progress in run_progress events. 'false' to skip",
+                        },
                     },
                 }
             }
@@ -69,7 +74,9 @@ def create_session(body: SessionCreate, svc: Svc) -> SessionOut:
 )
 async def upload_session(request: Request, svc: Svc) -> UploadOut:
     """Create a session from one zip of PNGs (may include session.json and ground_truth.csv)
-    or several PNG files. Progress: ``upload_progress`` events (``upload_id`` in the answer)."""
+    or several PNG files. Progress: ``upload_progress`` events (``upload_id`` in the answer).
+    Unless ``default_run`` is false, a run with the default settings starts at once (``run`` in
+    the answer; progress in GET /api/runs/{rid} and ``run_progress`` events)."""
     limit = svc.settings.max_upload_bytes
     length = request.headers.get("content-length")
     if length is not None and length.isdigit() and int(length) > limit:
@@ -95,6 +102,10 @@ async def upload_session(request: Request, svc: Svc) -> UploadOut:
             except ValidationError as exc:
                 raise BadInput(describe_validation(exc, "sensor")) from exc
         upload_id = form.get("upload_id")
+        raw_run = form.get("default_run", "true")
+        if not isinstance(raw_run, str) or raw_run.strip().lower() not in ("true", "false", "1", "0"):
+            raise BadInput(f"default_run: expected true or false, got {raw_run!r}")
+        default_run = raw_run.strip().lower() in ("true", "1")
         files: list[UploadFile] = []
         total = 0
         for item in form.getlist("files"):
@@ -107,7 +118,8 @@ async def upload_session(request: Request, svc: Svc) -> UploadOut:
             files.append(UploadFile(filename=item.filename or "unnamed", data=data))
         try:
             return await run_in_threadpool(
-                svc.import_upload, name, files, sensor, upload_id if isinstance(upload_id, str) else None
+                svc.import_upload, name, files, sensor, upload_id if isinstance(upload_id, str) else None,
+                default_run,
             )
         except (zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError) as exc:
             # a member whose data is corrupt or larger than its header says (zip bomb) fails

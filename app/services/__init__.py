@@ -13,7 +13,9 @@ Where each part lives (one mixin per module, combined here):
 - params.py / presets.py: params validation; named presets
 - runs.py: batch runs, their per-frame results and pixel layers
 - tracks.py, labels.py, exports.py, metrics.py: a run's tracks, their labels (stored by
-  `LabelsMixin.set_labels`), CSV exports, scores
+  `LabelsMixin.set_labels`; carried to new runs, matching in carry.py), CSV / MOTChallenge
+  exports, scores
+- autotune.py: auto-tune jobs (Optuna study of `pipeline.tune`), apply best
 - core.py: the state and helpers they share; errors.py: the errors
 """
 
@@ -28,6 +30,7 @@ import numpy as np
 from app.db import Database
 from app.events import EventBus
 from app.jobs import BACKGROUND_PRIORITY
+from app.services.autotune import AutotuneMixin
 from app.services.core import (
     PipelineFactory,
     ServicesCore,
@@ -75,7 +78,7 @@ __all__ = [
 ]
 
 
-class Services(SamplesMixin, LabelsMixin, ExportsMixin, MetricsMixin, PresetsMixin, ParamsMixin, ServicesCore):
+class Services(AutotuneMixin, SamplesMixin, LabelsMixin, ExportsMixin, MetricsMixin, PresetsMixin, ParamsMixin, ServicesCore):
     """Facade over the store, the frame cache, background jobs, live streams and the bus.
 
     Build with `Services.open(settings)`; call `start()` once (registers sample sessions,
@@ -101,6 +104,7 @@ class Services(SamplesMixin, LabelsMixin, ExportsMixin, MetricsMixin, PresetsMix
         when ``settings.resume_interrupted_runs`` (else marked failed); live runs left running
         are marked failed ("interrupted"): their stored results up to the stop are kept.
         """
+        self._interrupted_autotunes()
         for row in self.store.unfinished_runs():
             rid, sid = int(row["id"]), int(row["session_id"])
             if row["kind"] == "batch" and self.settings.resume_interrupted_runs:

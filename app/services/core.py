@@ -123,6 +123,14 @@ class ServicesCore:
         notes = [str(w.message) for w in caught if issubclass(w.category, FrameConversionWarning)]
         return img, notes
 
+    def _start_default_run(self, sid: int) -> RunOut | None:
+        """Hook: queue the run with the default settings of a new session (`SamplesMixin`)."""
+        return None
+
+    def _on_run_done(self, sid: int, rid: int) -> None:
+        """Hook: batch run ``rid`` of session ``sid`` finished with status done (before its
+        ``run_done`` event). Parts of `Services` extend it (labels: carry them to the run)."""
+
     def get_session(self, sid: int) -> SessionOut:
         return self._session_out(self.store.session_row(sid))
 

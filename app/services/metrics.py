@@ -11,8 +11,8 @@ from typing import Any
 import numpy as np
 
 from app import results as R
-from app.schemas import LabelCounts, MetricsOut, PredictionScore
-from app.services.labels import LABELS
+from app.schemas import LabelCounts, MetricsOut, PredictionScore, SuggestionOut
+from app.services.labels import LABELS, _counts
 from app.services.tracks import TracksMixin
 from pipeline.config import SensorConfig
 
@@ -23,7 +23,9 @@ class MetricsMixin(TracksMixin):
     """Scores of a run."""
 
     def metrics(self, rid: int) -> MetricsOut:
-        """Label counts, tracking metrics vs ground truth (if any), prediction scores on
+        """Label counts (``labelled_noise_share`` = noise / (pedestrian + noise) of the labelled
+        track IDs, unsure excluded; carried suggestions counted apart), tracking metrics vs
+        ground truth (if any; ``gt_noise_id_share`` there), prediction scores on
         pedestrian-labelled tracks (the run's online predictions and cv / kalman baselines)."""
         row = self.store.run_row(rid)
         sid = int(row["session_id"])
@@ -35,7 +37,8 @@ class MetricsMixin(TracksMixin):
         counts = LabelCounts(
             tracks=len(pts), labelled=len(labels), pedestrian=n["pedestrian"], noise=n["noise"],
             unsure=n["unsure"], unlabelled=len(pts) - len(labels),
-            noise_id_share=(n["noise"] / pn) if pn else None,
+            labelled_noise_share=(n["noise"] / pn) if pn else None,
+            carried=_counts([SuggestionOut.model_validate(dict(r)) for r in self.store.suggestions(rid)]),
         )
         tracking, tracking_note = self._tracking_metrics(sid, rid, sensor)
         prediction, prediction_note = self._prediction_metrics(rid, pts, labels, sensor)

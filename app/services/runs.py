@@ -258,6 +258,8 @@ class RunsMixin(SessionsMixin):
         except Exception:  # noqa: BLE001 - e.g. the session deleted / the database closed meanwhile
             log.warning("could not record the end of run %d (%s)", rid, status, exc_info=True)
             return
+        if status == "done":
+            self._on_run_done(sid, rid)
         kind = {"done": "run_done", "failed": "run_failed", "cancelled": "run_cancelled"}[status]
         try:
             run = self.get_run(rid).model_dump(mode="json")

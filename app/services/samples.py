@@ -11,6 +11,7 @@ import shutil
 from pathlib import Path
 
 from app.jobs import BACKGROUND_PRIORITY
+from app.schemas import RunOut
 from app.services.core import default_sensor
 from app.services.errors import BadInput
 from app.services.runs import RunsMixin
@@ -80,6 +81,13 @@ class SamplesMixin(UploadsMixin, RunsMixin):
             if params is not None and self.store.frame_count(sid):
                 self._queue_sample_run(sid, folder.name, params, fingerprint)
         return new
+
+    def _start_default_run(self, sid: int) -> RunOut | None:
+        """Queue a run of session ``sid`` with the default settings (`sample_run_params`, as a
+        sample session gets), named ``default``, at user priority; None when it has no frames."""
+        if not self.store.frame_count(sid):
+            return None
+        return self.create_run(sid, params=sample_run_params(), name="default")
 
     def _queue_sample_run(self, sid: int, name: str, params: Params, fingerprint: str) -> None:
         """The sample's run named ``default`` (the demo shows the recommended settings: the

@@ -36,7 +36,11 @@ class TracksMixin(ServicesCore):
         return {int(r["track_id"]): str(r["label"]) for r in self.store.current_labels(rid)}
 
     def tracks(self, rid: int, points: bool = True) -> TracksOut:
-        """Every track of a run with its label and (optionally) its rows."""
+        """Every track of a run with its label, its pending carried label (``suggested``) and
+        (optionally) its rows."""
         self.store.run_row(rid)
         summaries = R.track_summaries(self._points(rid), self._labels_map(rid), with_points=points)
+        pending = {int(r["track_id"]): dict(r) for r in self.store.suggestions(rid) if r["status"] == "carried"}
+        for s in summaries:
+            s["suggested"] = pending.get(int(s["id"]))
         return TracksOut.model_validate({"run_id": rid, "tracks": summaries})

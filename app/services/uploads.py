@@ -54,13 +54,16 @@ class UploadsMixin(SessionsMixin):
         files: Sequence[UploadFile],
         sensor: SensorConfig | None = None,
         upload_id: str | None = None,
+        default_run: bool = False,
     ) -> UploadOut:
         """Create a session from one zip of PNGs or several PNG files.
 
         Everything is validated before anything is stored (a bad file -> `BadInput` naming it,
         no session created). A zip may also hold ``session.json`` (with "sensor") and
         ``ground_truth.csv``. Progress: ``upload_progress`` events {upload_id, stage, done,
-        total} on the bus.
+        total} on the bus. With ``default_run`` (the REST upload's default) a batch run with the default settings (the
+        sample sessions' `sample_run_params`, named ``default``) is queued once the frames are
+        stored (``run`` of the answer; its progress in `get_run` and ``run_progress`` events).
         """
         upload_id = upload_id or uuid.uuid4().hex[:12]
         name = self._check_name(name)
@@ -159,7 +162,10 @@ class UploadsMixin(SessionsMixin):
         out = self.get_session(sid)
         self.bus.emit("session_created", session_id=sid, session=out.model_dump(mode="json"))
         self.bus.emit("upload_progress", session_id=sid, upload_id=upload_id, stage="done", done=n, total=n)
-        return UploadOut(upload_id=upload_id, session=out, warnings=notes[:100])
+        run = self._start_default_run(sid) if default_run else None
+        if run is not None:
+            out = self.get_session(sid)
+        return UploadOut(upload_id=upload_id, session=out, warnings=notes[:100], run=run)
 
     def _read_zip(
         self, f: UploadFile

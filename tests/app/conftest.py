@@ -50,11 +50,14 @@ def client(settings: Settings) -> Iterator[TestClient]:
         yield c
 
 
-def upload(client: TestClient, data: bytes, name: str = "rec", filename: str = "rec.zip") -> dict:
+def upload(
+    client: TestClient, data: bytes, name: str = "rec", filename: str = "rec.zip", default_run: bool = False
+) -> dict:
+    """Upload a zip; ``default_run`` false (the API's default is true) keeps a test's runs its own."""
     r = client.post(
         "/api/sessions/upload",
         files=[("files", (filename, data, "application/zip"))],
-        data={"name": name},
+        data={"name": name, "default_run": "true" if default_run else "false"},
     )
     assert r.status_code == 201, r.text
     return r.json()

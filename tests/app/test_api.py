@@ -68,7 +68,10 @@ def test_csv_export_matches_tracks(client: TestClient, session_zip: bytes, tmp_p
     rid = run_and_wait(client, sid)["id"]
     tracks = client.get(f"/api/runs/{rid}/tracks").json()["tracks"]
     rows = list(csv.DictReader(io.StringIO(client.get(f"/api/runs/{rid}/tracks.csv").text)))
-    assert list(rows[0]) == ["t", "frame", "id", "x", "y", "vx", "vy", "v", "status", "x_pred_1s", "y_pred_1s"]
+    assert list(rows[0]) == [
+        "t", "frame", "id", "x", "y", "vx", "vy", "v", "status", "x_pred_1s", "y_pred_1s", "label", "label_source"
+    ]
+    assert {r["label"] for r in rows} == {""}
     points = {(t["id"], p["frame"]): p for t in tracks for p in t["points"]}
     assert len(rows) == len(points) > 0
     for r in rows:
@@ -77,11 +80,12 @@ def test_csv_export_matches_tracks(client: TestClient, session_zip: bytes, tmp_p
         assert r["status"] == p["status"]
         assert (r["x_pred_1s"] == "") == (p["x_pred_1s"] is None)
 
-    # labelled dataset: only pedestrian tracks; +1 s target = same track 4 frames later
+    # labelled dataset ?label=pedestrian: only pedestrian tracks; +1 s target = same track 4
+    # frames later (tests/app/test_exports.py checks the full export)
     client.put(f"/api/runs/{rid}/labels", json={"labels": {"1": "pedestrian", "2": "noise"}})
-    ds = list(csv.DictReader(io.StringIO(client.get(f"/api/runs/{rid}/export.csv").text)))
-    assert list(ds[0]) == ["t", "id", "x", "y", "vx", "vy", "x_025s", "y_025s", "x_1s", "y_1s"]
-    assert {r["id"] for r in ds} == {"1"}
+    ds = list(csv.DictReader(io.StringIO(client.get(f"/api/runs/{rid}/export.csv?label=pedestrian").text)))
+    assert list(ds[0])[:4] == ["t", "frame", "id", "x"] and list(ds[0])[-2:] == ["label", "label_source"]
+    assert {r["id"] for r in ds} == {"1"} and {r["label"] for r in ds} == {"pedestrian"}
     conf = {p["frame"]: p for p in next(t for t in tracks if t["id"] == 1)["points"] if p["status"] == "confirmed"}
     by_t = {float(r["t"]): r for r in ds}
     first = min(conf)
@@ -89,12 +93,13 @@ def test_csv_export_matches_tracks(client: TestClient, session_zip: bytes, tmp_p
     if all(first + k in conf for k in range(1, 5)):
         assert float(row["x_1s"]) == conf[first + 4]["x"]
         assert float(row["x_025s"]) == conf[first + 1]["x"]
-    assert len(ds) == len(conf)
+    assert len([r for r in ds if r["status"] == "confirmed"]) == len(conf)
+    assert len(ds) == len(next(t for t in tracks if t["id"] == 1)["points"])
 
     # both files load with the prediction package's reader (what `pipeline train` uses)
     from pipeline.predict.dataset import read_tracks_csv
 
-    (tmp_path / "ds.csv").write_text(client.get(f"/api/runs/{rid}/export.csv").text)
+    (tmp_path / "ds.csv").write_text(client.get(f"/api/runs/{rid}/export.csv?label=pedestrian").text)
     (tmp_path / "tr.csv").write_text(client.get(f"/api/runs/{rid}/tracks.csv").text)
     assert len(read_tracks_csv(tmp_path / "ds.csv")) == len(ds)
     assert len(read_tracks_csv(tmp_path / "tr.csv", confirmed_only=True)) == sum(
@@ -103,7 +108,7 @@ def test_csv_export_matches_tracks(client: TestClient, session_zip: bytes, tmp_p
 
     m = client.get(f"/api/runs/{rid}/metrics").json()
     assert m["counts"]["pedestrian"] == 1 and m["counts"]["noise"] == 1
-    assert m["counts"]["noise_id_share"] == 0.5
+    assert m["counts"]["labelled_noise_share"] == 0.5
     assert m["tracking"] is None and "ground truth" in m["tracking_note"]
     assert set(m["prediction"]) >= {"online", "cv", "kalman"}
     assert m["prediction"]["cv"]["n"] > 0
