@@ -55,6 +55,7 @@ class AutotuneMixin(RunsMixin, LabelsMixin, PresetsMixin):
     def autotune_options(self, sid: int) -> AutotuneOptions:
         """What auto-tune can use on session ``sid``: its ground truth, its labelled runs (run
         id -> labelled tracks) and the objective picked when none is given (gt first)."""
+        self.store.session_row(sid)
         stats = self.store.session_stats(sid)
         labelled = self._scorable_labelled_runs(sid)
         default = "gt" if stats["has_ground_truth"] else ("labels" if labelled else None)
