@@ -407,7 +407,11 @@ class TrialOut(_Out):
     state: str
     value: float | None
     best_so_far: float | None
-    noise_id_share: float | None
+    objective_noise_share: float | None = Field(
+        description="the noise-ID share the objective penalises (value = metric - 0.5 x it): with "
+        "objective gt the trial run's gt_noise_id_share; with labels the share of its track IDs "
+        "whose scored rows lie mostly in noise-labelled regions (docs/tuning.md)"
+    )
     values: dict[str, float]
     error: str | None = None
 

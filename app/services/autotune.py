@@ -231,7 +231,10 @@ class AutotuneMixin(RunsMixin, LabelsMixin, PresetsMixin):
         r = self.store.autotune_row(tid)
         sid = int(r["session_id"])
         if job.cancelled:
-            self._end_autotune(tid, sid, "cancelled", None)
+            if self._closed:
+                self._end_autotune(tid, sid, "failed", "interrupted: the server stopped before the job started")
+            else:
+                self._end_autotune(tid, sid, "cancelled", None)
             return
         self.store.update_autotune(tid, status="running")
         self.bus.emit("autotune_started", session_id=sid, autotune_id=tid)
@@ -255,7 +258,7 @@ class AutotuneMixin(RunsMixin, LabelsMixin, PresetsMixin):
                     best = t.value
                 history.append({
                     "number": t.number, "state": t.state, "value": t.value, "best_so_far": best,
-                    "noise_id_share": t.noise_id_share, "values": t.values, "error": t.error,
+                    "objective_noise_share": t.noise_id_share, "values": t.values, "error": t.error,
                 })
                 self.store.update_autotune(
                     tid, trials_done=ev.done, best_value=ev.best_value, best_number=ev.best_number,
@@ -277,6 +280,9 @@ class AutotuneMixin(RunsMixin, LabelsMixin, PresetsMixin):
             best_values=json.dumps(result.best_values),
             best_params=result.best_params.model_dump_json() if have_best else None,
         )
+        if result.cancelled and self._closed:
+            self._end_autotune(tid, sid, "failed", "interrupted: the server stopped during the job")
+            return
         self._end_autotune(tid, sid, "cancelled" if result.cancelled else "done", None)
 
     def _end_autotune(self, tid: int, sid: int, status: str, error: str | None) -> None:

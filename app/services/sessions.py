@@ -7,6 +7,7 @@ from __future__ import annotations
 import concurrent.futures
 import math
 import os
+import shutil
 import time
 from concurrent.futures import ThreadPoolExecutor
 from datetime import UTC, datetime, timedelta
@@ -67,8 +68,10 @@ class SessionsMixin(LiveMixin):
         self.store.session_row(sid)
         with self.store.frame_lock(sid):
             running = []
-            for row in self.store.run_rows(sid):
-                rid = int(row["id"])
+            # batch runs, and auto-tune jobs (job key -<job id>, app/services/autotune.py)
+            keys = [int(r["id"]) for r in self.store.run_rows(sid)]
+            tune_ids = [int(r["id"]) for r in self.store.autotune_rows(sid)]
+            for rid in keys + [-t for t in tune_ids]:
                 if not self.jobs.discard(rid) and self.jobs.cancel(rid):
                     running.append(rid)
             deadline = time.monotonic() + job_timeout_s
@@ -76,8 +79,9 @@ class SessionsMixin(LiveMixin):
                 try:  # a failure is the run's own record
                     self.jobs.wait(rid, timeout=max(0.0, deadline - time.monotonic()))
                 except concurrent.futures.TimeoutError as exc:
+                    what = f"run {rid}" if rid >= 0 else f"auto-tune job {-rid}"
                     raise Conflict(
-                        f"session {sid}: run {rid} did not stop within {job_timeout_s:g} s "
+                        f"session {sid}: {what} did not stop within {job_timeout_s:g} s "
                         "after cancel; nothing was deleted, try again"
                     ) from exc
             self._stop_live(sid, drain=False)
@@ -86,6 +90,8 @@ class SessionsMixin(LiveMixin):
                     self._cursors.pop(rid, None)
             self.cache.drop(sid)
             self.store.delete_session(sid)
+            for t in tune_ids:
+                shutil.rmtree(self.settings.data_dir / "autotune" / str(t), ignore_errors=True)
         self.bus.emit("session_deleted", session_id=sid)
 
     def frames_info(self, sid: int) -> FramesInfo:

@@ -68,6 +68,10 @@ def test_autotune_gt_progress_and_apply(crowd: tuple[TestClient, int]) -> None:
     run = c.app.state.services.wait_run(applied["run"]["id"], timeout=120)  # type: ignore[attr-defined]
     assert run.status == "done"
     assert [j["id"] for j in c.get(f"/api/sessions/{sid}/autotune").json()] == [job["id"]]
+    assert hist[0]["objective_noise_share"] is not None
+    # deleting the session deletes its jobs and their folders
+    assert c.delete(f"/api/sessions/{sid}").status_code == 204
+    assert c.get(f"/api/autotune/{job['id']}").status_code == 404 and not study.exists()
 
 
 def test_autotune_labels_objective_and_cancel(crowd: tuple[TestClient, int]) -> None:
