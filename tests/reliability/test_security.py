@@ -164,7 +164,7 @@ def test_security_headers(tmp_path: Path, frames: list[bytes]) -> None:
     with TestClient(create_app(small_settings(tmp_path / "data"))) as c:
         sid = c.post("/api/sessions/upload", files=[("files", ("a.png", frames[0], "image/png"))], data={"name": "s"}).json()["session"]["id"]
         pages = {"/": "script-src 'self';", "/static/app.js": "script-src 'self';", f"/viser/s/{sid}/": "'wasm-unsafe-eval'",
-                 "/docs": "https://cdn.jsdelivr.net", "/api/health": "default-src 'none'",
+                 "/docs": "script-src 'self' 'unsafe-inline';", "/api/health": "default-src 'none'",
                  f"/api/sessions/{sid}/frames/0": "default-src 'none'"}
         for path, csp_part in pages.items():
             r = c.get(path)
@@ -175,6 +175,7 @@ def test_security_headers(tmp_path: Path, frames: list[bytes]) -> None:
             assert h["referrer-policy"] == "no-referrer"
             assert "frame-ancestors 'self'" in h["content-security-policy"] and csp_part in h["content-security-policy"], path
         assert "object-src 'none'" in c.get("/").headers["content-security-policy"]
+        assert "http" not in c.get("/docs").headers["content-security-policy"]  # assets served here
         assert "ws://testserver" in c.get(f"/viser/s/{sid}/").headers["content-security-policy"]
         assert c.get("/api/nope").headers["x-content-type-options"] == "nosniff"  # errors too
 
