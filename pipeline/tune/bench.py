@@ -120,8 +120,10 @@ def bench_heldout(args: argparse.Namespace) -> dict[str, Any]:
     held = _render(work, HELDOUT, args.seconds)
     base = Params() if args.base is None else load_profile(args.base)
     name = "heldout_study" if args.base is None else f"heldout_study_{args.base}"
+    if args.space:
+        name += "_" + "_".join(s.replace("*", "all").replace(".", "-") for s in args.space)
     job = TuneJob(sessions=tuple(train), out_dir=str(work / name), trials=args.trials, seed=args.seed,
-                  ray=args.ray, workers=args.workers, base_params=base)
+                  ray=args.ray, workers=args.workers, base_params=base, include=tuple(args.space))
     t0 = time.perf_counter()
     res = run_tuning(job)
     wall = time.perf_counter() - t0
@@ -129,6 +131,7 @@ def bench_heldout(args: argparse.Namespace) -> dict[str, Any]:
         "heldout_train": [Path(s).name for s in train],
         "heldout_test": [Path(s).name for s in held],
         "heldout_base": args.base or "defaults",
+        "heldout_space": args.space or "all",
         "heldout_trials_in_study": len(res.trials),
         "heldout_tune_minutes": round(wall / 60.0, 1),
         "heldout_best_train_objective": res.best_value,
@@ -155,6 +158,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seconds", type=float, default=30.0, help="heldout: length of each simulated session")
     p.add_argument("--ray", default="local", help="heldout: where the study runs (local, an address, or 'none')")
     p.add_argument("--base", default=None, help="heldout: bundled profile the study starts from (default: package defaults)")
+    p.add_argument("--space", nargs="+", default=[], help="heldout: search-space patterns (default: all)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
