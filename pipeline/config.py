@@ -104,9 +104,11 @@ class SensorConfig(BaseModel):
 class Params(ParamsModel):
     """Root parameter model of the pipeline: one sub-model per stage.
 
-    Defaults are the dissertation's values, except ``tracker.kind``: ``kalman`` (issue 4: the
-    default tracker is the one that scores best; ``nearest`` is the dissertation's). Each
-    stage model checks its own cross-field rules. ``Params.model_validate_json`` /
+    Defaults are the best measured settings (the kalman tracker on the tuned detection
+    settings, docs/tracking.md); the dissertation's method (detection, the ``nearest`` tracker
+    and the predictor as published) is the bundled ``dissertation`` preset
+    (``pipeline/profiles/dissertation.json``). Each stage model checks its own cross-field
+    rules. ``Params.model_validate_json`` /
     ``model_dump_json`` round-trip exactly; unknown fields are rejected.
     """
 

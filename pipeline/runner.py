@@ -71,7 +71,8 @@ class Pipeline:
         start from 1 again). The predictor is kept: its caches of per-track states are keyed
         by track ID and last row, which later frames match only for an identical history."""
         self.detect_state: DetectState = init_detect_state(self.sensor, self.params.detect)
-        self.track_state: TrackState = init_track_state(self.params.tracker)
+        fov = (*self.sensor.fov_x, *self.sensor.fov_y)
+        self.track_state: TrackState = init_track_state(self.params.tracker, fov)
         self.predict_state: PredictState = init_predict_state()
         self._protected = np.zeros((0, 2), dtype=np.float64)
         self._protect_radius = self.params.tracker.protect_radius_m

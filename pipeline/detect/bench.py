@@ -120,7 +120,7 @@ def _run(
     empty = np.zeros((0, 2))
     for i, f in enumerate(frames):
         c0, t0 = time.process_time(), time.perf_counter()
-        state, res = detect_step(state, f, params, sensor, empty, params.pats.protect_radius_m)
+        state, res = detect_step(state, f, params, sensor, empty, 0.0)
         cpu[i] = time.process_time() - c0
         wall[i] = time.perf_counter() - t0
         out.append(res)
@@ -145,14 +145,14 @@ def _best_of(
             stages: dict[str, float] = {}
             for _ in range(repeats):
                 c0 = time.process_time()
-                _, res = detect_step(state, f, params, sensor, empty, params.pats.protect_radius_m)
+                _, res = detect_step(state, f, params, sensor, empty, 0.0)
                 runs.append(time.process_time() - c0)
                 for k, v in res.timings_ms.items():
                     stages[k] = min(stages.get(k, np.inf), v)
             best.append(min(runs))
             for k, v in stages.items():
                 stage_best.setdefault(k, []).append(v)
-        state, _ = detect_step(state, f, params, sensor, empty, params.pats.protect_radius_m)
+        state, _ = detect_step(state, f, params, sensor, empty, 0.0)
     per_stage = {k: round(float(np.mean(v)), 3) for k, v in stage_best.items()}
     return 1e3 * float(np.mean(best)), per_stage
 

@@ -24,7 +24,7 @@ from tqdm import tqdm
 
 from pipeline.config import SensorConfig
 from pipeline.detect.params import DetectParams
-from pipeline.detect.profiles import load_params_file
+from pipeline.detect.profiles import load_params_arg
 from pipeline.detect.step import Detector
 from pipeline.detect.types import DetectionResult
 from pipeline.frames import Frame, open_session
@@ -50,7 +50,7 @@ def load_detect_params(path: str | None) -> DetectParams:
     """DetectParams from a file holding either the root `Params` or just the detection part."""
     if path is None:
         return DetectParams()
-    return load_params_file(path).detect
+    return load_params_arg(path).detect
 
 
 def csv_rows(res: DetectionResult) -> list[list[str]]:

@@ -202,9 +202,9 @@ def load_params(path: str | None) -> Params:
     """Root `Params` from a file holding the root model or only `DetectParams` (None = defaults)."""
     if path is None:
         return Params()
-    from pipeline.detect.profiles import load_params_file
+    from pipeline.detect.profiles import load_params_arg
 
-    return load_params_file(path)
+    return load_params_arg(path)
 
 
 def detect_quality(

@@ -1,4 +1,9 @@
-"""Parameters of the detection front-end (defaults = the dissertation's values, section III.C)."""
+"""Parameters of the detection front-end.
+
+Defaults are the best measured settings (docs/detection.md, docs/tracking.md); the
+dissertation's values (section III.C) are the bundled ``dissertation`` preset
+(``pipeline/profiles/dissertation.json``, written by `pipeline.detect.make_profiles`).
+"""
 
 from __future__ import annotations
 
@@ -27,7 +32,7 @@ class PreprocessParams(_Stage):
         default=False, description="use cv2.GaussianBlur instead of the equivalent separable filter"
     )
     faint_ratio: float = Field(
-        default=0.0,
+        default=0.6,
         ge=0.0,
         le=0.95,
         description="isolated faint echoes: connected regions of the blurred image above this "
@@ -38,7 +43,7 @@ class PreprocessParams(_Stage):
         default=2.0, ge=0.0, le=20.0, description="faint echoes count only beyond this range (m)"
     )
     faint_min_pixels: int = Field(
-        default=200, ge=1, le=20_000, description="smallest faint region (pixels)"
+        default=300, ge=1, le=20_000, description="smallest faint region (pixels)"
     )
     faint_ghost_m: float = Field(
         default=0.8,
@@ -61,9 +66,6 @@ class PatsParams(_Stage):
     hold_fraction: float = Field(
         default=0.6, ge=0.0, le=1.0, description="cluster-aware hold share"
     )
-    protect_radius_m: float = Field(
-        default=0.5, ge=0.0, le=5.0, description="ID-protection radius (m)"
-    )
     protect_min_radius_m: float = Field(
         default=0.0,
         ge=0.0,
@@ -78,6 +80,18 @@ class PatsParams(_Stage):
         "keeps tracked people out of the red band (allowed, so red_min can be tuned alone)",
     )
     warmup_frames: int = Field(default=4, ge=0, le=1000)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _removed(cls, data: object) -> object:
+        if isinstance(data, dict) and "protect_radius_m" in data:
+            raise ValueError(
+                f"protect_radius_m ({data['protect_radius_m']!r}) was removed from detect.pats: "
+                "the protection radius is the tracker's (tracker.kalman.protect_radius_m or "
+                "tracker.nearest.protect_radius_m), which always overrode this one inside the "
+                "pipeline; delete the field, or move its value to the tracker block"
+            )
+        return data
 
     @model_validator(mode="after")
     def _bands(self) -> PatsParams:
@@ -116,7 +130,7 @@ class BoundaryParams(_Stage):
 
     rim_px: int = Field(default=20, ge=0, le=200)
     require_foreground: bool = Field(
-        default=False,
+        default=True,
         description="candidate pixels must also be foreground in this frame (drops the decaying "
         "trail of blue pixels a mover leaves behind, which drags centroids back and merges "
         "neighbours)",
@@ -124,10 +138,10 @@ class BoundaryParams(_Stage):
 
 
 class SplitParams(_Stage):
-    """Density-peak splitting of merged blue candidate clusters (off in the dissertation's
-    pipeline; the fix its related work names for Fig. 5c, see `pipeline.detect.split`)."""
+    """Density-peak splitting of merged blue candidate clusters (on by default; off in the
+    dissertation's pipeline; the fix its related work names for Fig. 5c, see `pipeline.detect.split`)."""
 
-    enabled: bool = Field(default=False, description="split candidates at blurred-image peaks")
+    enabled: bool = Field(default=True, description="split candidates at blurred-image peaks")
     peak_radius_m: float = Field(
         default=0.15, gt=0.0, le=2.0,
         description="a peak is the maximum of its (2r+1)^2 window (m)",
@@ -167,10 +181,10 @@ class LivenessParams(_Stage):
     display's normalisation moves all pixels alike and cancels), in uint8 grey levels."""
 
     enabled: bool = Field(
-        default=False, description="measure every detection's liveness (Detection.liveness)"
+        default=True, description="measure every detection's liveness (Detection.liveness)"
     )
     red_detections: bool = Field(
-        default=False,
+        default=True,
         description="also emit red clusters whose liveness is >= red_min_level as detections "
         "(band 'red'): a pedestrian standing since before any track could protect them has "
         "turned red with the static scene",
@@ -200,9 +214,9 @@ class LivenessParams(_Stage):
 class ConsolidateParams(_Stage):
     """In-frame consolidation of candidates whose centroids lie within a radius."""
 
-    radius_m: float = Field(default=1.0, ge=0.0, le=10.0)
+    radius_m: float = Field(default=0.35, ge=0.0, le=10.0)
     representative: Literal["largest", "weighted_mean"] = Field(
-        default="largest",
+        default="weighted_mean",
         description=(
             "largest: the group's most supported / extended candidate (the dissertation); "
             "weighted_mean: the point-count-weighted mean position of the whole group"
@@ -211,11 +225,11 @@ class ConsolidateParams(_Stage):
 
 
 class PositionParams(_Stage):
-    """Where a detection is placed inside its candidate cluster (improvements; defaults = the
-    dissertation's plain centroid)."""
+    """Where a detection is placed inside its candidate cluster (the dissertation: the plain
+    mean centroid, no offset)."""
 
     centroid: Literal["mean", "intensity", "foreground"] = Field(
-        default="mean",
+        default="intensity",
         description=(
             "mean: mean pixel centre of the cluster; intensity: weighted by the blurred image "
             "(the current echo, not the decaying blue trail); foreground: mean of the cluster "
@@ -223,7 +237,7 @@ class PositionParams(_Stage):
         ),
     )
     range_offset_m: float = Field(
-        default=0.0,
+        default=0.08,
         ge=-1.0,
         le=1.0,
         description="move the position this far away from the sensor along the range (the echo "

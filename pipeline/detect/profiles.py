@@ -1,7 +1,11 @@
-"""Named parameter profiles shipped in ``pipeline/profiles/*.json`` (full root `Params` files).
+"""Named parameter profiles shipped in ``pipeline/profiles/*.json`` (root `Params` files).
 
-``load_profile("sim_tuned")`` -> `Params`; ``list_profiles()`` -> available names;
-``load_params_file(path)`` reads a file holding either the root `Params` or only `DetectParams`.
+``load_profile("dissertation")`` -> `Params`; ``list_profiles()`` -> available names (the app
+offers each as a preset); ``load_params_file(path)`` reads a file holding either the root
+`Params` or only `DetectParams`; ``load_params_arg(text)`` takes a file path or a profile name
+(what ``--params`` accepts). Bundled: ``dissertation`` (the published method), ``tracking_tuned``
+(the package defaults written out) and ``sim_tuned`` (detection only); written by
+`pipeline.detect.make_profiles`.
 """
 
 from __future__ import annotations
@@ -73,3 +77,18 @@ def load_profile(name: str) -> Params:
     if not path.is_file():
         raise ConfigFileError(f"unknown profile {name!r}; available: {', '.join(list_profiles()) or 'none'}")
     return load_params_file(path)
+
+
+def load_params_arg(value: str | Path) -> Params:
+    """``--params`` of the commands: a params file (`load_params_file`) or, when no such file
+    exists and the text has no path separator or suffix, the bundled profile of that name
+    (`load_profile`, e.g. ``dissertation``). The error names both readings when neither fits."""
+    path = Path(value)
+    if path.exists() or path.suffix or len(path.parts) > 1:
+        return load_params_file(path)
+    if str(value) in list_profiles():
+        return load_profile(str(value))
+    raise ConfigFileError(
+        f"{value}: no such params file, and no bundled profile of that name "
+        f"(profiles: {', '.join(list_profiles())})"
+    )

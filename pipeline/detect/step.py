@@ -326,7 +326,7 @@ def detect_step(
     params: DetectParams,
     sensor: SensorConfig,
     protected_xy: NDArray[np.float64] | None = None,
-    protect_radius_m: float | None = None,
+    protect_radius_m: float = 0.0,
     *,
     blurred: NDArray[np.uint8] | None = None,
 ) -> tuple[DetectState, DetectionResult]:
@@ -339,7 +339,8 @@ def detect_step(
     params : detection parameters
     sensor : sensor configuration (pixel size, field of view)
     protected_xy : (P, 2) metres, positions of confirmed tracks (ID protection); None = none
-    protect_radius_m : protection disc radius (m); None = ``params.pats.protect_radius_m``
+    protect_radius_m : protection disc radius (m), the tracker's (`TrackerParams.protect_radius_m`,
+        what `pipeline.runner.Pipeline` passes); at least ``params.pats.protect_min_radius_m``
     blurred : uint8 (H, W), optional: this frame's `blur_image` computed beforehand (the blur
         is the only stage that depends on nothing but the frame, so a batch run can compute it
         on another thread, ahead of the stateful stages); None = blur here
@@ -406,8 +407,7 @@ def detect_step(
             sl = (slice(b.row0, b.row1 + 1), slice(b.col0, b.col1 + 1))
             score_fg[sl] = foreground[sl]
     scores = pats.update_scores_idx(state.scores, score_fg, held, pp.score_max)
-    radius = pp.protect_radius_m if protect_radius_m is None else float(protect_radius_m)
-    radius = max(radius, pp.protect_min_radius_m)
+    radius = max(float(protect_radius_m), pp.protect_min_radius_m)
     if protected_xy is not None:
         prot = pats.protection_mask(shape, geo.col_x, geo.row_y, protected_xy, radius)
         pats.apply_cap(scores, prot, pp.protect_cap)
@@ -562,7 +562,7 @@ class Detector:
         self,
         frame: Frame,
         protected_xy: NDArray[np.float64] | None = None,
-        protect_radius_m: float | None = None,
+        protect_radius_m: float = 0.0,
     ) -> DetectionResult:
         """Process one frame and keep the new state."""
         self.state, result = detect_step(

@@ -119,9 +119,9 @@ def bench(args: argparse.Namespace) -> dict[str, Any]:
     default = TrackerParams()
     params: Params | None = None
     if getattr(args, "params", None):
-        from pipeline.detect.profiles import load_params_file
+        from pipeline.detect.profiles import load_params_arg
 
-        params = load_params_file(args.params)
+        params = load_params_arg(args.params)
         c, w = time_tracker(params.tracker, seed=args.seed)
         res["track_ms_per_frame_10_tracks_params"] = {"cpu_ms": round(c, 4), "wall_ms": round(w, 4)}
     timed = {

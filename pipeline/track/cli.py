@@ -23,9 +23,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("session", type=Path, help="session folder (frames/ + session.json), PNG folder or zip")
     p.add_argument("--out", required=True, type=Path, help="output folder")
     p.add_argument(
-        "--params", type=Path, default=None,
-        help="params JSON/YAML: the root Params (detect, tracker, predictor) or, as for detect, "
-        "only DetectParams (read as the detect block); default: built-in",
+        "--params", type=str, default=None,
+        help="params JSON/YAML (the root Params: detect, tracker, predictor; or, as for detect, "
+        "only DetectParams, read as the detect block), or a bundled profile name "
+        "(dissertation, tracking_tuned, sim_tuned); default: the package defaults, the best "
+        "measured settings",
     )
     p.add_argument("--sensor", type=Path, default=None, help="sensor profile overriding the session's")
     p.add_argument(
@@ -46,16 +48,20 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     register_eval(sub)
 
 
-def load_params(path: Path | None, tracker: str | None = None, predictor: str | None = None) -> Params:
-    """Params from a file (or defaults) with optional kind overrides.
+def load_params(
+    path: str | Path | None, tracker: str | None = None, predictor: str | None = None
+) -> Params:
+    """Params from a file or a bundled profile name (or the defaults) with optional kind
+    overrides.
 
     The file holds the root `Params` or, like ``detect --params``, only `DetectParams` (read
-    as the detect block); see `pipeline.detect.profiles.load_params_file`. A model or mask
-    file the params name must exist (relative to the working directory).
+    as the detect block); a name such as ``dissertation`` loads that bundled profile; see
+    `pipeline.detect.profiles.load_params_arg`. A model or mask file the params name must
+    exist (relative to the working directory).
     """
-    from pipeline.detect.profiles import load_params_file
+    from pipeline.detect.profiles import load_params_arg
 
-    params = load_params_file(path) if path is not None else Params()
+    params = load_params_arg(path) if path is not None else Params()
     data = params.model_dump()
     if tracker is not None:
         data["tracker"]["kind"] = tracker

@@ -53,7 +53,9 @@ class KalmanState:
     measured). lost_ids: (L,) retired confirmed IDs still remembered for revival (``revive_s``),
     lost_xy: (L, 2) their last positions (m), lost_t: (L,) their retirement times (s).
     seen_t: (N,) time (s) of each track's latest hit.
-    next_id: the next ID to hand out; frames: frames seen.
+    next_id: the next ID to hand out; frames: frames seen. fov: the sensor's field of view
+    (x_min, x_max, y_min, y_max) m, or None when unknown (then no track is retired for having
+    left it, ``exit_margin_m``).
     """
 
     ids: _I64 = field(default_factory=lambda: _ro(np.zeros(0, np.int64)), repr=False)
@@ -74,14 +76,16 @@ class KalmanState:
     next_id: int = 1
     frames: int = 0
     t: float | None = None
+    fov: tuple[float, float, float, float] | None = None
 
     @property
     def n(self) -> int:
         return int(self.ids.shape[0])
 
 
-def init_kalman_state() -> KalmanState:
-    return KalmanState()
+def init_kalman_state(fov: tuple[float, float, float, float] | None = None) -> KalmanState:
+    """An empty state; ``fov`` (x_min, x_max, y_min, y_max) m: the field of view tracks leave."""
+    return KalmanState(fov=None if fov is None else tuple(float(v) for v in fov))  # type: ignore[arg-type]
 
 
 def _clip_speed(X: F64, vmax: float) -> F64:
@@ -330,6 +334,15 @@ def kalman_step(
     keep &= (t - seen_t) <= p.max_coast_s  # a time gap in the recording counts by its length
     keep &= ~((ids == 0) & (age >= p.tentative_max_age))
     keep &= ~handed
+    exited = np.zeros(n, dtype=bool)
+    if state.fov is not None and p.exit_margin_m >= 0.0:
+        # a missed track predicted outside the field of view has walked out of it: retired at
+        # once (not coasted, reported or protected outside the image, never revived)
+        fx0, fx1, fy0, fy1 = state.fov
+        mg = p.exit_margin_m
+        outside = (X[:, 0] < fx0 - mg) | (X[:, 0] > fx1 + mg) | (X[:, 1] < fy0 - mg) | (X[:, 1] > fy1 + mg)
+        exited = ~m & outside
+        keep &= ~exited
     pts = np.where(m, 0.7 * state.pts + 0.3 * det_pts[np.maximum(det_of, 0)] if n_det else 0.0, state.pts)
     if p.static_min_points > 0 or p.live_floor > 0.0:
         # slow confirmed tracks on small (static_min_points) or dead (live_floor) echoes
@@ -339,7 +352,7 @@ def kalman_step(
         if p.live_floor > 0.0:
             keep &= ~(slow & (live < p.live_floor))
     if p.revive_s > 0.0:
-        gone = (ids > 0) & ~keep & ~handed
+        gone = (ids > 0) & ~keep & ~handed & ~exited
         lost_ids = np.concatenate([lost_ids, ids[gone]])
         lost_xy = np.concatenate([lost_xy, X[gone, :2]])
         lost_t = np.concatenate([lost_t, np.full(int(gone.sum()), t)])
@@ -381,6 +394,7 @@ def kalman_step(
         next_id=next_id,
         frames=state.frames + 1,
         t=t,
+        fov=state.fov,
     )
     det_rows = np.concatenate([det_of[keep], born])
 

@@ -73,16 +73,18 @@ def replay(
     seed: int,
     found: dict[int, F64] | None = None,
     found_radius_m: float = 0.3,
+    fov: tuple[float, float, float, float] | None = None,
 ) -> pd.DataFrame:
     """Run a tracker over the oracle detections of a ground-truth table (columns frame, t, id,
     x, y, visible; one row per pedestrian and frame). ``found`` (frame -> (K, 2) m positions of
     a real detector's detections), when given, keeps only the visible walkers with one of them
     within ``found_radius_m``. Returns the reported tracks (t, frame, id, x, y) like
-    ``tracks.csv``. Seeded: the same inputs give the same tracks."""
+    ``tracks.csv``. ``fov``: the field of view the tracker is told (as `Pipeline` tells it the
+    sensor's). Seeded: the same inputs give the same tracks."""
     if sigma < 0.0 or merge_m < 0.0:
         raise ValueError(f"sigma ({sigma}) and merge_m ({merge_m}) must be >= 0 m")
     rng = np.random.default_rng(seed)
-    tracker = Tracker(params)
+    tracker = Tracker(params, fov)
     rows: list[dict[str, Any]] = []
     for frame, gf in gt.sort_values(["frame", "id"]).groupby("frame", sort=True):
         t = float(gf["t"].iloc[0])
@@ -131,8 +133,9 @@ def oracle_scores(
             if not dpath.is_file():
                 raise FileNotFoundError(f"{dpath}: no detections.csv (run `track {s} --out {dpath.parent}`)")
             found = load_found(dpath)
-        trk = replay(gt, params, sigma, merge_m, seed, found)
-        sc = evaluate(trk, gt, 0.5, session_fov(gt_csv)).as_dict()
+        fov = session_fov(gt_csv)
+        trk = replay(gt, params, sigma, merge_m, seed, found, fov=fov)
+        sc = evaluate(trk, gt, 0.5, fov).as_dict()
         out.append({"session": str(s), "sigma_m": sigma, "merge_m": merge_m, **sc})
     return out
 
@@ -145,7 +148,9 @@ def main(argv: list[str] | None = None) -> int:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     ap.add_argument("sessions", nargs="+", help="rendered session directories (with ground_truth.csv)")
-    ap.add_argument("--params", type=Path, default=None, help="Params JSON/YAML (its tracker block is used)")
+    ap.add_argument(
+        "--params", default=None, help="Params JSON/YAML or bundled profile name (its tracker block is used)"
+    )
     ap.add_argument("--tracker", choices=("nearest", "kalman"), default=None, help="override tracker.kind")
     ap.add_argument("--sigma", type=float, nargs="+", default=[0.0, 0.09], help="detection noise (m per axis)")
     ap.add_argument("--merge-m", type=float, default=0.0, help="merge walkers closer than this (m)")

@@ -2,7 +2,9 @@
 
 `TrackerParams.kind` selects the implementation; each kind has its own sub-model so that the
 dissertation's values (``nearest``) and the tuned predictive tracker (``kalman``) never share a
-knob by accident. ``TrackerParams.protect_radius_m`` is the protection radius of the active kind.
+knob by accident. ``TrackerParams.protect_radius_m`` is the protection radius of the active kind,
+the one PaTS uses (detection has no radius of its own). ``KalmanParams`` defaults are the best
+measured settings (docs/tracking.md "Tuning").
 """
 
 from __future__ import annotations
@@ -29,7 +31,9 @@ class NearestParams(_Kind):
     )
     confirm_hits: int = Field(default=2, ge=1, le=100, description="consecutive hits to confirm")
     max_misses: int = Field(
-        default=4, ge=0, le=100, description="consecutive misses tolerated; the next one retires"
+        default=3, ge=0, le=100,
+        description="consecutive misses tolerated; the next one retires (3: retired on the 4th "
+        "consecutive miss, as the dissertation's text says)",
     )
     max_coast_s: float = Field(
         default=3.0, gt=0.0, le=600.0,
@@ -91,13 +95,13 @@ class KalmanParams(_Kind):
     )
     confirm_hits: int = Field(default=3, ge=1, le=100, description="consecutive hits to confirm")
     min_displacement_m: float = Field(
-        default=0.5,
+        default=0.3,
         ge=0.0,
         le=10.0,
         description="birth-to-now displacement before a tentative gets an ID",
     )
     tentative_max_misses: int = Field(
-        default=0,
+        default=1,
         ge=0,
         le=100,
         description="misses a tentative survives (0 = consecutive hits needed)",
@@ -106,7 +110,7 @@ class KalmanParams(_Kind):
         default=40, ge=1, le=10000, description="frames a tentative may wait for confirmation"
     )
     max_misses: int = Field(
-        default=4,
+        default=6,
         ge=0,
         le=100,
         description="consecutive misses a confirmed track coasts; the next retires",
@@ -120,7 +124,7 @@ class KalmanParams(_Kind):
         "instead of coasting them far off on their last velocity",
     )
     report_max_misses: int = Field(
-        default=2,
+        default=1,
         ge=0,
         le=100,
         description="a coasting track is reported (and scored) only while its misses are at most "
@@ -128,7 +132,7 @@ class KalmanParams(_Kind):
         "re-acquired or retired after max_misses",
     )
     reacquire_gate_m: float = Field(
-        default=1.2,
+        default=1.8,
         gt=0.0,
         le=10.0,
         description="hard metric gate cap for a track that missed the last frame (re-acquisition"
@@ -148,10 +152,10 @@ class KalmanParams(_Kind):
         description="no new track from a detection this close to a confirmed track (fragments); 0 = off",
     )
     protect_radius_m: float = Field(
-        default=0.7, ge=0.0, le=5.0, description="PaTS protection disc (m)"
+        default=0.4, ge=0.0, le=5.0, description="PaTS protection disc (m)"
     )
     share_gate_m: float = Field(
-        default=0.0,
+        default=0.45,
         ge=0.0,
         le=5.0,
         description="a confirmed track left without a detection may share one already assigned "
@@ -159,7 +163,7 @@ class KalmanParams(_Kind):
         "walkers merged into one blob); 0 = off",
     )
     shadow_width_m: float = Field(
-        default=0.0,
+        default=0.25,
         ge=0.0,
         le=2.0,
         description="acoustic shadows: a confirmed track whose prediction lies behind a nearer "
@@ -169,7 +173,7 @@ class KalmanParams(_Kind):
         "never shares one (the occluder's echo is not its walker's); 0 = off",
     )
     shadow_depth_m: float = Field(
-        default=0.2,
+        default=0.1,
         ge=0.0,
         le=5.0,
         description="range gap (m) behind a nearer track where its shadow starts",
@@ -188,7 +192,7 @@ class KalmanParams(_Kind):
         description="measurement noise (m, per axis) of a shared detection's update",
     )
     revive_s: float = Field(
-        default=0.0,
+        default=4.0,
         ge=0.0,
         le=600.0,
         description="a retired confirmed track is remembered this long (s); a tentative confirmed "
@@ -230,7 +234,7 @@ class KalmanParams(_Kind):
         default=0.2, ge=0.0, le=10.0, description="speed (m/s) below which static_min_points applies"
     )
     live_confirm_level: float = Field(
-        default=0.0,
+        default=12.0,
         ge=0.0,
         le=255.0,
         description="a tentative track whose detections' liveness (running mean, weight 0.3 per "
@@ -239,10 +243,10 @@ class KalmanParams(_Kind):
         "reflector's is not; 0 = off",
     )
     live_confirm_hits: int = Field(
-        default=4, ge=1, le=100, description="hits a live tentative needs (with live_confirm_level)"
+        default=6, ge=1, le=100, description="hits a live tentative needs (with live_confirm_level)"
     )
     live_floor: float = Field(
-        default=0.0,
+        default=5.0,
         ge=0.0,
         le=255.0,
         description="tracks whose liveness (running mean) is below this are not confirmed, and a "
@@ -255,6 +259,15 @@ class KalmanParams(_Kind):
         "extend tentative tracks, never update a confirmed one: they exist to find walkers who "
         "stood still before any track protected them; once confirmed, the protection disc keeps "
         "the walker blue, and a confirmed track taking a live static echo would lock onto it",
+    )
+    exit_margin_m: float = Field(
+        default=0.0,
+        ge=-1.0,
+        le=5.0,
+        description="a confirmed track that missed this frame and whose prediction lies more "
+        "than this (m) outside the sensor's field of view has left it: retired at once, not "
+        "coasted, reported or revived (needs the field of view: `Pipeline` passes the sensor's; "
+        "a negative value turns the rule off)",
     )
     report_position: Literal["posterior", "detection"] = Field(
         default="posterior",

@@ -18,11 +18,16 @@ from pipeline.track.types import TrackOutput
 TrackState = NearestState | KalmanState
 
 
-def init_track_state(params: TrackerParams) -> TrackState:
-    """An empty tracker state of the kind ``params.kind``."""
+Fov = tuple[float, float, float, float]
+
+
+def init_track_state(params: TrackerParams, fov: Fov | None = None) -> TrackState:
+    """An empty tracker state of the kind ``params.kind``; ``fov`` (x_min, x_max, y_min, y_max)
+    m is the sensor's field of view (the kalman tracker retires tracks that walk out of it,
+    ``exit_margin_m``; None = unknown)."""
     if params.kind == "nearest":
         return init_nearest_state()
-    return init_kalman_state()
+    return init_kalman_state(fov)
 
 
 def track_step(
@@ -54,13 +59,14 @@ def track_step(
 class Tracker:
     """Stateful wrapper: ``update(detections, t) -> TrackOutput``."""
 
-    def __init__(self, params: TrackerParams) -> None:
+    def __init__(self, params: TrackerParams, fov: Fov | None = None) -> None:
         self.params = params
-        self.state: TrackState = init_track_state(params)
+        self.fov = fov
+        self.state: TrackState = init_track_state(params, fov)
 
     def update(self, detections: Sequence[Detection], t: float) -> TrackOutput:
         self.state, out = track_step(self.state, detections, t, self.params)
         return out
 
     def reset(self) -> None:
-        self.state = init_track_state(self.params)
+        self.state = init_track_state(self.params, self.fov)

@@ -12,6 +12,7 @@ from pipeline.cli import main
 from pipeline.config import SensorConfig
 from pipeline.frames import encode_png
 from pipeline.geometry import pixel_grid_m
+from tests.detect.dissertation import dissertation_detect
 
 
 def _session(tmp: Path, sensor: SensorConfig, n: int = 6) -> Path:
@@ -29,7 +30,8 @@ def _session(tmp: Path, sensor: SensorConfig, n: int = 6) -> Path:
 def test_detect_writes_csv_and_overlays(tmp_path: Path, sensor: SensorConfig) -> None:
     sess = _session(tmp_path, sensor)
     params = tmp_path / "p.json"
-    params.write_text(json.dumps({"detect": {"pats": {"warmup_frames": 1}}}))
+    # the dissertation's detection (plain centroid, no range offset), warm-up 1 frame
+    params.write_text(json.dumps({"detect": dissertation_detect({"pats": {"warmup_frames": 1}}).model_dump(mode="json")}))
     out = tmp_path / "out"
     assert main(["detect", str(sess), "--out", str(out), "--params", str(params), "--overlays"]) == 0
     with (out / "detections.csv").open() as fh:

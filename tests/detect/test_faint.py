@@ -8,11 +8,12 @@ from numpy.typing import NDArray
 from pydantic import ValidationError
 
 from pipeline.config import SensorConfig
-from pipeline.detect.params import DetectParams, PreprocessParams
+from pipeline.detect.params import PreprocessParams
 from pipeline.detect.preprocess import faint_echoes
 from pipeline.detect.step import Detector, make_geometry
 from pipeline.frames import Frame
 from pipeline.geometry import pixel_grid_m
+from tests.detect.dissertation import dissertation_detect
 
 THR = 100.0  # the threshold the strong mask is cut at in these tests
 
@@ -30,7 +31,7 @@ def _run(
     min_pixels: int = 300,
     ghost_m: float = 0.8,
 ) -> NDArray[np.bool_]:
-    geo = make_geometry(sensor, DetectParams())
+    geo = make_geometry(sensor, dissertation_detect())
     return faint_echoes(
         img, THR, img > THR, geo.col_x, geo.row_y, geo.range_m,
         ratio, min_range_m, min_pixels, ghost_m,
@@ -123,7 +124,7 @@ def test_a_view_beside_the_sensor_is_searched_whole() -> None:
     arc = (r >= 2.0) & (r <= 2.1) & (az >= np.radians(50)) & (az <= np.radians(130))
     img[arc] = 70
     img[np.hypot(x - 1.95, y - 0.0) <= 0.03] = 200  # 1.95 m out at bearing 90 deg: in front
-    geo = make_geometry(side, DetectParams())
+    geo = make_geometry(side, dissertation_detect())
     out = faint_echoes(img, THR, img > THR, geo.col_x, geo.row_y, geo.range_m, 0.6, 1.0, 50, 0.8)
     assert not out[arc].any()
 
@@ -137,7 +138,8 @@ def test_only_the_part_beyond_the_minimum_range_counts(sensor: SensorConfig) -> 
 
 
 def test_params_are_checked() -> None:
-    assert PreprocessParams().faint_ratio == 0.0  # off by default (the dissertation: Otsu only)
+    assert PreprocessParams().faint_ratio == 0.6  # on by default
+    assert dissertation_detect().preprocess.faint_ratio == 0.0  # the dissertation: Otsu only
     with pytest.raises(ValidationError, match="faint_ratio"):
         PreprocessParams(faint_ratio=0.96)
     with pytest.raises(ValidationError, match="faint_min_pixels"):
@@ -149,8 +151,8 @@ def test_detector_foreground_gains_the_faint_echo_only_when_asked(sensor: Sensor
     _disc(img, sensor, 0.0, 1.6, 0.3, 250)  # a large bright return sets Otsu high
     _disc(img, sensor, 1.5, 3.0, 0.3, 50)  # a far, fainter one
     frame = Frame(index=0, t=0.0, image=img)
-    off = Detector(sensor, DetectParams()).step(frame)
-    on = Detector(sensor, DetectParams.model_validate({"preprocess": {"faint_ratio": 0.3}})).step(frame)
+    off = Detector(sensor, dissertation_detect()).step(frame)
+    on = Detector(sensor, dissertation_detect({"preprocess": {"faint_ratio": 0.3}})).step(frame)
     # Otsu alone leaves the far echo out (its blurred level is below the threshold) ...
     assert off.otsu_threshold == on.otsu_threshold
     far = np.zeros(off.blurred.shape, dtype=bool)

@@ -16,6 +16,7 @@ from pipeline.detect.profiles import list_profiles, load_params_file, load_profi
 from pipeline.detect.step import Detector, range_offset
 from pipeline.frames import Frame, encode_png
 from pipeline.geometry import pixel_grid_m
+from tests.detect.dissertation import dissertation_detect
 
 
 def _frame(img: np.ndarray, i: int = 0) -> Frame:
@@ -28,7 +29,7 @@ def _binary(extra: dict[str, object]) -> DetectParams:
         "pats": {"warmup_frames": 0},
     }
     base.update(extra)
-    return DetectParams.model_validate(base)
+    return dissertation_detect(base)
 
 
 def test_range_offset_moves_along_the_range() -> None:
@@ -104,8 +105,8 @@ def test_require_foreground_drops_the_trail(sensor: SensorConfig) -> None:
             assert res.detections[0].x < 0.4 - 0.05  # the trail drags the plain centroid back
 
 
-def test_defaults_are_the_dissertations() -> None:
-    d = DetectParams()
+def test_dissertation_preset_has_the_dissertations_detection() -> None:
+    d = dissertation_detect()
     assert d.consolidate.radius_m == 1.0 and d.consolidate.representative == "largest"
     assert d.position.centroid == "mean" and d.position.range_offset_m == 0.0
     assert d.boundary.require_foreground is False
@@ -115,7 +116,7 @@ def test_profiles_load_and_name_the_choices(tmp_path: Path) -> None:
     assert "sim_tuned" in list_profiles()
     p = load_profile("sim_tuned")
     assert isinstance(p, Params)
-    assert p.detect != DetectParams()
+    assert p.detect != dissertation_detect()
     assert p.tracker == Params().tracker  # the profile holds only the detection block
     with pytest.raises(ConfigFileError, match="sim_tuned"):
         load_profile("no_such_profile")

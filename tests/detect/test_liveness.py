@@ -13,6 +13,7 @@ from pipeline.detect.params import DetectParams, LivenessParams
 from pipeline.detect.step import Detector
 from pipeline.frames import Frame
 from pipeline.geometry import pixel_grid_m
+from tests.detect.dissertation import dissertation_detect
 
 
 def test_pixel_liveness_known_answers() -> None:
@@ -53,7 +54,7 @@ def _blob(sensor: SensorConfig, cx: float, cy: float, rng: np.random.Generator |
 
 
 def _params(**live: object) -> DetectParams:
-    return DetectParams.model_validate(
+    return dissertation_detect(
         {
             "preprocess": {"near_field_m": 0.0},
             "pats": {"warmup_frames": 0},
@@ -95,7 +96,7 @@ def test_blue_detections_carry_their_liveness(sensor: SensorConfig) -> None:
     frame on (the first has no previous frame: None); without liveness.enabled it stays None."""
     rng = np.random.default_rng(3)
     on = Detector(sensor, _params())
-    plain = Detector(sensor, DetectParams.model_validate(
+    plain = Detector(sensor, dissertation_detect(
         {"preprocess": {"near_field_m": 0.0}, "pats": {"warmup_frames": 0}}))
     got_on, got_off = [], []
     for k in range(4):
@@ -130,10 +131,11 @@ def test_red_detection_is_dropped_behind_a_nearer_walker(sensor: SensorConfig) -
 
 def test_liveness_params_are_checked() -> None:
     with pytest.raises(ValidationError, match="red_detections needs liveness.enabled"):
-        LivenessParams(red_detections=True)
+        LivenessParams(enabled=False, red_detections=True)
     with pytest.raises(ValidationError):
         LivenessParams.model_validate({"enabled": True, "bogus": 1})
-    assert LivenessParams().enabled is False  # off in the dissertation's pipeline
+    assert LivenessParams().enabled is True  # on by default
+    assert dissertation_detect().liveness.enabled is False  # off in the dissertation's pipeline
 
 
 def test_no_red_detection_inside_the_site_exclusion(sensor: SensorConfig) -> None:
@@ -143,7 +145,7 @@ def test_no_red_detection_inside_the_site_exclusion(sensor: SensorConfig) -> Non
     for name, poly in (("excluded", [(0.6, 2.1), (1.4, 2.1), (1.4, 2.9), (0.6, 2.9)]),
                        ("elsewhere", [(-2.0, 1.0), (-1.5, 1.0), (-1.5, 1.5)])):
         rng = np.random.default_rng(7)
-        params = DetectParams.model_validate(
+        params = dissertation_detect(
             {
                 "preprocess": {"near_field_m": 0.0},
                 "pats": {"warmup_frames": 0},

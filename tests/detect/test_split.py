@@ -8,11 +8,12 @@ from pydantic import ValidationError
 
 from pipeline.config import SensorConfig
 from pipeline.detect.clusters import make_cluster
-from pipeline.detect.params import DetectParams, SplitParams
+from pipeline.detect.params import SplitParams
 from pipeline.detect.split import split_cluster, split_clusters
 from pipeline.detect.step import Detector
 from pipeline.frames import Frame
 from pipeline.geometry import pixel_grid_m
+from tests.detect.dissertation import dissertation_detect
 
 ON = SplitParams(enabled=True)
 
@@ -96,7 +97,7 @@ def test_small_parts_are_given_back(sensor: SensorConfig) -> None:
 def test_disabled_split_is_the_identity(sensor: SensorConfig) -> None:
     img = _blobs(sensor, [(-0.25, 2.0), (0.25, 2.0)])
     cl = _cluster_of(img, sensor)
-    assert split_clusters([cl], img, sensor, SplitParams()) == [cl]
+    assert split_clusters([cl], img, sensor, SplitParams(enabled=False)) == [cl]
 
 
 def test_detector_gives_two_detections_with_split_on(sensor: SensorConfig) -> None:
@@ -109,8 +110,8 @@ def test_detector_gives_two_detections_with_split_on(sensor: SensorConfig) -> No
         "pats": {"warmup_frames": 0},
         "consolidate": {"radius_m": 0.35},
     }
-    off = Detector(sensor, DetectParams.model_validate(base)).step(Frame(0, 0.0, img, "f0"))
-    on = Detector(sensor, DetectParams.model_validate({**base, "split": {"enabled": True}})).step(
+    off = Detector(sensor, dissertation_detect(base)).step(Frame(0, 0.0, img, "f0"))
+    on = Detector(sensor, dissertation_detect({**base, "split": {"enabled": True}})).step(
         Frame(0, 0.0, img, "f0")
     )
     assert len(off.detections) == 1

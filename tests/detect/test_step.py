@@ -16,6 +16,7 @@ from pipeline.detect.step import Detector, detect_step, init_detect_state, noise
 from pipeline.frames import Frame, FrameError, FrameSizeError, decode_png
 from pipeline.geometry import pixel_grid_m
 from tests.conftest import real_frame_paths
+from tests.detect.dissertation import dissertation_detect
 
 H, W = 350, 600
 
@@ -31,13 +32,13 @@ def _disc_image(sensor: SensorConfig, cx: float, cy: float, r: float, value: int
 
 def _binary_params(**pats: object) -> DetectParams:
     """Blur off and near field off: the foreground is exactly the non-zero pixels."""
-    return DetectParams.model_validate(
+    return dissertation_detect(
         {"preprocess": {"blur_sigma_px": 0.0, "near_field_m": 0.0}, "pats": {"warmup_frames": 0, **pats}}
     )
 
 
 def test_bright_disc_centroid_within_one_pixel(sensor: SensorConfig) -> None:
-    params = DetectParams.model_validate({"pats": {"warmup_frames": 0}})
+    params = dissertation_detect({"pats": {"warmup_frames": 0}})
     det = Detector(sensor, params)
     res = det.step(_frame(_disc_image(sensor, 0.5, 2.0, 0.15)))
     assert len(res.detections) == 1
@@ -58,7 +59,7 @@ def test_near_field_is_zeroed_in_the_foreground(sensor: SensorConfig) -> None:
     img[0:60, 250:350] = 255  # splash in front of the sensor (y < 0.7 m)
     img[200:240, 50:90] = 255
     for mode in ("radial", "rows"):
-        params = DetectParams.model_validate({"preprocess": {"blur_sigma_px": 0.0, "near_field_mode": mode}})
+        params = dissertation_detect({"preprocess": {"blur_sigma_px": 0.0, "near_field_mode": mode}})
         _, res = detect_step(init_detect_state(sensor, params), _frame(img), params, sensor)
         assert res.otsu_mask[0:60, 250:350].all()
         assert not res.foreground[0:60, 250:350].any()
@@ -112,7 +113,7 @@ def _moving_blob_frames(sensor: SensorConfig, n: int) -> list[Frame]:
 
 
 def test_warmup_emits_nothing_and_records_removals(sensor: SensorConfig) -> None:
-    det = Detector(sensor, DetectParams())
+    det = Detector(sensor, dissertation_detect())
     results = [det.step(f) for f in _moving_blob_frames(sensor, 6)]
     for r in results[:4]:
         assert r.warming_up and not r.detections
@@ -125,7 +126,7 @@ def test_warmup_emits_nothing_and_records_removals(sensor: SensorConfig) -> None
 def test_exclusion_polygon_and_png(sensor: SensorConfig, tmp_path: Path) -> None:
     frames = _moving_blob_frames(sensor, 1)
     poly = [[(-2.3, 1.7), (-1.7, 1.7), (-1.7, 2.3), (-2.3, 2.3)]]
-    params = DetectParams.model_validate({"pats": {"warmup_frames": 0}, "exclusion": {"polygons_m": poly}})
+    params = dissertation_detect({"pats": {"warmup_frames": 0}, "exclusion": {"polygons_m": poly}})
     _, res = detect_step(init_detect_state(sensor, params), frames[0], params, sensor)
     assert not res.detections and not res.candidate_mask.any() and res.blue_mask.any()
     excl = init_detect_state(sensor, params).geometry.exclusion
@@ -134,16 +135,16 @@ def test_exclusion_polygon_and_png(sensor: SensorConfig, tmp_path: Path) -> None
     mask[150:230, 60:140] = True
     path = tmp_path / "mask.png"
     save_mask_png(mask, path)
-    params = DetectParams.model_validate({"pats": {"warmup_frames": 0}, "exclusion": {"mask_path": str(path)}})
+    params = dissertation_detect({"pats": {"warmup_frames": 0}, "exclusion": {"mask_path": str(path)}})
     _, res = detect_step(init_detect_state(sensor, params), frames[0], params, sensor)
     assert not res.detections
     small = tmp_path / "small.png"
     cv2.imwrite(str(small), np.zeros((10, 10), np.uint8))
-    bad = DetectParams.model_validate({"exclusion": {"mask_path": str(small)}})
+    bad = dissertation_detect({"exclusion": {"mask_path": str(small)}})
     with pytest.raises(FrameSizeError, match="small.png"):
         init_detect_state(sensor, bad)
     with pytest.raises(FrameError, match="missing.png"):
-        init_detect_state(sensor, DetectParams.model_validate({"exclusion": {"mask_path": str(tmp_path / "missing.png")}}))
+        init_detect_state(sensor, dissertation_detect({"exclusion": {"mask_path": str(tmp_path / "missing.png")}}))
 
 
 def test_noise_map_on_a_scripted_sequence(sensor: SensorConfig) -> None:
@@ -173,7 +174,7 @@ def test_pure_step_and_wrapper_agree_and_state_is_not_mutated(sensor: SensorConf
     from pipeline.detect.bench import synthetic_session
 
     frames = synthetic_session(10, sensor, np.random.default_rng(5))
-    params = DetectParams.model_validate(
+    params = dissertation_detect(
         {"liveness": {"enabled": True, "red_detections": True, "red_min_level": 1.0}} if live else {}
     )
     det = Detector(sensor, params)
@@ -198,26 +199,26 @@ def test_pure_step_and_wrapper_agree_and_state_is_not_mutated(sensor: SensorConf
 
 
 def test_bad_frame_size_names_the_frame(sensor: SensorConfig) -> None:
-    params = DetectParams()
+    params = dissertation_detect()
     with pytest.raises(FrameSizeError, match="tiny.*10 x 5 px, expected 600 x 350"):
         detect_step(init_detect_state(sensor, params), Frame(0, 0.0, np.zeros((5, 10), np.uint8), "tiny"), params, sensor)
 
 
 def test_params_round_trip_and_validation() -> None:
-    p = DetectParams.model_validate({"occlusion": {"straddle": "bbox"}, "red": {"algorithm": "sklearn"}})
+    p = dissertation_detect({"occlusion": {"straddle": "bbox"}, "red": {"algorithm": "sklearn"}})
     assert DetectParams.model_validate_json(p.model_dump_json()) == p
     root = Params.model_validate({"detect": json.loads(p.model_dump_json())})
     assert root.detect == p
     with pytest.raises(ValueError, match="blur_sigma_px"):
-        DetectParams.model_validate({"preprocess": {"blur_sigma_px": -1}})
+        dissertation_detect({"preprocess": {"blur_sigma_px": -1}})
     with pytest.raises(ValueError, match="straddle"):
-        DetectParams.model_validate({"occlusion": {"straddle": "up"}})
+        dissertation_detect({"occlusion": {"straddle": "up"}})
 
 
 def test_real_frames_run_through_every_stage(sensor: SensorConfig) -> None:
     paths = real_frame_paths()
     assert len(paths) == 3
-    params = DetectParams.model_validate({"pats": {"warmup_frames": 0, "red_min": 2}})
+    params = dissertation_detect({"pats": {"warmup_frames": 0, "red_min": 2}})
     det = Detector(sensor, params)
     for i, p in enumerate(paths * 2):
         img = decode_png(p.read_bytes(), str(p), sensor)

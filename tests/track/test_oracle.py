@@ -60,12 +60,12 @@ def test_invisible_walkers_give_no_detection_and_are_dont_care(tmp_path: Path) -
     gt = pd.read_csv(d / "ground_truth.csv")
     trk = replay(gt, TrackerParams(), 0.0, 0.0, 0)
     full = replay(gt.assign(visible=1), TrackerParams(), 0.0, 0.0, 0)
-    assert len(full) - len(trk) == 1  # the 3rd missed frame is hidden (report_max_misses 2)
+    assert len(full) - len(trk) == 2  # misses 2 and 3 are hidden (report_max_misses 1)
     (sc,) = oracle_scores([d], TrackerParams(), 0.0, 0.0)
     assert sc["id_switches"] == 0 and sc["n_track_ids"] == 2  # walker 2 coasts through the gap
-    # the 3 invisible walker-frames are don't-care, not misses: 77 objects scored, and the 2
-    # reported coasting rows over them are removed, not false positives
-    assert sc["num_objects"] == 77 and sc["removed_dont_care"] == 2
+    # the 3 invisible walker-frames are don't-care, not misses: 77 objects scored, and the
+    # reported coasting row over them is removed, not a false positive
+    assert sc["num_objects"] == 77 and sc["removed_dont_care"] == 1
     assert sc["num_false_positives"] == 0 and sc["false_tracks"] == 0
 
 

@@ -34,7 +34,7 @@ def test_track_cli_writes_csvs_and_summary(
     assert list(det[0]) == [
         "frame", "t", "band", "x", "y", "n_points", "extent_m", "x0", "y0", "x1", "y1", "liveness",
     ]
-    assert {r["liveness"] for r in det} == {""}  # detect.liveness is off in these params
+    assert "" not in {r["liveness"] for r in det}  # detect.liveness is on by default
     with (out / "tracks.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     assert rows, "no confirmed tracks on the corridor scene"

@@ -13,11 +13,26 @@ from pipeline.track.step import Tracker, init_track_state, track_step
 from tests.track.helpers import det, ids_at, run
 
 NEAREST = TrackerParams(kind="nearest")
-KALMAN = TrackerParams(kind="kalman")
-# the issue's retirement rule (5th consecutive miss retires, every coasting frame reported), which
-# the tuned kalman defaults relax (hidden coasting up to 12 misses, wider re-acquisition gate)
+# the kalman tracker with every optional mechanism off (no sharing, shadows, revival, liveness
+# rules; 0.5 m displacement, consecutive hits, 4 misses, 2 reported): the tests of each
+# mechanism switch on only the one they test. The package defaults (`KalmanParams()`) are the
+# tuned settings with most of them on.
+PLAIN_KALMAN = KalmanParams(
+    min_displacement_m=0.5, tentative_max_misses=0, max_misses=4, report_max_misses=2,
+    reacquire_gate_m=1.2, protect_radius_m=0.7, share_gate_m=0.0, shadow_width_m=0.0,
+    shadow_depth_m=0.2, revive_s=0.0, live_confirm_level=0.0, live_confirm_hits=4, live_floor=0.0,
+)
+KALMAN = TrackerParams(kind="kalman", kalman=PLAIN_KALMAN)
+
+
+def plain_kalman(**changes: object) -> KalmanParams:
+    """`PLAIN_KALMAN` with ``changes`` (validated)."""
+    return KalmanParams.model_validate({**PLAIN_KALMAN.model_dump(), **changes})
+
+
+# the issue's retirement rule (5th consecutive miss retires, every coasting frame reported)
 KALMAN_SHORT = TrackerParams(
-    kind="kalman", kalman=KalmanParams(max_misses=4, report_max_misses=4, reacquire_gate_m=1.2)
+    kind="kalman", kalman=PLAIN_KALMAN.model_copy(update={"max_misses": 4, "report_max_misses": 4})
 )
 BOTH = [NEAREST, KALMAN]
 
@@ -74,7 +89,10 @@ def test_a_time_gap_longer_than_max_coast_ends_the_track(params: TrackerParams) 
     assert {tr.id for o in outs[8:] for tr in o.tracks} == {1}
 
 
-@pytest.mark.parametrize("params", [NEAREST, KALMAN_SHORT], ids=["nearest", "kalman"])
+@pytest.mark.parametrize(
+    "params", [TrackerParams(kind="nearest", nearest=NearestParams(max_misses=4)), KALMAN_SHORT],
+    ids=["nearest", "kalman"],
+)
 def test_gap_of_three_keeps_id_and_fifth_miss_retires(params: TrackerParams) -> None:
     path = walker(30)
     frames: list[list[tuple[float, float]]] = [[path[k]] for k in range(10)]
@@ -165,7 +183,7 @@ def test_kalman_velocity_uses_real_timestamps() -> None:
     times = np.cumsum(rng.uniform(0.15, 0.45, 40))  # irregular frame times
     times[20:23] += 0.0
     frames = [[(-2.0 + 0.8 * t, 1.0 + 0.4 * t)] if k not in (20, 21) else [] for k, t in enumerate(times)]
-    pure_cv = TrackerParams(kind="kalman", kalman=KalmanParams(coast_speed_halflife_s=0.0))
+    pure_cv = TrackerParams(kind="kalman", kalman=plain_kalman(coast_speed_halflife_s=0.0))
     outs = run(frames, pure_cv, times.tolist())
     tr = outs[-1].tracks[0]
     assert tr.vx == pytest.approx(0.8, abs=0.02)
@@ -234,13 +252,13 @@ def test_params_validation() -> None:
     with pytest.raises(ValidationError, match="gate_min_m"):
         NearestParams(gate_min_m=1.5, gate_m=1.2)
     with pytest.raises(ValidationError, match="max_gate_m"):
-        KalmanParams(gate="metric", gate_m=2.0, max_gate_m=1.2)
+        plain_kalman(gate="metric", gate_m=2.0, max_gate_m=1.2)
     p = TrackerParams.model_validate_json(TrackerParams(kind="nearest").model_dump_json())
     assert p == TrackerParams(kind="nearest")
 
 
 def test_metric_gate_kind_tracks_too() -> None:
-    params = TrackerParams(kind="kalman", kalman=KalmanParams(gate="metric", gate_m=0.5))
+    params = TrackerParams(kind="kalman", kalman=plain_kalman(gate="metric", gate_m=0.5))
     outs = run(crossing(), params)
     assert {tr.id for o in outs for tr in o.tracks} == {1, 2}
 
@@ -250,7 +268,7 @@ def test_birth_exclusion_drops_fragments_next_to_a_confirmed_track() -> None:
     frames = [[xy] for xy in path[:6]] + [[xy, (xy[0] + 0.4, xy[1] + 0.3)] for xy in path[6:]]
     plain = run(frames, KALMAN)
     assert max(tr.id for o in plain for tr in o.tracks) == 2  # the fragment became a track
-    excl = TrackerParams(kind="kalman", kalman=KalmanParams(birth_exclusion_m=0.6))
+    excl = TrackerParams(kind="kalman", kalman=plain_kalman(birth_exclusion_m=0.6))
     assert {tr.id for o in run(frames, excl) for tr in o.tracks} == {1}
 
 
@@ -288,7 +306,7 @@ def test_reacquire_gate_widens_the_cap_only_after_a_miss() -> None:
     x, y = path[-1]
     # two misses at 0.25 s; the coasted prediction moves on by ~0.2 m; it reappears 1.5 m aside
     frames = [[xy] for xy in path] + [[], [], [(x + 0.2, y + 1.5)], [(x + 0.3, y + 1.5)]]
-    loose = KalmanParams(gate_chi2=100.0, accel_sigma=6.0)
+    loose = plain_kalman(gate_chi2=100.0, accel_sigma=6.0)
     wide = TrackerParams(kind="kalman", kalman=loose.model_copy(update={"reacquire_gate_m": 1.8}))
     plain = TrackerParams(kind="kalman", kalman=loose.model_copy(update={"reacquire_gate_m": 1.2}))
     assert [(tr.id, tr.status) for tr in run(frames, wide)[10].tracks] == [(1, "confirmed")]
@@ -304,7 +322,7 @@ def test_merge_distance_retires_the_weaker_duplicate() -> None:
     frames += [[a[k], (a[k][0], a[k][1] + max(0.6 - 0.1 * max(k - 9, 0), 0.05))] for k in range(4, 20)]
     plain = run(frames, KALMAN)
     assert {tr.id for tr in plain[-1].tracks} == {1, 2}
-    merged = TrackerParams(kind="kalman", kalman=KalmanParams(merge_distance_m=0.3))
+    merged = TrackerParams(kind="kalman", kalman=plain_kalman(merge_distance_m=0.3))
     outs = run(frames, merged)
     assert {tr.id for tr in outs[10].tracks} == {1, 2}
     assert {tr.id for tr in outs[-1].tracks} == {1}
@@ -317,7 +335,7 @@ def test_shared_detection_keeps_both_walkers_of_a_merged_blob() -> None:
     a = walker(16, x0=-2.0, y0=1.8, vx=0.6)
     b = walker(16, x0=-2.0, y0=2.2, vx=0.6)
     frames = [[a[k], b[k]] if not 8 <= k < 12 else [(a[k][0], 2.0)] for k in range(16)]
-    base = KalmanParams(max_misses=6, min_displacement_m=0.3)
+    base = plain_kalman(max_misses=6, min_displacement_m=0.3)
     plain = run(frames, TrackerParams(kalman=base))
     share = run(frames, TrackerParams(kalman=base.model_copy(update={"share_gate_m": 0.5})))
     assert [tr.status for tr in plain[9].tracks] == ["confirmed", "coasting"]
@@ -357,7 +375,7 @@ def test_shadowed_track_coasts_instead_of_sharing_the_occluders_echo() -> None:
     b = [(x * (1.0 + 0.6 / float(np.hypot(x, y))), y * (1.0 + 0.6 / float(np.hypot(x, y)))) for x, y in a]
     lean = [(x * (1.0 + 0.1 / float(np.hypot(x, y))), y * (1.0 + 0.1 / float(np.hypot(x, y)))) for x, y in a]
     frames = [[a[k], b[k]] if not 8 <= k < 12 else [lean[k]] for k in range(n)]
-    base = KalmanParams(max_misses=6, min_displacement_m=0.3, share_gate_m=0.6)
+    base = plain_kalman(max_misses=6, min_displacement_m=0.3, share_gate_m=0.6)
     plain = run(frames, TrackerParams(kalman=base))
     shadow = run(frames, TrackerParams(kalman=base.model_copy(update={"shadow_width_m": 0.25})))
     before = ids_at(shadow[7])
@@ -392,7 +410,7 @@ def test_shadow_penalty_decides_a_contested_detection(
     """A stands at (0, 1.2), B behind it at (0, 1.8); then one detection between them, `lean`
     metres nearer B than the midpoint."""
     prm = TrackerParams(
-        kalman=KalmanParams(
+        kalman=plain_kalman(
             min_displacement_m=0.0, confirm_hits=2, share_gate_m=0.0,
             shadow_width_m=width, shadow_penalty=penalty,
         )
@@ -405,7 +423,7 @@ def test_shadow_penalty_decides_a_contested_detection(
 
 def test_shadows_need_the_mahalanobis_gate() -> None:
     with pytest.raises(ValidationError, match="needs gate 'mahalanobis'"):
-        KalmanParams(gate="metric", shadow_width_m=0.25)
+        plain_kalman(gate="metric", shadow_width_m=0.25)
 
 
 def test_revival_gives_a_retired_id_back_to_the_walker_who_returns() -> None:
@@ -417,7 +435,7 @@ def test_revival_gives_a_retired_id_back_to_the_walker_who_returns() -> None:
     frames += [[] for _ in range(10)]
     frames += [[path[k]] for k in range(22, 32)]
     frames += [[path[k], (path[k][0] + 3.0, 1.0 + 0.3 * (k - 32))] for k in range(32, 40)]
-    base = KalmanParams(max_misses=4, min_displacement_m=0.3)
+    base = plain_kalman(max_misses=4, min_displacement_m=0.3)
     plain = run(frames, TrackerParams(kalman=base))
     rev = run(frames, TrackerParams(kalman=base.model_copy(update={"revive_s": 4.0})))
     assert {tr.id for o in plain[22:32] for tr in o.tracks} == {2}
@@ -437,7 +455,7 @@ def test_handover_moves_the_id_from_a_stuck_track_to_the_walker() -> None:
     frames += [[stuck[k]] for k in range(6, 14)]  # ... the track sits on the echo ...
     off = walker(12, x0=0.3, y0=3.0, vx=0.0, vy=-1.0)
     frames += [[stuck[k], off[k - 14]] for k in range(14, 26)]  # ... the walker walks off
-    base = KalmanParams(max_misses=4, min_displacement_m=0.3)
+    base = plain_kalman(max_misses=4, min_displacement_m=0.3)
     plain = run(frames, TrackerParams(kalman=base))
     ho = run(frames, TrackerParams(kalman=base.model_copy(update={"handover_m": 0.8})))
     assert {tr.id: round(tr.x, 1) for tr in plain[-1].tracks} == {1: 0.0, 2: 0.3}
@@ -447,8 +465,8 @@ def test_handover_moves_the_id_from_a_stuck_track_to_the_walker() -> None:
 
 def test_report_position_detection_reports_the_detection_when_hit() -> None:
     frames = [[(x, 2.0 + (0.1 if k % 2 else -0.1))] for k, (x, _) in enumerate(walker(12))]
-    post = run(frames, TrackerParams(kalman=KalmanParams(min_displacement_m=0.3)))
-    dets = run(frames, TrackerParams(kalman=KalmanParams(min_displacement_m=0.3,
+    post = run(frames, TrackerParams(kalman=plain_kalman(min_displacement_m=0.3)))
+    dets = run(frames, TrackerParams(kalman=plain_kalman(min_displacement_m=0.3,
                                                          report_position="detection")))
     assert [round(tr.y, 6) for tr in dets[-1].tracks] == [2.1]
     assert abs(post[-1].tracks[0].y - 2.0) < 0.1  # the posterior smooths the zig-zag
@@ -467,7 +485,7 @@ def test_static_min_points_retires_a_slow_track_on_small_detections() -> None:
 
     walk = [(-2.0 + 0.25 * k, 1.5) for k in range(8)] + [(-0.25, 1.5)] * 16
     sliver = [(1.0 - 0.25 * k, 3.0) for k in range(4)] + [(0.0, 3.0)] * 20
-    params = {v: TrackerParams(kalman=KalmanParams(min_displacement_m=0.3, static_min_points=v))
+    params = {v: TrackerParams(kalman=plain_kalman(min_displacement_m=0.3, static_min_points=v))
               for v in (0, 500)}
     res: dict[int, list[set[int]]] = {}
     for v, prm in params.items():
@@ -529,7 +547,7 @@ def test_live_standing_echo_is_confirmed_without_moving_and_a_static_one_is_not(
     live_confirm_level 15; a static echo (liveness 2) never does; with the rule off neither does
     (the min_displacement_m rule). Once confirmed, the track's protection disc turns the echo
     blue in the pipeline, so the script switches it to the blue band then."""
-    live_on = TrackerParams(kalman=KalmanParams(live_confirm_level=15.0, live_confirm_hits=6))
+    live_on = TrackerParams(kalman=plain_kalman(live_confirm_level=15.0, live_confirm_hits=6))
     standing = [[_live(0.5, 2.0, 20.0, "red" if k < 6 else "blue")] for k in range(10)]
     static = [[_live(0.5, 2.0, 2.0, "red")] for _ in range(10)]
     got = _ids_per_frame(live_on, standing)
@@ -543,7 +561,7 @@ def test_live_floor_blocks_dead_tentatives_and_retires_static_locks() -> None:
     an arc) never gets an ID; a confirmed walker that stops keeps its ID while its echo stays
     live (20) and is retired once it is slow and the echo has gone dead (a track holding a
     static echo blue with its own protection disc)."""
-    floor = TrackerParams(kalman=KalmanParams(min_displacement_m=0.3, live_floor=5.0))
+    floor = TrackerParams(kalman=plain_kalman(min_displacement_m=0.3, live_floor=5.0))
     slide = [[_live(-1.0 + 0.1 * k, 2.0, 1.0)] for k in range(12)]
     assert _ids_per_frame(floor, slide) == [set()] * 12
     assert _ids_per_frame(KALMAN, slide)[-1] == {1}  # without the floor it gets an ID
@@ -562,8 +580,8 @@ def test_red_detections_never_update_a_confirmed_track() -> None:
     its own tentative); with the flag off it takes it and keeps its ID."""
     walk = [[_live(-2.0 + 0.25 * k, 1.5, 20.0)] for k in range(8)]
     red = [[_live(-0.25, 1.5, 20.0, "red")] for _ in range(4)]
-    only = TrackerParams(kalman=KalmanParams(max_misses=1, report_max_misses=1))
-    anyb = TrackerParams(kalman=KalmanParams(max_misses=1, report_max_misses=1,
+    only = TrackerParams(kalman=plain_kalman(max_misses=1, report_max_misses=1))
+    anyb = TrackerParams(kalman=plain_kalman(max_misses=1, report_max_misses=1,
                                              red_for_tentatives_only=False))
     state = init_track_state(only)
     outs = []
