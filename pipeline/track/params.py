@@ -80,7 +80,7 @@ class KalmanParams(_Kind):
     meas_sigma_m: float = Field(
         default=0.12, gt=0.0, le=5.0, description="centroid noise (m, per axis)"
     )
-    accel_sigma: float = Field(default=1.5, gt=0.0, le=50.0, description="process noise (m/s^2)")
+    accel_sigma: float = Field(default=1.0, gt=0.0, le=50.0, description="process noise (m/s^2)")
     init_speed_sigma: float = Field(
         default=1.0, gt=0.0, le=20.0, description="prior velocity std of a new track (m/s)"
     )
@@ -93,9 +93,9 @@ class KalmanParams(_Kind):
         le=60.0,
         description="while coasting, the speed halves every this many seconds (0 = pure CV)",
     )
-    confirm_hits: int = Field(default=3, ge=1, le=100, description="consecutive hits to confirm")
+    confirm_hits: int = Field(default=2, ge=1, le=100, description="consecutive hits to confirm")
     min_displacement_m: float = Field(
-        default=0.3,
+        default=0.15,
         ge=0.0,
         le=10.0,
         description="birth-to-now displacement before a tentative gets an ID",
@@ -110,7 +110,7 @@ class KalmanParams(_Kind):
         default=40, ge=1, le=10000, description="frames a tentative may wait for confirmation"
     )
     max_misses: int = Field(
-        default=6,
+        default=8,
         ge=0,
         le=100,
         description="consecutive misses a confirmed track coasts; the next retires",
@@ -155,7 +155,7 @@ class KalmanParams(_Kind):
         default=0.4, ge=0.0, le=5.0, description="PaTS protection disc (m)"
     )
     share_gate_m: float = Field(
-        default=0.45,
+        default=0.0,
         ge=0.0,
         le=5.0,
         description="a confirmed track left without a detection may share one already assigned "
@@ -192,7 +192,7 @@ class KalmanParams(_Kind):
         description="measurement noise (m, per axis) of a shared detection's update",
     )
     revive_s: float = Field(
-        default=4.0,
+        default=0.0,
         ge=0.0,
         le=600.0,
         description="a retired confirmed track is remembered this long (s); a tentative confirmed "

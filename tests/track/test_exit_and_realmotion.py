@@ -27,8 +27,8 @@ def _ids(frames: list[list[tuple[float, float]]], fov: tuple[float, float, float
 def test_a_track_that_walks_out_of_the_view_is_retired_and_not_handed_on() -> None:
     """A walks right at 1 m/s and leaves the view at x = 3 m after frame 19; B enters at the same
     spot 1 s later walking left. With the field of view A's track ends on its first miss outside
-    the view and B gets a new ID; without it A coasts (reported outside the view) and its ID is
-    given to B by revival."""
+    the view and B gets a new ID; without it A coasts (reported outside the view) and its
+    hidden track takes B's first detections, so B gets A's ID."""
     a = [(-1.75 + 0.25 * k, 2.0) for k in range(20)]  # last seen at x = 2.99
     frames: list[list[tuple[float, float]]] = [[p] for p in a] + [[] for _ in range(4)]
     frames += [[(2.9 - 0.25 * k, 2.1)] for k in range(12)]
