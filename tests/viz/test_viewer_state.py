@@ -28,12 +28,15 @@ TUNED = {
 
 @pytest.fixture
 def two_runs(tmp_path: Path, png_frames: list[bytes]) -> Iterator[tuple[Services, int, int, int]]:  # noqa: F811
-    """A session with a default run and a newer run of other params (detection + split)."""
+    """A session with a run of the dissertation preset and a newer run of other params (detection + split)."""
     svc = Services.open(Settings(data_dir=tmp_path / "data", samples_dir=None, workers=1))
     svc.start()
     try:
         sid = svc.import_upload("s", [UploadFile(f"{i}.png", d) for i, d in enumerate(png_frames)]).session.id
-        plain = svc.wait_run(svc.create_run(sid).id).id
+        # the dissertation's values (the package defaults are now the tuned settings)
+        from pipeline.detect.profiles import load_profile
+
+        plain = svc.wait_run(svc.create_run(sid, params=load_profile("dissertation")).id).id
         tuned = svc.wait_run(svc.create_run(sid, params=Params.model_validate(TUNED)).id).id
         yield svc, sid, plain, tuned
     finally:
