@@ -277,11 +277,8 @@ class SecurityMiddleware:
         self.cors_origins = {o.rstrip("/").lower() for o in settings.cors_origins}
 
     # -- checks --
-    def _host_ok(self, scope: Scope, host: str) -> bool:
+    def _host_ok(self, host: str) -> bool:
         if not self.check_host:
-            return True
-        client = scope.get("client")
-        if client is None or client[0] == "testclient":  # in-process ASGI caller, no socket
             return True
         name = _host_name(host)
         return is_loopback(name) or name in self.allowed_hosts
@@ -320,7 +317,7 @@ class SecurityMiddleware:
         headers = _headers(scope)
         host = headers.get("host", "")
         method = scope.get("method", "GET") if kind == "http" else "GET"
-        if not self._host_ok(scope, host):
+        if not self._host_ok(host):
             await self._deny(
                 scope, receive, send, 403,
                 f"Host {host!r} is not served: this server is bound to loopback; open it as "

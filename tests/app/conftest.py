@@ -17,6 +17,11 @@ from pipeline.config import SensorConfig
 
 N_FRAMES = 20
 
+# The Host name Starlette's TestClient sends (its default base URL is http://testserver). The
+# app serves it because the settings list it in ``allowed_hosts``, the setting a deployment
+# behind a named host uses: the Host (DNS-rebinding) guard runs in every TestClient test.
+TESTCLIENT_HOSTS = ["testserver"]
+
 
 @pytest.fixture(scope="session")
 def png_frames() -> list[bytes]:
@@ -41,7 +46,7 @@ def session_zip(png_frames: list[bytes]) -> bytes:
 
 @pytest.fixture
 def settings(tmp_path: Path) -> Settings:
-    return Settings(data_dir=tmp_path / "data", samples_dir=None, workers=1)
+    return Settings(data_dir=tmp_path / "data", samples_dir=None, workers=1, allowed_hosts=TESTCLIENT_HOSTS)
 
 
 @pytest.fixture

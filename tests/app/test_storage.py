@@ -18,7 +18,7 @@ from app.main import create_app
 from app.services import Services, sample_run_fingerprint
 from app.settings import Settings
 from pipeline.config import SensorConfig
-from tests.app.conftest import N_FRAMES
+from tests.app.conftest import N_FRAMES, TESTCLIENT_HOSTS
 
 
 def one(db: Database, sql: str) -> object:
@@ -120,7 +120,7 @@ def _sample_dir(root: Path, frames: list[bytes]) -> Path:
 
 def test_samples_registered_once_with_default_run(tmp_path: Path, png_frames: list[bytes]) -> None:
     samples = _sample_dir(tmp_path / "samples", png_frames)
-    settings = Settings(data_dir=tmp_path / "data", samples_dir=samples, workers=1)
+    settings = Settings(data_dir=tmp_path / "data", samples_dir=samples, workers=1, allowed_hosts=TESTCLIENT_HOSTS)
     with TestClient(create_app(settings)) as c:
         svc: Services = c.app.state.services  # type: ignore[attr-defined]
         sessions = c.get("/api/sessions").json()
@@ -204,6 +204,6 @@ def test_interrupted_runs_resume_on_start(settings: Settings, png_frames: list[b
 def test_incomplete_sample_waits(tmp_path: Path, png_frames: list[bytes]) -> None:
     samples = _sample_dir(tmp_path / "samples", png_frames)
     (samples / "corridor" / "session.json").write_text(json.dumps({"frames": N_FRAMES + 5}))
-    settings = Settings(data_dir=tmp_path / "data", samples_dir=samples, workers=1)
+    settings = Settings(data_dir=tmp_path / "data", samples_dir=samples, workers=1, allowed_hosts=TESTCLIENT_HOSTS)
     with TestClient(create_app(settings)) as c:
         assert c.get("/api/sessions").json() == []

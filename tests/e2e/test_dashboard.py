@@ -182,6 +182,24 @@ def grid_rows(png: bytes, box: tuple[int, int, int, int]) -> tuple[int, ...]:
     return tuple(int(y) for y in np.flatnonzero(grey.sum(axis=1) >= 150))
 
 
+HOLD_FRAMES = 30  # animation frames a key is held (0.5 s at 60 Hz: the camera would turn ~50 deg)
+
+
+def animation_frames(page: Any, n: int, timeout_s: float = 30.0) -> None:
+    """Wait until the page has drawn ``n`` more animation frames (requestAnimationFrame
+    callbacks), or fail after ``timeout_s``."""
+    done = page.evaluate(
+        """([n, ms]) => new Promise((resolve) => {
+            let k = 0;
+            const tick = () => { k += 1; if (k >= n) resolve(true); else requestAnimationFrame(tick); };
+            requestAnimationFrame(tick);
+            setTimeout(() => resolve(false), ms);
+        })""",
+        [n, int(timeout_s * 1000)],
+    )
+    assert done, f"the page drew fewer than {n} animation frames in {timeout_s} s"
+
+
 def test_arrow_key_on_a_focused_slider_moves_the_slider_not_the_map(live_server: LiveServer, open_browser: Callable[..., Any]) -> None:
     """viser 1.1.1's client turns the camera on the arrow keys unless the focus is in an
     <input>; a slider thumb is a <div role="slider">, so ArrowRight on a focused slider used to
@@ -205,17 +223,20 @@ def test_arrow_key_on_a_focused_slider_moves_the_slider_not_the_map(live_server:
 
     level = poll(settled, 30, "the map's grid drawn level")
     thumb.focus()
-    page.keyboard.down("ArrowRight")  # held: viser's camera turns 0.1 deg per ms while held
-    time.sleep(1.0)
+    # held: viser's camera turns 0.1 deg per ms while held, moved on each animation frame; the
+    # hold and the look after it are counted in frames the page drew, not in seconds, so a
+    # slow machine holds and looks just as many render loops
+    page.keyboard.down("ArrowRight")
+    animation_frames(page, HOLD_FRAMES)
     page.keyboard.up("ArrowRight")
     assert float(thumb.get_attribute("aria-valuenow")) == value + 0.5  # one slider step
-    time.sleep(1.0)
+    animation_frames(page, HOLD_FRAMES)  # any turn the hold caused is drawn by now
     assert rows() == level, "the map turned while the slider had the focus"
-    # anywhere else (here a button just clicked, which keeps the focus) the arrows still turn it
+    # anywhere else (here a button just clicked, which keeps the focus) the same hold turns it
     page.get_by_role("button", name="Pause", exact=True).first.click()
     assert page.evaluate("document.activeElement.tagName") == "BUTTON"
     page.keyboard.down("ArrowRight")
-    time.sleep(1.0)
+    animation_frames(page, HOLD_FRAMES)
     page.keyboard.up("ArrowRight")
     poll(lambda: len(rows()) < len(level) // 2, 10, "the camera to turn on ArrowRight with the focus on a button")
 

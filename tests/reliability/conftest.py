@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+import os
 import sqlite3
 import threading
 import time
@@ -22,7 +23,7 @@ from app.bench import synthetic_frames
 from app.main import create_app
 from app.settings import Settings
 from pipeline.config import SensorConfig
-from tests.app.conftest import make_zip, run_and_wait, upload
+from tests.app.conftest import TESTCLIENT_HOSTS, make_zip, run_and_wait, upload
 from tests.reliability.server import ServerProc, start_server
 
 N_FRAMES = 12
@@ -40,7 +41,7 @@ def small_settings(data_dir: Path, **over: object) -> Settings:
         data_dir=data_dir, samples_dir=None, workers=1,
         max_upload_bytes=4 * 1024 * 1024, max_frame_bytes=512 * 1024, max_frames_per_session=40,
         max_pixels=600 * 350, max_zip_members=50, max_zip_uncompressed_bytes=8 * 1024 * 1024,
-        min_free_bytes=0,
+        min_free_bytes=0, allowed_hosts=TESTCLIENT_HOSTS,
     )
     base.update(over)
     return Settings(**base)  # type: ignore[arg-type]
@@ -141,14 +142,44 @@ class Crash:
     big: list[bytes]
 
 
+#: the frame the batch run's source is held at until the kill (see `crash`)
+HELD_FRAME = BIG // 2
+
+
+def hold_frame(path: Path) -> bytes:
+    """Replace a stored frame file by a named pipe (FIFO) that nobody writes to: whoever reads
+    the frame blocks there, in the real read path, until the pipe is opened for writing or
+    the reader dies. Returns the file's bytes, for `release_frame`."""
+    data = path.read_bytes()
+    path.unlink()
+    os.mkfifo(path)
+    return data
+
+
+def release_frame(path: Path, data: bytes) -> None:
+    """Put the frame file held by `hold_frame` back, byte for byte."""
+    if path.is_fifo():
+        path.unlink()
+        path.write_bytes(data)
+
+
 @pytest.fixture(scope="session")
 def crash(tmp_path_factory: pytest.TempPathFactory, frames: list[bytes]) -> Iterator[Crash]:
-    """Kill -9 the server while a batch run is going and a client streams frames, then start
-    it again on the same data dir (the restarted server also serves the connection and load tests)."""
+    """Kill -9 the server in the middle of a batch run and of a stream, then start it again on
+    the same data dir (the restarted server also serves the connection and load tests).
+
+    The kill lands mid-run whatever the machine's speed. The batch run's source is held at a
+    known frame: frame ``HELD_FRAME``'s file of the big session is a named pipe nobody writes
+    to, so reading the session's frames blocks there and the run stays ``running`` (the first
+    server runs without a frame cache, so the run reads the stored files, as after a restart).
+    The stream is killed once 10 frames are acknowledged, its client still sending. The file
+    is put back before the restart, and the resumed run reads all frames."""
     tmp = tmp_path_factory.mktemp("crash")
     data, log = tmp / "data", tmp / "server.log"
     big = synthetic_frames(BIG, SensorConfig.model_validate({}), seed=11)
-    srv = start_server(data, log)
+    srv = start_server(data, log, env={"ECHOTRACK_CACHE_BYTES": "0"})
+    held: Path | None = None
+    held_bytes = b""
     try:
         with httpx.Client(base_url=srv.url, timeout=60) as h:
             up = h.post("/api/sessions/upload", files=[("files", ("a.zip", make_zip(frames), "application/zip"))], data={"name": "labelled"})
@@ -160,6 +191,9 @@ def crash(tmp_path_factory: pytest.TempPathFactory, frames: list[bytes]) -> Iter
             assert h.put(f"/api/runs/{ra}/labels", json={"labels": labels}).status_code == 200
             up = h.post("/api/sessions/upload", files=[("files", ("b.zip", make_zip(big), "application/zip"))], data={"name": "big"})
             sb = up.json()["session"]["id"]
+            held = data / "sessions" / str(sb) / "frames" / f"{HELD_FRAME}.png"
+            held_bytes = hold_frame(held)
+            assert held_bytes == big[HELD_FRAME]  # the store keeps the uploaded bytes
             live_sid = h.post("/api/sessions", json={"name": "live"}).json()["id"]
             rb = h.post(f"/api/sessions/{sb}/runs", json={}).json()["id"]
 
@@ -189,12 +223,17 @@ def crash(tmp_path_factory: pytest.TempPathFactory, frames: list[bytes]) -> Iter
             th = threading.Thread(target=stream, daemon=True)
             th.start()
             wait_for(lambda: h.get(f"/api/runs/{rb}").json()["status"] == "running" and len(acked) >= 10, what="run b running + 10 frames acknowledged")
-            assert h.get(f"/api/runs/{rb}").json()["done"] < BIG, "the run finished before the kill; make it longer"
+            run_b = h.get(f"/api/runs/{rb}").json()
+            assert run_b["status"] == "running" and run_b["done"] < BIG, run_b  # held: cannot finish
             srv.kill9()
             stop.set()
             th.join(timeout=10)
     finally:
+        if srv.proc.poll() is None:  # a failure above: the held run would stall a clean stop
+            srv.kill9()
         srv.stop()
+        if held is not None:
+            release_frame(held, held_bytes)
     state = Crash(srv, data, sa, ra, sb, rb, live_sid, labels, dict(acked), big)
     state.srv = start_server(data, log)
     yield state
