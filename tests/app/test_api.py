@@ -84,11 +84,22 @@ def test_csv_export_matches_tracks(client: TestClient, session_zip: bytes, tmp_p
     assert {r["id"] for r in ds} == {"1"}
     conf = {p["frame"]: p for p in next(t for t in tracks if t["id"] == 1)["points"] if p["status"] == "confirmed"}
     by_t = {float(r["t"]): r for r in ds}
-    first = min(conf)
-    row = by_t[conf[first]["t"]]
-    if all(first + k in conf for k in range(1, 5)):
-        assert float(row["x_1s"]) == conf[first + 4]["x"]
-        assert float(row["x_025s"]) == conf[first + 1]["x"]
+    # every row: the +0.25 s / +1 s targets are the confirmed points 1 / 4 frames later in the
+    # same gap-free run of confirmed frames, empty where there is none (a coasting or missing
+    # frame in between, past the end)
+    targets = {1: 0, 4: 0}
+    for f, p in conf.items():
+        row = by_t[p["t"]]
+        assert (float(row["x"]), float(row["y"])) == (p["x"], p["y"])
+        for k, suffix in ((1, "025s"), (4, "1s")):
+            later = conf[f + k] if all(f + j in conf for j in range(1, k + 1)) else None
+            got = (row[f"x_{suffix}"], row[f"y_{suffix}"])
+            if later is None:
+                assert got == ("", ""), (f, k, got)
+            else:
+                assert (float(got[0]), float(got[1])) == (later["x"], later["y"]), (f, k)
+                targets[k] += 1
+    assert targets[1] > 0 and targets[4] > 0, targets  # both kinds of target were checked
     assert len(ds) == len(conf)
 
     # both files load with the prediction package's reader (what `pipeline train` uses)

@@ -26,12 +26,50 @@ def test_blur_matches_cv2_gaussian(sensor: SensorConfig, rng: np.random.Generato
     assert np.array_equal(preprocess.blur(img, 0.0), img)
 
 
-def test_otsu_of_two_levels() -> None:
-    img = np.zeros((20, 30), dtype=np.uint8)
-    img[5:10, 5:10] = 200
+def _otsu_reference(img: np.ndarray) -> int:
+    """Otsu's threshold by brute force: the first t maximising the between-class variance
+    w0 w1 (mu0 - mu1)^2 of the split {<= t} / {> t} of the 256-bin histogram."""
+    hist = np.bincount(img.ravel(), minlength=256).astype(np.float64)
+    p = hist / hist.sum()
+    levels = np.arange(256, dtype=np.float64)
+    best, best_t = -1.0, 0
+    for t in range(256):
+        w0, w1 = p[: t + 1].sum(), p[t + 1 :].sum()
+        if w0 == 0 or w1 == 0:
+            continue
+        mu0 = (p[: t + 1] * levels[: t + 1]).sum() / w0
+        mu1 = (p[t + 1 :] * levels[t + 1 :]).sum() / w1
+        var = w0 * w1 * (mu0 - mu1) ** 2
+        if var > best * (1 + 1e-12):
+            best, best_t = var, t
+    return best_t
+
+
+@pytest.mark.parametrize(("low", "high"), [(0, 200), (50, 200), (10, 11), (0, 255)])
+def test_otsu_of_two_levels(low: int, high: int) -> None:
+    """Two gray levels a < b: every t in [a, b) splits them alike; Otsu's threshold is the
+    first of them, exactly ``a``, and the mask is exactly the ``b`` pixels."""
+    img = np.full((20, 30), low, dtype=np.uint8)
+    img[5:10, 5:10] = high
     thr, mask = preprocess.otsu(img)
-    assert 0 <= thr < 200
+    assert thr == float(low) == _otsu_reference(img)
     assert mask.sum() == 25 and mask[5:10, 5:10].all()
+
+
+def test_otsu_matches_the_brute_force_threshold(rng: np.random.Generator) -> None:
+    """Three levels 20 / 100 / 220 on 50 / 30 / 20 % of the pixels: splitting after 20 gives a
+    between-class variance of 0.5 * 0.5 * (20 - 148)^2 = 4096, after 100 gives 0.8 * 0.2 *
+    (50 - 220)^2 = 4624, so the threshold is 100 and the mask the 220 pixels. Random images:
+    the threshold is the brute-force arg max, the mask the pixels above it."""
+    img = np.zeros((10, 10), dtype=np.uint8)
+    img[:, :5], img[:, 5:8], img[:, 8:] = 20, 100, 220
+    thr, mask = preprocess.otsu(img)
+    assert thr == 100.0 == _otsu_reference(img) and mask.sum() == 20
+    for _ in range(5):
+        img = np.clip(rng.normal(rng.uniform(30, 200, 3)[rng.integers(0, 3, (40, 50))], 15), 0, 255).astype(np.uint8)
+        thr, mask = preprocess.otsu(img)
+        assert thr == _otsu_reference(img)
+        assert np.array_equal(mask, img > thr)
 
 
 def test_near_field_radial_and_rows(sensor: SensorConfig) -> None:

@@ -108,11 +108,12 @@ def test_default_lstm_sane_far_from_default_fov() -> None:
     pred2 = LSTMPredictor.load()
     b = pred2.predict([History(t=shifted[0], x=shifted[1], y=shifted[2], vx=v[0], vy=v[1])])[0]
     np.testing.assert_allclose(b - a, [8.0, 4.0], atol=1e-4)  # translation invariant
-    # sane: forecast along the walking direction, of plausible length (the shipped model is
-    # trained on noisy pipeline tracks and shortens forecasts; see docs/prediction.md)
+    # sane: on a clean straight walk at (1.0, 0.2) m/s the +1 s position is known exactly,
+    # (1.0, 0.2) m ahead of the last point; the shipped model must land within 0.25 m of it
+    # (a quarter of the 1.02 m walked; a halved or doubled forecast misses by >= 0.5 m)
     disp = b - np.array([shifted[1][-1], shifted[2][-1]])
-    cos = disp @ np.array([1.0, 0.2]) / (np.hypot(*disp) * np.hypot(1.0, 0.2))
-    assert cos > 0.98 and 0.3 < np.hypot(*disp) < 1.5
+    err = float(np.hypot(*(disp - np.array([1.0, 0.2]))))
+    assert err < 0.25, f"forecast displacement {disp.round(3).tolist()} m, {err:.3f} m from the true (1.0, 0.2) m"
 
 
 def test_self_targets_used_for_training_data_have_no_gap_labels() -> None:

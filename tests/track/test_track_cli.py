@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -52,7 +53,11 @@ def test_track_cli_writes_csvs_and_summary(
     assert summary["counts"]["frames"] == 16
     assert summary["counts"]["detections"] == len(det)
     assert summary["counts"]["track_rows"] == len(rows)
-    assert summary["timings"]["mean_ms_per_frame"]["track"] >= 0.0
+    # timings are printed figures, not asserted (speed is `python -m pipeline bench`'s); the
+    # summary has one per stage that ran, each a finite number of milliseconds
+    stages = summary["timings"]["mean_ms_per_frame"]
+    assert {"detect", "track", "predict", "total"} <= set(stages), sorted(stages)
+    assert all(isinstance(v, float | int) and math.isfinite(v) for v in stages.values()), stages
 
     capsys.readouterr()
     gt = session / "ground_truth.csv"
