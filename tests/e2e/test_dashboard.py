@@ -218,10 +218,10 @@ def test_arrow_key_on_a_focused_slider_moves_the_slider_not_the_map(live_server:
 
     def settled() -> tuple[int, ...] | None:  # the initial top-down camera, drawn twice alike
         first = rows()
-        time.sleep(0.5)
+        animation_frames(page, HOLD_FRAMES)
         return first if len(first) >= 5 and rows() == first else None
 
-    level = poll(settled, 30, "the map's grid drawn level")
+    level = poll(settled, 90, "the map's grid drawn level")
     thumb.focus()
     # held: viser's camera turns 0.1 deg per ms while held, moved on each animation frame; the
     # hold and the look after it are counted in frames the page drew, not in seconds, so a
@@ -272,11 +272,17 @@ def test_live_stream_sends_the_source_times_and_says_when_it_stopped(live_server
     # Stop exactly while a frame is in flight (read or being posted)
     page.evaluate(
         """() => new Promise((resolve) => {
-            const check = () => { if (state.live && state.live.busy) { stopLive(); resolve(true); } else setTimeout(check, 1); };
+            const check = () => {
+                if (state.live && state.live.busy) { window.stoppedLive = state.live; stopLive(); resolve(true); }
+                else setTimeout(check, 1);
+            };
             check();
         })"""
     )
-    time.sleep(1.5)  # the frame in flight lands; nothing may write the status afterwards
+    # the frame in flight lands (the stream object the page let go of is no longer busy), then
+    # a few more turns of the page's loop: nothing may write the status afterwards
+    poll(lambda: page.evaluate("() => !window.stoppedLive.busy"), 30, "the frame in flight to land")
+    animation_frames(page, 10)
     got = re.fullmatch(r"Session (\d+): stopped after (\d+) frames\.", status.inner_text())
     assert got, status.inner_text()
     assert int(got.group(2)) == live_server.get(f"/api/sessions/{got.group(1)}")["frame_count"]
