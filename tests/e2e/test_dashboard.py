@@ -217,9 +217,11 @@ def test_arrow_key_on_a_focused_slider_moves_the_slider_not_the_map(live_server:
         return grid_rows(page.screenshot(), roi)
 
     def settled() -> tuple[int, ...] | None:  # the initial top-down camera, drawn twice alike
+        # >= 3 level lines: the initial zoom varies from run to run (3 lines of the 0.5 m grid
+        # in the box at the closest seen, more further out); a turned camera leaves none
         first = rows()
         animation_frames(page, HOLD_FRAMES)
-        return first if len(first) >= 5 and rows() == first else None
+        return first if len(first) >= 3 and rows() == first else None
 
     level = poll(settled, 90, "the map's grid drawn level")
     thumb.focus()
