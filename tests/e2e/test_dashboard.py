@@ -216,14 +216,15 @@ def test_arrow_key_on_a_focused_slider_moves_the_slider_not_the_map(live_server:
     def rows() -> tuple[int, ...]:
         return grid_rows(page.screenshot(), roi)
 
+    def level() -> bool:  # >= 3 horizontal grid lines in the box; a turned camera leaves none
+        return len(rows()) >= 3
+
     def settled() -> tuple[int, ...] | None:  # the initial top-down camera, drawn twice alike
-        # >= 3 level lines: the initial zoom varies from run to run (3 lines of the 0.5 m grid
-        # in the box at the closest seen, more further out); a turned camera leaves none
         first = rows()
         animation_frames(page, HOLD_FRAMES)
         return first if len(first) >= 3 and rows() == first else None
 
-    level = poll(settled, 90, "the map's grid drawn level")
+    poll(settled, 90, "the map's grid drawn level")
     thumb.focus()
     # held: viser's camera turns 0.1 deg per ms while held, moved on each animation frame; the
     # hold and the look after it are counted in frames the page drew, not in seconds, so a
@@ -233,14 +234,16 @@ def test_arrow_key_on_a_focused_slider_moves_the_slider_not_the_map(live_server:
     page.keyboard.up("ArrowRight")
     assert float(thumb.get_attribute("aria-valuenow")) == value + 0.5  # one slider step
     animation_frames(page, HOLD_FRAMES)  # any turn the hold caused is drawn by now
-    assert rows() == level, "the map turned while the slider had the focus"
+    # still level (the lines may have moved: the viewer's camera fit to the session can land
+    # late and zoom, which keeps them horizontal; a turn does not)
+    assert level(), f"the map turned while the slider had the focus (grid rows {rows()})"
     # anywhere else (here a button just clicked, which keeps the focus) the same hold turns it
     page.get_by_role("button", name="Pause", exact=True).first.click()
     assert page.evaluate("document.activeElement.tagName") == "BUTTON"
     page.keyboard.down("ArrowRight")
     animation_frames(page, HOLD_FRAMES)
     page.keyboard.up("ArrowRight")
-    poll(lambda: len(rows()) < len(level) // 2, 10, "the camera to turn on ArrowRight with the focus on a button")
+    poll(lambda: not rows(), 10, "the camera to turn on ArrowRight with the focus on a button")
 
 
 def start_stream(page: Any, source: int, rate: float) -> None:
