@@ -182,6 +182,24 @@ def grid_rows(png: bytes, box: tuple[int, int, int, int]) -> tuple[int, ...]:
     return tuple(int(y) for y in np.flatnonzero(grey.sum(axis=1) >= 150))
 
 
+HOLD_FRAMES = 30  # animation frames a key is held (0.5 s at 60 Hz: the camera would turn ~50 deg)
+
+
+def animation_frames(page: Any, n: int, timeout_s: float = 30.0) -> None:
+    """Wait until the page has drawn ``n`` more animation frames (requestAnimationFrame
+    callbacks), or fail after ``timeout_s``."""
+    done = page.evaluate(
+        """([n, ms]) => new Promise((resolve) => {
+            let k = 0;
+            const tick = () => { k += 1; if (k >= n) resolve(true); else requestAnimationFrame(tick); };
+            requestAnimationFrame(tick);
+            setTimeout(() => resolve(false), ms);
+        })""",
+        [n, int(timeout_s * 1000)],
+    )
+    assert done, f"the page drew fewer than {n} animation frames in {timeout_s} s"
+
+
 def test_arrow_key_on_a_focused_slider_moves_the_slider_not_the_map(live_server: LiveServer, open_browser: Callable[..., Any]) -> None:
     """viser 1.1.1's client turns the camera on the arrow keys unless the focus is in an
     <input>; a slider thumb is a <div role="slider">, so ArrowRight on a focused slider used to
@@ -198,26 +216,34 @@ def test_arrow_key_on_a_focused_slider_moves_the_slider_not_the_map(live_server:
     def rows() -> tuple[int, ...]:
         return grid_rows(page.screenshot(), roi)
 
+    def level() -> bool:  # >= 3 horizontal grid lines in the box; a turned camera leaves none
+        return len(rows()) >= 3
+
     def settled() -> tuple[int, ...] | None:  # the initial top-down camera, drawn twice alike
         first = rows()
-        time.sleep(0.5)
-        return first if len(first) >= 5 and rows() == first else None
+        animation_frames(page, HOLD_FRAMES)
+        return first if len(first) >= 3 and rows() == first else None
 
-    level = poll(settled, 30, "the map's grid drawn level")
+    poll(settled, 90, "the map's grid drawn level")
     thumb.focus()
-    page.keyboard.down("ArrowRight")  # held: viser's camera turns 0.1 deg per ms while held
-    time.sleep(1.0)
+    # held: viser's camera turns 0.1 deg per ms while held, moved on each animation frame; the
+    # hold and the look after it are counted in frames the page drew, not in seconds, so a
+    # slow machine holds and looks just as many render loops
+    page.keyboard.down("ArrowRight")
+    animation_frames(page, HOLD_FRAMES)
     page.keyboard.up("ArrowRight")
     assert float(thumb.get_attribute("aria-valuenow")) == value + 0.5  # one slider step
-    time.sleep(1.0)
-    assert rows() == level, "the map turned while the slider had the focus"
-    # anywhere else (here a button just clicked, which keeps the focus) the arrows still turn it
+    animation_frames(page, HOLD_FRAMES)  # any turn the hold caused is drawn by now
+    # still level (the lines may have moved: the viewer's camera fit to the session can land
+    # late and zoom, which keeps them horizontal; a turn does not)
+    assert level(), f"the map turned while the slider had the focus (grid rows {rows()})"
+    # anywhere else (here a button just clicked, which keeps the focus) the same hold turns it
     page.get_by_role("button", name="Pause", exact=True).first.click()
     assert page.evaluate("document.activeElement.tagName") == "BUTTON"
     page.keyboard.down("ArrowRight")
-    time.sleep(1.0)
+    animation_frames(page, HOLD_FRAMES)
     page.keyboard.up("ArrowRight")
-    poll(lambda: len(rows()) < len(level) // 2, 10, "the camera to turn on ArrowRight with the focus on a button")
+    poll(lambda: not rows(), 10, "the camera to turn on ArrowRight with the focus on a button")
 
 
 def start_stream(page: Any, source: int, rate: float) -> None:
@@ -251,11 +277,17 @@ def test_live_stream_sends_the_source_times_and_says_when_it_stopped(live_server
     # Stop exactly while a frame is in flight (read or being posted)
     page.evaluate(
         """() => new Promise((resolve) => {
-            const check = () => { if (state.live && state.live.busy) { stopLive(); resolve(true); } else setTimeout(check, 1); };
+            const check = () => {
+                if (state.live && state.live.busy) { window.stoppedLive = state.live; stopLive(); resolve(true); }
+                else setTimeout(check, 1);
+            };
             check();
         })"""
     )
-    time.sleep(1.5)  # the frame in flight lands; nothing may write the status afterwards
+    # the frame in flight lands (the stream object the page let go of is no longer busy), then
+    # a few more turns of the page's loop: nothing may write the status afterwards
+    poll(lambda: page.evaluate("() => !window.stoppedLive.busy"), 30, "the frame in flight to land")
+    animation_frames(page, 10)
     got = re.fullmatch(r"Session (\d+): stopped after (\d+) frames\.", status.inner_text())
     assert got, status.inner_text()
     assert int(got.group(2)) == live_server.get(f"/api/sessions/{got.group(1)}")["frame_count"]
