@@ -51,8 +51,8 @@ class Case:
 
 CASES: tuple[Case, ...] = (
     Case("lab", 120, "default"),
-    Case("lab", 120, "tracking_tuned"),
-    Case("corridor", 120, "tracking_tuned"),
+    Case("lab", 120, "dissertation"),
+    Case("corridor", 120, "default"),
 )
 
 
