@@ -13,7 +13,7 @@ from fastapi.testclient import TestClient
 from app.events import Event
 from app.main import create_app
 from app.settings import Settings
-from tests.app.conftest import upload
+from tests.app.conftest import TESTCLIENT_HOSTS, upload
 from tests.app.sample_subset import sample_zip
 
 N = 40  # frames of the crowd sample the tests tune on
@@ -21,7 +21,7 @@ N = 40  # frames of the crowd sample the tests tune on
 
 @pytest.fixture
 def crowd(tmp_path: Path) -> Iterator[tuple[TestClient, int]]:
-    with TestClient(create_app(Settings(data_dir=tmp_path / "data", samples_dir=None, workers=1))) as c:
+    with TestClient(create_app(Settings(data_dir=tmp_path / "data", samples_dir=None, workers=1, allowed_hosts=TESTCLIENT_HOSTS))) as c:
         yield c, upload(c, sample_zip("crowd", N), name="crowd")["session"]["id"]
 
 

@@ -16,7 +16,7 @@ from app.db import MIGRATIONS, Database
 from app.main import create_app
 from app.services.carry import LabelledRun, match_tracks
 from app.settings import Settings
-from tests.app.conftest import upload
+from tests.app.conftest import TESTCLIENT_HOSTS, upload
 from tests.app.sample_subset import sample_zip
 
 #: detect.pats.red_min 3 on the first 60 frames of the crowd sample renumbers the tracks
@@ -33,7 +33,7 @@ def _wait(c: TestClient, rid: int) -> dict:
 @pytest.fixture
 def crowd(tmp_path: Path) -> Iterator[tuple[TestClient, int, int]]:
     """(client, session id, id of its run with the default settings made on upload)."""
-    with TestClient(create_app(Settings(data_dir=tmp_path / "data", samples_dir=None, workers=1))) as c:
+    with TestClient(create_app(Settings(data_dir=tmp_path / "data", samples_dir=None, workers=1, allowed_hosts=TESTCLIENT_HOSTS))) as c:
         up = upload(c, sample_zip("crowd", 60), name="crowd", default_run=True)
         yield c, up["session"]["id"], _wait(c, up["run"]["id"])["id"]
 

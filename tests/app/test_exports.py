@@ -15,7 +15,7 @@ from fastapi.testclient import TestClient
 from app.main import create_app
 from app.services.exports import MOT_BOX_M
 from app.settings import Settings
-from tests.app.conftest import upload
+from tests.app.conftest import TESTCLIENT_HOSTS, upload
 from tests.app.sample_subset import sample_zip
 
 LABELS = {1: "pedestrian", 2: "noise", 3: "noise", 4: "unsure"}
@@ -31,7 +31,7 @@ def _wait(c: TestClient, rid: int) -> dict:
 def labelled(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[TestClient, int, dict[int, list[dict]]]]:
     """A crowd subset's default run with tracks 1-4 labelled LABELS, and its track points."""
     data = tmp_path_factory.mktemp("exports") / "data"
-    with TestClient(create_app(Settings(data_dir=data, samples_dir=None, workers=1))) as c:
+    with TestClient(create_app(Settings(data_dir=data, samples_dir=None, workers=1, allowed_hosts=TESTCLIENT_HOSTS))) as c:
         up = upload(c, sample_zip("crowd", 60), name="crowd", default_run=True)
         rid = _wait(c, up["run"]["id"])["id"]
         r = c.put(f"/api/runs/{rid}/labels", json={"labels": {str(k): v for k, v in LABELS.items()}})

@@ -182,14 +182,14 @@ def crash(tmp_path_factory: pytest.TempPathFactory, frames: list[bytes]) -> Iter
     held_bytes = b""
     try:
         with httpx.Client(base_url=srv.url, timeout=60) as h:
-            up = h.post("/api/sessions/upload", files=[("files", ("a.zip", make_zip(frames), "application/zip"))], data={"name": "labelled"})
+            up = h.post("/api/sessions/upload", files=[("files", ("a.zip", make_zip(frames), "application/zip"))], data={"default_run": "false", "name": "labelled"})
             sa = up.json()["session"]["id"]
             ra = h.post(f"/api/sessions/{sa}/runs", json={}).json()["id"]
             wait_for(lambda: h.get(f"/api/runs/{ra}").json()["status"] == "done", what="run a")
             tids = [t["id"] for t in h.get(f"/api/runs/{ra}/tracks").json()["tracks"]]
             labels = {str(tids[0]): "pedestrian", str(tids[-1]): "noise"} if len(tids) > 1 else {str(tids[0]): "noise"}
             assert h.put(f"/api/runs/{ra}/labels", json={"labels": labels}).status_code == 200
-            up = h.post("/api/sessions/upload", files=[("files", ("b.zip", make_zip(big), "application/zip"))], data={"name": "big"})
+            up = h.post("/api/sessions/upload", files=[("files", ("b.zip", make_zip(big), "application/zip"))], data={"default_run": "false", "name": "big"})
             sb = up.json()["session"]["id"]
             held = data / "sessions" / str(sb) / "frames" / f"{HELD_FRAME}.png"
             held_bytes = hold_frame(held)

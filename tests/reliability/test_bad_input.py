@@ -114,7 +114,7 @@ def test_16_bit_and_rgb_frames_are_converted_with_a_warning(seeded: Seeded, fram
     r = seeded.client.post(
         "/api/sessions/upload",
         files=[("files", ("a.png", deep, "image/png")), ("files", ("b.png", rgb, "image/png"))],
-        data={"name": "converted"},
+        data={"default_run": "false", "name": "converted"},
     )
     assert r.status_code == 201, r.text
     warnings = r.json()["warnings"]
@@ -149,7 +149,7 @@ def test_file_names_are_never_paths(seeded: Seeded, frames: list[bytes]) -> None
         "/api/sessions/upload",
         files=[("files", ("../../../outside.png", frames[0], "image/png")),
                ("files", ("/etc/passwd2.png", frames[1], "image/png"))],
-        data={"name": "../../escape"},
+        data={"default_run": "false", "name": "../../escape"},
     )
     assert r.status_code == 201, r.text
     sid = r.json()["session"]["id"]
@@ -332,7 +332,7 @@ def test_session_json_errors(seeded: Seeded, frames: list[bytes]) -> None:
         assert got == 422 and "session.json" in detail and message in detail, detail
     r = seeded.client.post(
         "/api/sessions/upload", files=[("files", ("a.png", frames[0], "image/png"))],
-        data={"name": "s", "sensor": '{"width": "wide"}'},
+        data={"default_run": "false", "name": "s", "sensor": '{"width": "wide"}'},
     )
     assert r.status_code == 422 and "sensor.width" in r.json()["detail"]
     assert_nothing_lost(seeded, before)
@@ -448,12 +448,12 @@ def test_upload_errors_say_what_the_file_is_and_name_the_field(seeded: Seeded, f
         assert "not a PNG" not in detail
     r = seeded.client.post(
         "/api/sessions/upload", files=[("files", ("a.png", frames[0], "image/png"))],
-        data={"name": "s", "sensor": "{bad"},
+        data={"default_run": "false", "name": "s", "sensor": "{bad"},
     )
     assert r.status_code == 422 and r.json()["detail"].startswith("sensor: Invalid JSON"), r.text
     r = seeded.client.post(
         "/api/sessions/upload", files=[("files", ("a.png", frames[0], "image/png"))],
-        data={"name": "s", "sensor": '{"frame_rate_hz": -1}'},
+        data={"default_run": "false", "name": "s", "sensor": '{"frame_rate_hz": -1}'},
     )
     assert r.status_code == 422 and r.json()["detail"] == "sensor.frame_rate_hz: Input should be greater than 0 (got -1)", r.text
     assert_nothing_lost(seeded, before)

@@ -183,7 +183,7 @@ def test_low_free_space_refuses_writes(tmp_path: Path, frames: list[bytes]) -> N
     answer 507 naming the data dir and the setting; nothing is stored, reads still work."""
     settings = small_settings(tmp_path / "data", min_free_bytes=10**18)
     with TestClient(create_app(settings)) as c:
-        r = c.post("/api/sessions/upload", files=[("files", ("a.png", frames[0], "image/png"))], data={"name": "x"})
+        r = c.post("/api/sessions/upload", files=[("files", ("a.png", frames[0], "image/png"))], data={"default_run": "false", "name": "x"})
         assert r.status_code == 507 and str(settings.data_dir) in r.json()["detail"] and "min_free_bytes" in r.json()["detail"]
         sid = c.post("/api/sessions", json={"name": "live"}).json()["id"]
         r = c.post(f"/api/sessions/{sid}/frames", content=frames[0])
@@ -229,7 +229,7 @@ def test_disk_full_and_read_only(tmp_path: Path, frames: list[bytes]) -> None:
     with tmpfs(tmp_path / "mnt", "8m") as mnt:
         settings = small_settings(mnt / "data", cache_bytes=0)
         with TestClient(create_app(settings)) as c:
-            sid = c.post("/api/sessions/upload", files=[("files", ("a.zip", make_zip(frames), "application/zip"))], data={"name": "kept"}).json()["session"]["id"]
+            sid = c.post("/api/sessions/upload", files=[("files", ("a.zip", make_zip(frames), "application/zip"))], data={"default_run": "false", "name": "kept"}).json()["session"]["id"]
             live = c.post("/api/sessions", json={"name": "live"}).json()["id"]
             assert c.post(f"/api/sessions/{live}/frames", params={"t": 0, "wait": True}, content=frames[0]).status_code == 201
             filler = fill(mnt)
@@ -237,7 +237,7 @@ def test_disk_full_and_read_only(tmp_path: Path, frames: list[bytes]) -> None:
                 r = c.post(f"/api/sessions/{live}/frames", params={"t": i}, content=frames[i])
                 assert r.status_code == 507, r.text
                 assert str(settings.data_dir) in r.json()["detail"] and "full" in r.json()["detail"]
-            r = c.post("/api/sessions/upload", files=[("files", ("b.zip", make_zip(frames), "application/zip"))], data={"name": "new"})
+            r = c.post("/api/sessions/upload", files=[("files", ("b.zip", make_zip(frames), "application/zip"))], data={"default_run": "false", "name": "new"})
             assert r.status_code == 507, r.text
             with c.websocket_connect(f"/api/sessions/{live}/stream") as ws:
                 ws.send_text(json.dumps({"t": 5}))
@@ -261,7 +261,7 @@ def test_disk_full_and_read_only(tmp_path: Path, frames: list[bytes]) -> None:
                 r = c.post(f"/api/sessions/{live}/frames", params={"t": 6}, content=frames[6])
                 assert r.status_code == 503, r.text
                 assert str(settings.data_dir) in r.json()["detail"] and "not writable" in r.json()["detail"]
-                r = c.post("/api/sessions/upload", files=[("files", ("c.png", frames[1], "image/png"))], data={"name": "ro"})
+                r = c.post("/api/sessions/upload", files=[("files", ("c.png", frames[1], "image/png"))], data={"default_run": "false", "name": "ro"})
                 assert r.status_code == 503, r.text
                 assert c.get(f"/api/sessions/{sid}/frames/2").content == frames[2]  # reads still work
             finally:

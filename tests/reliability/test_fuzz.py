@@ -31,7 +31,7 @@ def fuzz_app(tmp_path_factory: pytest.TempPathFactory, frames: list[bytes]) -> I
     data: Path = tmp_path_factory.mktemp("fuzz") / "data"
     app = create_app(small_settings(data, max_frames_per_session=20, max_results_per_request=50))
     with TestClient(app) as c:  # seed: a session with frames and a finished run
-        sid = c.post("/api/sessions/upload", files=[("files", ("a.zip", make_zip(frames[:6]), "application/zip"))], data={"name": "seed"}).json()["session"]["id"]
+        sid = c.post("/api/sessions/upload", files=[("files", ("a.zip", make_zip(frames[:6]), "application/zip"))], data={"default_run": "false", "name": "seed"}).json()["session"]["id"]
         rid = c.post(f"/api/sessions/{sid}/runs", json={}).json()["id"]
         c.app.state.services.wait_run(rid, timeout=120)  # type: ignore[attr-defined]
         yield app

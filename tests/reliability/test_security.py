@@ -61,7 +61,7 @@ def guarded(tmp_path: Path, frames: list[bytes]) -> Iterator[tuple[TestClient, i
     with TestClient(create_app(settings)) as c:
         r = c.post(
             "/api/sessions/upload", files=[("files", ("a.zip", make_zip(frames[:4]), "application/zip"))],
-            data={"name": "s"}, headers={"Authorization": f"Bearer {TOKEN}"},
+            data={"default_run": "false", "name": "s"}, headers={"Authorization": f"Bearer {TOKEN}"},
         )
         assert r.status_code == 201, r.text
         c.cookies.clear()
@@ -162,7 +162,7 @@ def test_cors_only_for_listed_origins(tmp_path: Path) -> None:
 
 def test_security_headers(tmp_path: Path, frames: list[bytes]) -> None:
     with TestClient(create_app(small_settings(tmp_path / "data"))) as c:
-        sid = c.post("/api/sessions/upload", files=[("files", ("a.png", frames[0], "image/png"))], data={"name": "s"}).json()["session"]["id"]
+        sid = c.post("/api/sessions/upload", files=[("files", ("a.png", frames[0], "image/png"))], data={"default_run": "false", "name": "s"}).json()["session"]["id"]
         pages = {"/": "script-src 'self';", "/static/app.js": "script-src 'self';", f"/viser/s/{sid}/": "'wasm-unsafe-eval'",
                  "/docs": "script-src 'self' 'unsafe-inline';", "/api/health": "default-src 'none'",
                  f"/api/sessions/{sid}/frames/0": "default-src 'none'"}
@@ -195,7 +195,7 @@ def test_no_path_outside_the_data_dir(tmp_path: Path, frames: list[bytes]) -> No
     the code, /etc/passwd); ids are integers, names are data, nothing is written outside."""
     settings = small_settings(tmp_path / "data")
     with TestClient(create_app(settings)) as c:
-        c.post("/api/sessions/upload", files=[("files", ("a.png", frames[0], "image/png"))], data={"name": "s"})
+        c.post("/api/sessions/upload", files=[("files", ("a.png", frames[0], "image/png"))], data={"default_run": "false", "name": "s"})
         for path in TRAVERSALS:
             r = c.get(path)
             ok = r.status_code in (404, 405, 422) or (path.endswith("name=../../echotrack.db") and r.status_code == 200)
@@ -241,7 +241,7 @@ def test_viser_page_loads_under_the_csp_with_a_token(
         import httpx
 
         r = httpx.post(f"{url}/api/sessions/upload", files=[("files", ("a.zip", make_zip(frames[:4]), "application/zip"))],
-                       data={"name": "s"}, headers={"Authorization": f"Bearer {TOKEN}"}, timeout=60)
+                       data={"default_run": "false", "name": "s"}, headers={"Authorization": f"Bearer {TOKEN}"}, timeout=60)
         sid = r.json()["session"]["id"]
         browser = playwright_sync.chromium.launch(
             executable_path=CHROMIUM, headless=True, args=CHROME_ARGS
