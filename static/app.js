@@ -97,7 +97,7 @@ function selectSession(id) {
   history.replaceState(null, "", `#session=${id}`);
   const frame = $("#viewer");
   const url = `/viser/s/${id}/`;
-  if (frame.getAttribute("src") !== url) frame.setAttribute("src", url);
+  if (frame.getAttribute("src") !== url) { frame.setAttribute("src", url); showPresenter(false); }
   frame.hidden = false;
   $("#placeholder").hidden = true;
   $("#open-viewer").href = url;
@@ -285,6 +285,34 @@ async function endLiveRun(sid) {
 $("#live-start").addEventListener("click", startLive);
 $("#live-stop").addEventListener("click", () => stopLive());
 $("#toggle-side").addEventListener("click", () => $("#side").classList.toggle("hidden"));
+
+// ---- presenter mode and keys: the viewer (iframe) owns the state; this page hides its header
+// and side panel while the viewer says presenter mode is on, and forwards Space / Escape / P
+// pressed here (outside the iframe) to it
+function toViewer(key) {
+  const frame = $("#viewer");
+  if (frame.hidden || !frame.contentWindow) return;
+  frame.contentWindow.postMessage({ echotrack: "key", key }, location.origin);
+}
+function showPresenter(on) {
+  document.body.classList.toggle("presenter", on);
+  $("#presenter-off").hidden = !on;
+}
+window.addEventListener("message", (ev) => {
+  if (ev.origin !== location.origin || !ev.data || ev.data.echotrack !== "presenter") return;
+  if (ev.source !== $("#viewer").contentWindow) return;
+  showPresenter(Boolean(ev.data.on));
+});
+$("#presenter-on").addEventListener("click", () => toViewer("p"));
+$("#presenter-off").addEventListener("click", () => { toViewer("escape"); showPresenter(false); });
+const PAGE_KEYS = { Space: "space", Escape: "escape", KeyP: "p" };
+document.addEventListener("keydown", (ev) => {
+  const key = PAGE_KEYS[ev.code];
+  if (!key || ev.ctrlKey || ev.metaKey || ev.altKey || ev.repeat) return;
+  if (key !== "escape" && ev.target.closest("input,textarea,select,button,a")) return;
+  if (key === "space") ev.preventDefault();
+  toViewer(key);
+});
 
 refreshHealth();
 refreshSessions();

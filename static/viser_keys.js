@@ -22,3 +22,34 @@
     }
   });
 })();
+
+// EchoTrack: the keys the viser client has no use for, sent to this viewer's server side
+// (POST /viser/s/{sid}/clients/{cid}/key; the server sets window.__echotrack on connect):
+// Space plays / pauses, Escape leaves presenter mode, P toggles it. Not while typing in a
+// field or with the focus on a control that uses the key itself (a button's Space clicks it).
+(function () {
+  "use strict";
+  var KEYS = { Space: "space", Escape: "escape", KeyP: "p" };
+  var OWN =
+    'input,textarea,select,button,[contenteditable="true"],[role="slider"],[role="button"],' +
+    '[role="checkbox"],[role="combobox"],[role="option"],[role="tab"],[role="menuitem"]';
+  function send(key) {
+    var me = window.__echotrack;
+    if (!me) return false;
+    fetch("/viser/s/" + me.sid + "/clients/" + me.client + "/key?key=" + key, { method: "POST" });
+    return true;
+  }
+  window.__echotrackKey = send;
+  document.addEventListener("keydown", function (ev) {
+    var key = KEYS[ev.code];
+    if (!key || ev.ctrlKey || ev.metaKey || ev.altKey || ev.repeat) return;
+    var t = ev.target;
+    if (key !== "escape" && t instanceof Element && t.closest(OWN)) return;
+    if (send(key) && key === "space") ev.preventDefault();
+  });
+  // the landing page forwards the keys pressed while its own page has the focus
+  window.addEventListener("message", function (ev) {
+    if (ev.origin !== location.origin || !ev.data || ev.data.echotrack !== "key") return;
+    send(String(ev.data.key));
+  });
+})();

@@ -152,7 +152,14 @@ class VizHub:
     def replay_html(self, sid: int, start: int = 0, stop: int | None = None, max_width: int = 300) -> str:
         from app.viz.replay import replay_html
 
-        return replay_html(self.viewer(sid), start, stop, max_width)
+        view = self.viewer(sid).newest_view()
+        if view is not None:  # the run and layers a browser shows
+            return replay_html(view, start, stop, max_width)
+        scratch = SessionViewer(self.backend, sid, host=self.host, serve_clients=False)
+        try:  # nobody is watching: the session's default run on a private server
+            return replay_html(scratch.open_view(), start, stop, max_width)
+        finally:
+            scratch.close()
 
     def _on_event(self, ev: Event) -> None:
         if ev.session_id is None:

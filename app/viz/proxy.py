@@ -6,6 +6,7 @@
 - ``WS  /viser/s/{sid}/`` proxies the client's websocket to that viewer's `ViserServer`, which
   listens on 127.0.0.1 on a free port (the subprotocol carries the viser version and is passed
   through).
+- ``POST /viser/s/{sid}/clients/{cid}/key?key=`` a key pressed in one viewer (Space, Escape, P).
 - ``GET /viser/s/{sid}/replay.html`` downloads a standalone offline HTML replay of the session.
 - ``GET /favicon.ico`` answers ``static/favicon.svg`` (the landing page links it as its icon).
 """
@@ -132,6 +133,25 @@ def make_router() -> APIRouter:
             html,
             headers={"Content-Disposition": f'attachment; filename="echotrack-session-{sid}-replay.html"'},
         )
+
+    @router.post(
+        "/viser/s/{sid}/clients/{cid}/key", summary="A key pressed in one viewer (Space, Escape, P)",
+        responses={404: {"description": "Unknown session or viewer"}, 422: {"description": "Unknown key"}},
+    )
+    async def viser_key(request: Request, sid: int, cid: int, key: Annotated[str, Query(max_length=16)]) -> dict[str, str]:
+        """What the viewer page sends for the keys the viser client does not know: ``space``
+        plays / pauses, ``escape`` leaves presenter mode, ``p`` toggles it (that viewer only)."""
+        hub = _hub(request)
+        if not await run_in_threadpool(hub.session_exists, sid):
+            raise HTTPException(404, f"session {sid} not found")
+        view = (await run_in_threadpool(hub.viewer, sid)).view_of(cid)
+        if view is None:
+            raise HTTPException(404, f"viewer {cid} of session {sid} not connected")
+        try:
+            done = await run_in_threadpool(view.on_key, key.lower())
+        except ValueError as exc:
+            raise BadInput(str(exc)) from exc
+        return {"key": key.lower(), "done": done}
 
     @router.websocket("/viser/s/{sid}")
     @router.websocket("/viser/s/{sid}/")

@@ -2,8 +2,8 @@
 
 `SceneLayers` owns one handle per layer under ``/map/...``; `update` sets the image, segments,
 points, arrows and labels of one frame inside one ``atomic()`` batch, and `set_visible`
-toggles layers. It works on a server-wide `viser.SceneApi`, so every viewer of a session sees
-the same scene.
+toggles layers. It writes to one scope: a client's own scene (``client.scene``: that browser
+only) or a whole server's (the replay's scratch server).
 """
 
 from __future__ import annotations
@@ -90,8 +90,8 @@ _UNSET = object()
 class SceneLayers:
     """The map scene of one session: static decorations plus per-frame layer handles."""
 
-    def __init__(self, server: viser.ViserServer, sensor: SensorConfig, jpeg_quality: int = 85):
-        self.server = server
+    def __init__(self, server: viser.ViserServer | viser.ClientHandle, sensor: SensorConfig, jpeg_quality: int = 85):
+        self.server = server  # the scope written to: a whole server, or one client
         self.scene = server.scene
         self.sensor = sensor
         self.visible: set[str] = set(DEFAULT_ON)

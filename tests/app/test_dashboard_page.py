@@ -18,7 +18,7 @@ def test_frame_info_text_is_0_based() -> None:
 
 def test_viewer_header_and_slider_show_the_same_frame(client: TestClient, session_zip: bytes) -> None:
     sid = upload(client, session_zip)["session"]["id"]
-    viewer = client.app.state.viz.viewer(sid)  # type: ignore[attr-defined]
+    viewer = client.app.state.viz.viewer(sid).open_view()  # type: ignore[attr-defined]
     deadline = time.monotonic() + 20
     while not hasattr(viewer, "gui_slider") and time.monotonic() < deadline:
         time.sleep(0.05)

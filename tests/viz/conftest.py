@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -27,3 +28,14 @@ def sim_results(sim_session: Path) -> list[FrameResult]:
     source = open_session(sim_session / "frames", sensor)
     pipe = Pipeline(sensor, Params())
     return list(pipe.run(source))
+
+
+def open_viewer(backend: Any, sid: int) -> Any:
+    """A `ClientView` over a session's server-wide scope (no browser); its ``close`` closes the
+    session viewer too."""
+    from app.viz.viewer import SessionViewer
+
+    session = SessionViewer(backend, sid, serve_clients=False)
+    view = session.open_view()
+    view.close = session.close  # type: ignore[method-assign]
+    return view

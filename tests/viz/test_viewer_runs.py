@@ -8,8 +8,9 @@ from typing import Any
 from app.services import Services, UploadFile
 from app.settings import Settings
 from app.viz.hub import ServicesBackend
-from app.viz.viewer import SessionViewer
+from app.viz.viewer import ClientView
 from tests.app.conftest import N_FRAMES, png_frames  # noqa: F401 - the fixture
+from tests.viz.conftest import open_viewer
 
 
 class SlowResults(ServicesBackend):
@@ -32,13 +33,13 @@ class SlowResults(ServicesBackend):
 def test_an_older_selection_finishing_last_changes_nothing(tmp_path: Any, png_frames: list[bytes]) -> None:  # noqa: F811
     svc = Services.open(Settings(data_dir=tmp_path / "data", samples_dir=None, workers=1))
     svc.start()
-    viewer: SessionViewer | None = None
+    viewer: ClientView | None = None
     try:
         sid = svc.import_upload("s", [UploadFile(f"{i}.png", d) for i, d in enumerate(png_frames)]).session.id
         r1 = svc.wait_run(svc.create_run(sid).id).id
         r2 = svc.wait_run(svc.create_run(sid).id).id
         backend = SlowResults(svc, slow_rid=r1)
-        viewer = SessionViewer(backend, sid)
+        viewer = open_viewer(backend, sid)
         backend.armed = True
         first = threading.Thread(target=viewer.show_run, args=(r1,))
         first.start()

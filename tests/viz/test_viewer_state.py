@@ -13,9 +13,10 @@ import pytest
 from app.services import Services, UploadFile
 from app.settings import Settings
 from app.viz.hub import ServicesBackend
-from app.viz.viewer import SessionViewer
+from app.viz.viewer import ClientView
 from pipeline.config import Params
 from tests.app.conftest import png_frames  # noqa: F401 - the fixture
+from tests.viz.conftest import open_viewer
 
 TUNED = {
     "detect": {
@@ -40,13 +41,13 @@ def two_runs(tmp_path: Path, png_frames: list[bytes]) -> Iterator[tuple[Services
         svc.close()
 
 
-def control(viewer: SessionViewer, key: str) -> Any:
+def control(viewer: ClientView, key: str) -> Any:
     return viewer.gui_params[key][1].value
 
 
 def test_tune_controls_show_the_params_of_the_run_shown_without_rerunning(two_runs: tuple[Services, int, int, int]) -> None:
     svc, sid, plain, tuned = two_runs
-    viewer = SessionViewer(ServicesBackend(svc), sid)
+    viewer = open_viewer(ServicesBackend(svc), sid)
     try:
         assert viewer.run_id == tuned  # the newest batch run
         # the controls used to show the defaults (0, 200, unticked, 5) for this run
@@ -72,7 +73,7 @@ def test_label_tab_names_the_run_and_offers_the_run_with_labels(two_runs: tuple[
     svc, sid, plain, tuned = two_runs
     tid = svc.tracks(plain, points=False).tracks[0].id
     svc.set_label(plain, tid, "pedestrian")
-    viewer = SessionViewer(ServicesBackend(svc), sid)
+    viewer = open_viewer(ServicesBackend(svc), sid)
     try:
         assert viewer.run_id == tuned and viewer.labels == {}
         note = viewer.gui_label_run.content
@@ -93,7 +94,7 @@ def test_label_tab_names_the_run_and_offers_the_run_with_labels(two_runs: tuple[
 
 def test_presenter_mode_off_restores_playback_and_loop(two_runs: tuple[Services, int, int, int]) -> None:
     svc, sid, _, _ = two_runs
-    viewer = SessionViewer(ServicesBackend(svc), sid)
+    viewer = open_viewer(ServicesBackend(svc), sid)
     try:
         viewer.playing = False
         viewer.gui_loop.value = False
@@ -121,10 +122,10 @@ def test_a_session_without_runs_says_how_to_make_one_and_runs_are_named_by_their
     implied). A run from *Reset to defaults* is named "defaults", one from a preset after it."""
     svc = Services.open(Settings(data_dir=tmp_path / "data", samples_dir=None, workers=1))
     svc.start()
-    viewer: SessionViewer | None = None
+    viewer: ClientView | None = None
     try:
         sid = svc.import_upload("fresh", [UploadFile(f"{i}.png", d) for i, d in enumerate(png_frames)]).session.id
-        viewer = SessionViewer(ServicesBackend(svc), sid)
+        viewer = open_viewer(ServicesBackend(svc), sid)
         assert viewer.gui_label_run.content.startswith("_No run shown yet")
         assert viewer.gui_run_status.content.startswith("No run yet: press *Re-run now*")
         viewer.set_params(svc.default_params().model_dump(mode="json"), rerun=True, name="defaults")
@@ -144,7 +145,7 @@ def test_a_viewer_prints_no_viser_banner(two_runs: tuple[Services, int, int, int
     app's own URL is the only one a user should see."""
     svc, sid, _, _ = two_runs
     capsys.readouterr()
-    viewer = SessionViewer(ServicesBackend(svc), sid)
+    viewer = open_viewer(ServicesBackend(svc), sid)
     viewer.close()
     out = capsys.readouterr()
     assert "viser" not in out.out and f"{viewer.port}" not in out.out, out.out
@@ -158,7 +159,7 @@ def test_a_streamed_run_fills_the_track_list_and_label_panel(tmp_path: Path, png
     svc.start()
     try:
         sid = svc.create_session("stream").id
-        viewer = SessionViewer(ServicesBackend(svc), sid)
+        viewer = open_viewer(ServicesBackend(svc), sid)
         try:
             for i, data in enumerate(png_frames):
                 svc.add_frame(sid, data, t=0.25 * i, wait=True)

@@ -1,67 +1,67 @@
-"""`SessionViewer`: one session's viser server, scene, GUI panels and playback.
+"""`SessionViewer`: one session's viser server and its viewers; `ClientView`: one viewer.
 
-Every viewer of a session connects (through the app's proxy) to the same `viser.ViserServer`,
-whose scene and GUI are server-wide: all browsers see the same frame, layers, selection and
-labels. The viewer only reads results from the backend (`VizBackend`) and writes scene handles;
-user actions (labels, re-runs, presets, masks) go back through the backend.
+Every browser tab on a session connects (through the app's proxy) to the session's
+`viser.ViserServer`; on connect it gets its own `ClientView`, whose GUI and scene are written
+through that client's handle (``client.gui``, ``client.scene``, ``client.camera``), so the frame,
+playback, layers, camera, selection, presenter mode and the run shown are per viewer. What is
+data (runs, labels, presets) lives in the backend: an action of one viewer goes through the
+backend, whose bus event reaches every viewer. The viewers share the session's frame times,
+ground truth, decoded frames and the image layers of each run (`session.SessionCore`).
 
-Threads: viser runs GUI callbacks in its pool; a render thread draws the latest requested
-state (requests coalesce); a playback thread advances the frame; a `LayerCache` thread
-recomputes image layers. Shared state is guarded by ``self._lock``.
+Threads per viewer: viser runs GUI callbacks in its pool; a render thread draws the latest
+requested state (requests coalesce); a playback thread advances the frame; an event thread
+follows the bus. A run's `LayerCache` thread recomputes image layers once for all viewers.
 
-The parts, one module each: base.py (state, helpers), playback.py (rendering, playback),
-panels.py (panel contents), runs.py (showing a run, bus events), actions.py (what controls
-do), tabs.py (the GUI tabs); `SessionViewer` combines them.
+The parts, one module each: session.py (shared per session), base.py (a viewer's state,
+helpers), playback.py (rendering, playback), panels.py (panel contents), runs.py (showing a
+run, bus events), actions.py (what controls do), tabs.py (the GUI tabs), camera.py (fitting
+the map to the canvas, presenter mode's page side).
 """
 
 from __future__ import annotations
 
+import logging
 import queue
 import threading
+from typing import Any
 
 import viser
 
 from app.events import Event, Subscription
 from app.viz.backend import VizBackend
-from app.viz.quiet import viser_quiet
-from app.viz.scene import SceneLayers, set_top_down_camera
+from app.viz.scene import SceneLayers
 from app.viz.viewer.base import frame_info_text as frame_info_text
+from app.viz.viewer.session import SessionCore
 from app.viz.viewer.tabs import TabsMixin
 
+log = logging.getLogger("app.viz.viewer")
 
-class SessionViewer(TabsMixin):
-    """The dashboard of one session (see module doc)."""
 
-    def __init__(self, backend: VizBackend, sid: int, host: str = "127.0.0.1"):
-        super().__init__(backend, sid, host)
-        self._load_ground_truth()
+class ClientView(TabsMixin):
+    """The dashboard as one browser tab sees it (see module doc)."""
 
-        server = self.server
-        # Frame the map for a ~880 x 720 px canvas (the landing page's embedded view) left of the
-        # GUI panel. Not re-fitted per client: moving a client's camera from the server made the
-        # 1.1.1 client stall for up to a minute in software WebGL.
-        set_top_down_camera(server.initial_camera, self.sensor, viewport=(880, 720))
-        server.gui.configure_theme(control_width="large", dark_mode=True, show_logo=False, show_share_button=False)
-        self.scene = SceneLayers(server, self.sensor)
+    def __init__(self, session: SessionCore, target: Any):
+        super().__init__(session, target)
+        target.gui.configure_theme(control_width="large", dark_mode=True, show_logo=False, show_share_button=False)
+        self.scene = SceneLayers(target, self.sensor)
         self._build_gui()
 
-        @server.scene.on_click()
+        @target.scene.on_click()
         def _(event: viser.SceneClickEvent) -> None:
             self._on_scene_click(event.ray_origin, event.ray_direction)
 
         self._events: queue.Queue[Event] = queue.Queue()
-        self._event_thread = threading.Thread(target=self._event_loop, name=f"viz-events-{sid}", daemon=True)
+        self._event_thread = threading.Thread(target=self._event_loop, name=f"viz-events-{self.sid}", daemon=True)
         self._event_thread.start()
-        self._sub: Subscription = backend.bus.subscribe(self._on_event, session_id=sid)
-        # the live pipeline's full results (pixel layers): image layers without recomputation
-        self._unsub_live = backend.subscribe_live_results(sid, self._on_live_result)
-        self._render_thread = threading.Thread(target=self._render_loop, name=f"viz-render-{sid}", daemon=True)
+        self._sub: Subscription = self.backend.bus.subscribe(self._on_event, session_id=self.sid)
+        self._render_thread = threading.Thread(target=self._render_loop, name=f"viz-render-{self.sid}", daemon=True)
         self._render_thread.start()
-        self._play_thread = threading.Thread(target=self._play_loop, name=f"viz-play-{sid}", daemon=True)
+        self._play_thread = threading.Thread(target=self._play_loop, name=f"viz-play-{self.sid}", daemon=True)
         self._play_thread.start()
+        self._start_camera()
 
         # the stream's live run, else the newest batch run, else the newest run (a finished live run)
-        info = self.info
+        info = self.backend.session(self.sid)
         rid = info.get("live_run_id") or info.get("latest_run_id") or info.get("last_run_id")
         if rid is not None:
             self.show_run(int(rid))
@@ -74,15 +74,77 @@ class SessionViewer(TabsMixin):
             self.request_render()
 
     def close(self) -> None:
+        """Stop this viewer's threads and give back its image layers (the session stays)."""
+        if self._closed:
+            return
         self._closed = True
         self._closing.set()
         self.playing = False
         self._sub.close()
-        self._unsub_live()
-        if self.layer_cache is not None:
-            self.layer_cache.stop(join_timeout_s=5.0)
+        if self._layer_run_id is not None:
+            self.session.release_layers(self._layer_run_id, self._on_layer_progress)
         with self._render_cv:
             self._render_cv.notify_all()
-        self._render_thread.join(timeout=5.0)  # let a frame being drawn finish first
-        with viser_quiet():
-            self.server.stop()
+        if self._render_thread is not threading.current_thread():
+            self._render_thread.join(timeout=5.0)  # let a frame being drawn finish first
+
+
+class SessionViewer(SessionCore):
+    """A session's viser server with one `ClientView` per connected browser."""
+
+    def __init__(self, backend: VizBackend, sid: int, host: str = "127.0.0.1", serve_clients: bool = True):
+        super().__init__(backend, sid, host)
+        self._views: dict[int, ClientView] = {}
+        self._views_lock = threading.Lock()
+        if serve_clients:
+            self.server.on_client_connect(self._on_connect)
+            self.server.on_client_disconnect(self._on_disconnect)
+
+    def _on_connect(self, client: viser.ClientHandle) -> None:
+        if self._closed:
+            return
+        try:
+            view = ClientView(self, client)
+        except Exception:  # noqa: BLE001 - a client gone while its view was built
+            log.exception("viewer %s: building the view of client %s failed", self.sid, client.client_id)
+            return
+        with self._views_lock:
+            self._views[client.client_id] = view
+        if self._closed:
+            view.close()
+
+    def _on_disconnect(self, client: viser.ClientHandle) -> None:
+        with self._views_lock:
+            view = self._views.pop(client.client_id, None)
+        if view is not None:
+            view.close()
+
+    def open_view(self) -> ClientView:
+        """A viewer over the server-wide scope (tests without a browser; every browser would see it)."""
+        view = ClientView(self, self.server)
+        with self._views_lock:
+            self._views[-1 - len(self._views)] = view
+        return view
+
+    def views(self) -> list[ClientView]:
+        with self._views_lock:
+            return list(self._views.values())
+
+    def view_of(self, client_id: int) -> ClientView | None:
+        with self._views_lock:
+            return self._views.get(client_id)
+
+    def newest_view(self) -> ClientView | None:
+        views = self.views()
+        return views[-1] if views else None
+
+    def close(self) -> None:
+        with self._views_lock:
+            views = list(self._views.values())
+            self._views.clear()
+        for v in views:
+            try:
+                v.close()
+            except Exception:  # noqa: BLE001 - close the others regardless
+                log.exception("closing a view failed")
+        self.close_core()

@@ -6,8 +6,8 @@ import logging
 import queue
 import threading
 import time
-from collections import OrderedDict
-from typing import Any
+from collections.abc import Callable, Sequence
+from typing import Any, Protocol
 
 import numpy as np
 import viser
@@ -19,10 +19,8 @@ from app.viz import draw, params_ui, tables
 from app.viz.adapt import view_from_json
 from app.viz.backend import VizBackend
 from app.viz.layers import LayerCache
-from app.viz.quiet import viser_quiet
 from app.viz.scene import SceneLayers
 from pipeline.config import SensorConfig
-from pipeline.frames import decode_png
 
 log = logging.getLogger("app.viz.viewer")
 
@@ -74,6 +72,29 @@ def _slim(result: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+class SessionLike(Protocol):
+    """What a viewer reads from its session (`app.viz.viewer.session.SessionCore`): the data
+    every viewer of the session shares."""
+
+    backend: VizBackend
+    sid: int
+    info: dict[str, Any]
+    sensor: SensorConfig
+    server: viser.ViserServer
+    port: int
+    gt_by_frame: dict[int, NDArray[np.float64]]
+    gt_tracks: dict[int, NDArray[np.float64]]
+
+    @property
+    def times(self) -> Sequence[float]: ...
+    def raw_frame(self, index: int) -> NDArray[np.uint8] | None: ...
+    def live_busy(self) -> bool: ...
+    def acquire_layers(
+        self, rid: int, params: dict[str, Any], live: bool, on_progress: Callable[[int, int], None]
+    ) -> tuple[LayerCache, bool]: ...
+    def release_layers(self, rid: int, on_progress: Callable[[int, int], None]) -> None: ...
+
+
 class ViewerBase:
     """A session viewer's viser server and state (set up by `__init__`; the scene, the GUI
     handles and the threads are added by `SessionViewer`) and the helpers every part reads
@@ -122,15 +143,19 @@ class ViewerBase:
     gui_export_status: Any
     gui_layer_status: Any
 
-    def __init__(self, backend: VizBackend, sid: int, host: str = "127.0.0.1"):
-        self.backend = backend
-        self.sid = sid
-        info = backend.session(sid)
-        self.info = info
-        self.sensor = SensorConfig.model_validate(info["sensor"])
-        with viser_quiet():
-            self.server = viser.ViserServer(host=host, port=0, label=f"EchoTrack · {info['name']}", verbose=False)
-        self.port = self.server.get_port()
+    def __init__(self, session: SessionLike, target: Any):
+        """One viewer (browser tab) of ``session``: ``target`` is the viser scope its GUI and
+        scene are written to (a `viser.ClientHandle`: this browser only; the `ViserServer`
+        itself in tests without a browser)."""
+        self.session = session
+        self.target = target
+        self.client: viser.ClientHandle | None = target if isinstance(target, viser.ClientHandle) else None
+        self.backend = session.backend
+        self.sid = session.sid
+        self.info = session.info
+        self.sensor = session.sensor
+        self.server = session.server
+        self.port = session.port
         self._lock = threading.RLock()
         self._render_cv = threading.Condition()
         self._render_due: float | None = None  # time.monotonic() by which to draw again
@@ -141,7 +166,7 @@ class ViewerBase:
         self._live_tables_dirty = False  # live frames came in since
 
         # State.
-        self.times: list[float] = backend.frame_times(sid)
+        self.times: list[float] = list(session.times)
         self.index = 0
         self.playing = False
         self.speed = 1.0
@@ -157,7 +182,7 @@ class ViewerBase:
         self.labels: dict[int, str] = {}
         self.rows: list[tables.TrackRow] = []
         self.metrics: dict[int, dict[str, Any]] = {}
-        self.params: dict[str, Any] = backend.session_params(sid) or backend.default_params()
+        self.params: dict[str, Any] = self.backend.session_params(self.sid) or self.backend.default_params()
         self.layer_cache: LayerCache | None = None
         self._layer_run_id: int | None = None
         self._show_gen = 0  # bumped by every show_run; only the latest one commits
@@ -166,28 +191,18 @@ class ViewerBase:
         # (playing, loop, layers shown) to restore when presenter mode is turned off
         self._before_presenter: tuple[bool, bool, frozenset[str]] | None = None
         self._label_counts: dict[int, int] = {}  # run id -> tracks labelled (runs of this session)
-        self._raw_cache: OrderedDict[int, NDArray[np.uint8]] = OrderedDict()
-        self._gt_by_frame: dict[int, NDArray[np.float64]] = {}
-        self._gt_tracks: dict[int, NDArray[np.float64]] = {}
         self._suppress = False
         self._run_kinds: dict[int, str] = {}
         self.run: dict[str, Any] = {}
         self._param_timer: threading.Timer | None = None
-        self._backlog_failed = False
 
-    def _load_ground_truth(self) -> None:
-        try:
-            rows = self.backend.ground_truth(self.sid) if self.info.get("has_ground_truth") else []
-        except LookupError:
-            rows = []
-        by_frame: dict[int, list[list[float]]] = {}
-        by_id: dict[int, list[list[float]]] = {}
-        for r in rows:
-            if int(r.get("visible", 1)):
-                by_frame.setdefault(int(r["frame"]), []).append([float(r["id"]), float(r["x"]), float(r["y"])])
-                by_id.setdefault(int(r["id"]), []).append([float(r["t"]), float(r["x"]), float(r["y"])])
-        self._gt_by_frame = {k: np.asarray(v, np.float64) for k, v in by_frame.items()}
-        self._gt_tracks = {k: np.asarray(v, np.float64) for k, v in by_id.items()}
+    @property
+    def _gt_by_frame(self) -> dict[int, NDArray[np.float64]]:
+        return self.session.gt_by_frame
+
+    @property
+    def _gt_tracks(self) -> dict[int, NDArray[np.float64]]:
+        return self.session.gt_tracks
 
     def _gt_history(self, t: float) -> dict[int, NDArray[np.float64]]:
         out = {}
@@ -198,20 +213,7 @@ class ViewerBase:
         return out
 
     def raw_frame(self, index: int) -> NDArray[np.uint8] | None:
-        with self._lock:
-            img = self._raw_cache.get(index)
-            if img is not None:
-                self._raw_cache.move_to_end(index)
-                return img
-        try:
-            img = decode_png(self.backend.frame_png(self.sid, index), f"frame {index}", self.sensor)
-        except (LookupError, ValueError, OSError):
-            return None
-        with self._lock:
-            self._raw_cache[index] = img
-            while len(self._raw_cache) > RAW_CACHE_FRAMES:
-                self._raw_cache.popitem(last=False)
-        return img
+        return self.session.raw_frame(index)
 
     def _load_metrics(self, rid: int, results: list[dict[str, Any]] | None = None) -> None:
         try:
@@ -242,15 +244,7 @@ class ViewerBase:
             return {}
 
     def _live_busy(self) -> bool:
-        try:
-            busy = self.backend.live_backlog() > 0
-        except Exception:  # noqa: BLE001 - never let this stop the drawing; but say why
-            if not self._backlog_failed:  # once (this is asked several times a second), with the traceback
-                log.exception("viewer %s: reading the live backlog failed; drawing without waiting", self.sid)
-            self._backlog_failed = True
-            return False
-        self._backlog_failed = False
-        return busy
+        return self.session.live_busy()
 
     def request_render(self, within_s: float = 0.0) -> None:
         """Ask for a redraw of the current state within ``within_s`` seconds (requests

@@ -8,17 +8,13 @@ import json
 import logging
 import queue
 import time
-from typing import Any
-
-import numpy as np
 
 from app.events import Event
 from app.viz import tables
-from app.viz.layers import LayerCache, lower_thread_priority
+from app.viz.layers import lower_thread_priority
 from app.viz.viewer.base import (
     LIVE_LAYER_WAIT_S,
     LIVE_TABLES_EVERY_S,
-    RAW_CACHE_FRAMES,
     _slim,
 )
 from app.viz.viewer.panels import PanelsMixin
@@ -41,29 +37,22 @@ class RunsMixin(PanelsMixin):
         run = self.backend.run(rid)
         live = run.get("kind") == "live"
         params = run.get("params") or self.params
-        cache = LayerCache(
-            self.sensor,
-            params,
-            frame_png=lambda i: self.backend.frame_png(self.sid, i),
-            frame_count=lambda: len(self.times),
-            frame_time=lambda i: self.times[i],
-            on_progress=self._on_layer_progress,
-            live=live,
-            busy=self._live_busy,
-        )
+        cache, made = self.session.acquire_layers(rid, params, live, self._on_layer_progress)
         with self._lock:
             current = gen == self._show_gen
             if current:
-                old, self.layer_cache, self._layer_run_id = self.layer_cache, cache, rid
+                old, self.layer_cache, self._layer_run_id = self._layer_run_id, cache, rid
         if not current:  # a later selection is being shown
-            cache.stop()
+            self.session.release_layers(rid, self._on_layer_progress)
             return
-        if old is not None:
-            old.stop()
+        if old is not None and old != rid:
+            self.session.release_layers(old, self._on_layer_progress)
+        elif old == rid:  # shown again: one acquisition is enough
+            self.session.release_layers(rid, self._on_layer_progress)
         results = self.backend.results(rid)
         labels = self.backend.labels(rid)
         label_counts = self._labelled_runs()
-        if live:
+        if live and made:
             first = int(results[0]["index"]) if results else 0
             cache.set_backfill(first, int(results[-1]["index"]) + 1 if results else first)
         with self._lock:
@@ -89,21 +78,6 @@ class RunsMixin(PanelsMixin):
         self._load_metrics(rid, results)
         self._refresh_panels()
         self.request_render()
-
-    def _on_live_result(self, rid: int, frame: Any, result: Any) -> None:
-        """Live worker's thread: keep the decoded frame for drawing (no re-read from disk) and
-        hand the full result to the layer cache of that run."""
-        if self._closed:
-            return
-        img = getattr(frame, "image", None)
-        if isinstance(img, np.ndarray) and img.shape == (self.sensor.height, self.sensor.width):
-            with self._lock:
-                self._raw_cache[int(frame.index)] = img
-                while len(self._raw_cache) > RAW_CACHE_FRAMES:
-                    self._raw_cache.popitem(last=False)
-        cache = self.layer_cache
-        if cache is not None and cache.live and self._layer_run_id == rid:
-            cache.feed(result)
 
     def _on_event(self, ev: Event) -> None:
         """Bus callback (publisher's thread): queue the event for the viewer's event thread."""
@@ -137,8 +111,6 @@ class RunsMixin(PanelsMixin):
                 while len(self.times) <= idx:
                     self.times.append(float(ev.payload.get("t", 0.0)))
                 self.times[idx] = float(ev.payload.get("t", 0.0))
-            if self.layer_cache is not None:
-                self.layer_cache.poke()
             self._update_frame_slider()
         elif kind == "frame_processed":
             res = ev.payload.get("result")

@@ -10,20 +10,20 @@ import viser
 import viser.uplot
 
 from app.viz import draw, params_ui, tables
-from app.viz.viewer.actions import ActionsMixin
 from app.viz.viewer.base import (
     LEGEND,
     NONE_OPT,
     SERVER_PATH_PARAMS,
     SPEEDS,
 )
+from app.viz.viewer.camera import CameraMixin
 
 
-class TabsMixin(ActionsMixin):
+class TabsMixin(CameraMixin):
     """Building the tabs (their callbacks call the actions)."""
 
     def _build_gui(self) -> None:
-        gui = self.server.gui
+        gui = self.target.gui
         n = max(1, len(self.times))
         tabs = gui.add_tab_group()
 
@@ -249,6 +249,8 @@ class TabsMixin(ActionsMixin):
 
         @self.gui_presenter.on_update
         def _(ev: viser.GuiEvent) -> None:
+            if self._suppress:
+                return
             self.set_presenter(bool(self.gui_presenter.value))
 
         @export.on_click
