@@ -72,12 +72,12 @@ def fit_camera(
 
     ``fov`` is the vertical field of view (rad). The camera looks straight down (-z).
     """
-    x0, x1 = sensor.fov_x[0] - 0.55, sensor.fov_x[1] + 0.25
+    x0, x1 = sensor.fov_x[0] - 0.45, sensor.fov_x[1] + 0.2
     y0, y1 = -0.4, sensor.fov_y[1] + 0.35
     aspect = max(width_px, 1) / max(height_px, 1)
     usable = max(0.35, (width_px - panel_px) / max(width_px, 1))
     tan2 = 2.0 * math.tan(fov / 2.0)
-    d = max((x1 - x0) / (usable * tan2 * aspect), (y1 - y0) / tan2) * 1.04
+    d = max((x1 - x0) / (usable * tan2 * aspect), (y1 - y0) / tan2) * 1.02
     visible_w = d * tan2 * aspect
     cx = (x0 + x1) / 2 + (1.0 - usable) / 2 * visible_w
     cy = (y0 + y1) / 2

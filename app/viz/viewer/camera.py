@@ -69,6 +69,7 @@ class CameraMixin(ActionsMixin):
             self._fitted = key
         panel = 0 if self.presenter else PANEL_PX
         pos, look = fit_camera(w, h, self.sensor, panel_px=panel, fov=float(client.camera.fov))
+        log.info("viewer %s client %s: camera fitted to %s x %s px (panel %s px)", self.sid, client.client_id, w, h, panel)
         with client.atomic():
             client.camera.position = pos  # position first: on a client camera it drags look_at along
             client.camera.look_at = look
