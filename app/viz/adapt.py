@@ -47,12 +47,15 @@ def view_from_result(res: FrameResult, sensor: SensorConfig, gt: NDArray[np.floa
         TrackView(id=tr.id, x=tr.x, y=tr.y, vx=tr.vx, vy=tr.vy, status=tr.status) for tr in res.tracks
     )
     preds = {k: (p.x, p.y) for k, p in res.predictions.items()}
+    # the forecast's spread, when the predictor gives one (Prediction.sigma_m)
+    sigma = {k: float(s) for k, p in res.predictions.items() if (s := getattr(p, "sigma_m", None)) is not None}
     return FrameView(
         index=res.index,
         t=res.t,
         detections=dets,
         tracks=tracks,
         predictions=preds,
+        prediction_sigma=sigma,
         red_boxes=red,
         occlusion_boxes=occ,
         candidate_boxes=cand,
@@ -158,13 +161,13 @@ def view_from_json(
         for tr in data.get("tracks", ()) or ()
     )
     preds: dict[int, tuple[float, float]] = {}
+    sigma: dict[int, float] = {}
     raw_preds = data.get("predictions", {}) or {}
-    if isinstance(raw_preds, Mapping):
-        for k, p in raw_preds.items():
-            preds[int(k)] = (float(p["x"]), float(p["y"]))
-    else:
-        for p in raw_preds:
-            preds[int(p.get("track_id", p.get("id")))] = (float(p["x"]), float(p["y"]))
+    items = raw_preds.items() if isinstance(raw_preds, Mapping) else ((p.get("track_id", p.get("id")), p) for p in raw_preds)
+    for k, p in items:
+        preds[int(k)] = (float(p["x"]), float(p["y"]))
+        if p.get("sigma_m") is not None:  # the forecast's spread (m), when the predictor gives one
+            sigma[int(k)] = float(p["sigma_m"])
     for tr in data.get("tracks", ()) or ():
         if "x_pred_1s" in tr and tr["x_pred_1s"] is not None and int(tr["id"]) not in preds:
             preds[int(tr["id"])] = (float(tr["x_pred_1s"]), float(tr["y_pred_1s"]))
@@ -187,6 +190,7 @@ def view_from_json(
         detections=dets,
         tracks=tracks,
         predictions=preds,
+        prediction_sigma=sigma,
         red_boxes=_boxes(data.get("red_clusters", ())),
         occlusion_boxes=occ,
         candidate_boxes=_boxes(data.get("candidates", ())),

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from app.viz import images
+from app.viz import images, layout
 from pipeline.config import SensorConfig
 
 # Heights (m) above the image plane, so that later layers draw over earlier ones.
@@ -55,15 +55,16 @@ COLOR_LIVE_RED_DETECTION: RGB = (255, 120, 200)  # a live red cluster (standing 
 COLOR_PREDICTION: RGB = (255, 0, 255)
 COLOR_GT: RGB = (60, 255, 90)
 COLOR_SELECTED: RGB = (255, 255, 0)
+COLOR_LEADER: RGB = (200, 200, 200)
 LABEL_COLORS: dict[str, RGB] = {
-    "pedestrian": (60, 230, 90),
+    "pedestrian": (120, 160, 255),  # green is ground truth's only
     "noise": (150, 150, 150),
     "unsure": (255, 170, 0),
 }
 PALETTE: tuple[RGB, ...] = (
     (31, 119, 180),
     (255, 127, 14),
-    (44, 160, 44),
+    (197, 176, 213),
     (214, 39, 40),
     (148, 103, 189),
     (140, 86, 75),
@@ -99,7 +100,7 @@ LAYER_TITLES: dict[str, str] = {
     "ids": "Track IDs",
     "trails": "Trails",
     "velocity": "Velocity arrows",
-    "predictions": "Predicted +1 s (0.3 m circle)",
+    "predictions": "Predicted +1 s (95 % circle)",
     "ground_truth": "Ground truth",
 }
 DEFAULT_ON = frozenset(
@@ -160,6 +161,8 @@ class FrameView:
     )
     gt: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)), repr=False)
     red_detection: NDArray[np.bool_] | None = field(default=None, repr=False)
+    #: track id -> the +1 s forecast's spread (m, 1-sigma per axis) when the predictor gives one
+    prediction_sigma: Mapping[int, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -310,11 +313,12 @@ def trail_segments(
     seconds: float,
     z: float = Z_TRACKS,
     max_gap_s: float = 0.6,
+    color: RGB | None = None,
 ) -> Segments:
     """Polyline segments of each history, fading from the track colour (now) to dark (oldest).
 
     Consecutive points more than ``max_gap_s`` apart are not joined (a gap is never drawn as
-    motion).
+    motion). ``color`` overrides the track colours (ground truth's green).
     """
     parts: list[Segments] = []
     for tid, h in histories.items():
@@ -329,7 +333,8 @@ def trail_segments(
         pts = np.concatenate([seg, np.full((seg.shape[0], 2, 1), z)], axis=2).astype(np.float32)
         age = np.stack([t_now - h[:-1, 0], t_now - h[1:, 0]], axis=1)[keep]
         w = np.clip(1.0 - age / max(seconds, 1e-6), 0.15, 1.0)[..., None]
-        col = (np.asarray(track_color(tid, labels.get(tid)), np.float64) * w).astype(np.uint8)
+        base = color if color is not None else track_color(tid, labels.get(tid))
+        col = (np.asarray(base, np.float64) * w).astype(np.uint8)
         parts.append(Segments(pts, col))
     return concat_segments(parts)
 
@@ -345,6 +350,9 @@ def scene_draw(
     selected: int | None = None,
     gt_history: Mapping[int, NDArray[np.float64]] | None = None,
     show_label_names: bool = True,
+    px_per_m: float = 90.0,
+    font_scale: float = 1.0,
+    bounds: tuple[float, float, float, float] | None = None,
 ) -> SceneDraw:
     """All vector layers of one frame.
 
@@ -355,6 +363,11 @@ def scene_draw(
     trail length (s). tolerance_m: radius of the circle around predicted positions (m).
     velocity_horizon_s: arrows end where the track would be after this many seconds (m/s * s).
     selected: highlighted track id. gt_history: ground-truth id -> (N, 3) [t, x, y] for GT trails.
+    px_per_m / font_scale: the map scale on screen and the labels' font scale, for laying the
+    track labels out without overlap (`app.viz.layout`). bounds: (x0, y0, x1, y1) m, the field
+    of view: trails, arrows and prediction marks are clipped to it. A prediction with a
+    ``sigma_m`` spread (``frame.prediction_sigma``) gets a circle of 2.45 sigma (about 95 % of
+    true positions inside), else the fixed ``tolerance_m``.
     """
     segments: dict[str, Segments] = {
         "red_boxes": box_segments(frame.red_boxes, COLOR_RED_BOX),
@@ -402,7 +415,9 @@ def scene_draw(
             1,
         ).astype(np.float32)
         link_seg = Segments(link, (np.repeat(pcol[:, None, :], 2, axis=1) * 0.6).astype(np.uint8))
-        segments["predictions"] = concat_segments([link_seg, circle_segments(pxy, tolerance_m, pcol)])
+        radii = [prediction_radius(frame.prediction_sigma.get(i), tolerance_m) for i in pred_ids]
+        circles = [circle_segments(pxy[k : k + 1], r, pcol[k : k + 1]) for k, r in enumerate(radii)]
+        segments["predictions"] = concat_segments([link_seg, *circles])
         points["predictions"] = Points(
             np.concatenate([pxy, np.full((len(pred_ids), 1), Z_TRACKS)], 1).astype(np.float32), pcol
         )
@@ -415,7 +430,7 @@ def scene_draw(
     gt_parts = [circle_segments(gt[:, 1:3], 0.15, gcol, n=12)]
     if gt_history:
         gt_parts.append(
-            trail_segments(gt_history, {k: "pedestrian" for k in gt_history}, trail_seconds)
+            trail_segments(gt_history, {}, trail_seconds, color=COLOR_GT)
         )
     segments["ground_truth"] = concat_segments(gt_parts)
     points["ground_truth"] = Points(
@@ -431,16 +446,51 @@ def scene_draw(
         else empty_segments()
     )
 
+    ordered = sorted(tracks, key=lambda tr: tr.id)
+    texts = [_label_text(tr, labels.get(tr.id), show_label_names) for tr in ordered]
+    spots = layout.layout_labels([(tr.x, tr.y) for tr in ordered], texts, px_per_m, font_scale)
     labels_out = tuple(
-        Label(
-            key=f"t{tr.id}",
-            text=_label_text(tr, labels.get(tr.id), show_label_names),
-            x=tr.x,
-            y=tr.y + 0.12,
-        )
-        for tr in tracks
+        Label(key=f"t{tr.id}", text=text, x=spot.x, y=spot.y) for tr, text, spot in zip(ordered, texts, spots, strict=True)
     )
+    leaders = [(spot.track, layout.leader_end(spot)) for spot in spots if spot.moved]
+    segments["label_leaders"] = _seg_list(leaders, COLOR_LEADER, Z_TRACKS) if leaders else empty_segments()
+    if bounds is not None:
+        for key in ("trails", "predictions", "ground_truth"):
+            segments[key] = clip(segments[key], bounds)
+        arrows = clip(arrows, bounds)
+        arrow_colors = arrows.colors[:, 0, :] if arrows.n else np.zeros((0, 3), np.uint8)
+        pts = points["predictions"]
+        inside = _inside(pts.points, bounds)
+        points["predictions"] = Points(pts.points[inside], pts.colors[inside])
     return SceneDraw(segments, points, arrows, arrow_colors, labels_out)
+
+
+def prediction_radius(sigma_m: float | None, tolerance_m: float = 0.3) -> float:
+    """Radius (m) of a +1 s prediction's circle: 2.45 sigma_m (a 2-D Gaussian holds the true
+    position inside with ~95 % probability), kept within 0.05-2.5 m; ``tolerance_m`` without a
+    spread."""
+    if sigma_m is None or not math.isfinite(sigma_m) or sigma_m <= 0:
+        return tolerance_m
+    return float(min(max(2.45 * sigma_m, 0.05), 2.5))
+
+
+def clip(seg: Segments, bounds: tuple[float, float, float, float]) -> Segments:
+    """``seg`` cut to the rectangle ``bounds`` (x0, y0, x1, y1) m."""
+    if seg.n == 0:
+        return seg
+    pts, cols = layout.clip_segments(seg.points, seg.colors, bounds)
+    return Segments(pts, cols)
+
+
+def _inside(p: NDArray[np.float32], bounds: tuple[float, float, float, float]) -> NDArray[np.bool_]:
+    x0, y0, x1, y1 = bounds
+    return (p[:, 0] >= x0) & (p[:, 0] <= x1) & (p[:, 1] >= y0) & (p[:, 1] <= y1)
+
+
+def fov_bounds(sensor: SensorConfig) -> tuple[float, float, float, float]:
+    """The map's rectangle (x0, y0, x1, y1) m: the image's extent."""
+    w, h, centre = image_placement(sensor)
+    return (centre[0] - w / 2, centre[1] - h / 2, centre[0] + w / 2, centre[1] + h / 2)
 
 
 def _label_text(tr: TrackView, label: str | None, show_label_names: bool) -> str:

@@ -39,6 +39,7 @@ SEGMENT_LAYER = {
     "predictions": "predictions",
     "ground_truth": "ground_truth",
     "selected": "ids",
+    "label_leaders": "ids",
 }
 POINT_LAYER = {"detections": "detections", "predictions": "predictions", "ground_truth": "ground_truth"}
 SEGMENT_THICKNESS = {
@@ -49,6 +50,7 @@ SEGMENT_THICKNESS = {
     "predictions": 0.015,
     "ground_truth": 0.012,
     "selected": 0.03,
+    "label_leaders": 0.008,
 }
 
 

@@ -37,10 +37,11 @@ LEGEND = (
     "purple = exclusion mask.  \n"
     "**Boxes**: light red = red clusters, orange = occlusion boxes, cyan = candidate clusters.  \n"
     "**Points**: white = detections (pink: a live red cluster, a standing walker); green = ground "
-    "truth; magenta = +1 s prediction with its 0.3 m tolerance circle.  \n"
-    "**Tracks**: ID label, trail and velocity arrow in the track's own colour (green once "
-    "labelled pedestrian, grey noise, orange unsure); yellow ring = selected track. Click a "
-    "track in the map to select it."
+    "truth (green is ground truth's only); magenta = +1 s prediction, its circle the forecast's "
+    "95 % spread (0.3 m when the predictor gives none).  \n"
+    "**Tracks**: ID label (moved aside with a grey leader line when labels would overlap), "
+    "trail and velocity arrow in the track's own colour (blue once labelled pedestrian, grey "
+    "noise, orange unsure); yellow ring = selected track. Click a track in the map to select it."
 )
 #: while a live run is shown, its track list, Label and Metrics panels are rebuilt at most this
 #: often (s) from the frames streamed in, and once more when the run ends
@@ -156,6 +157,7 @@ class ViewerBase:
         self.sensor = session.sensor
         self.server = session.server
         self.port = session.port
+        self._bounds = draw.fov_bounds(self.sensor)  # overlays are clipped to the map
         self._lock = threading.RLock()
         self._render_cv = threading.Condition()
         self._render_due: float | None = None  # time.monotonic() by which to draw again
@@ -245,6 +247,10 @@ class ViewerBase:
 
     def _live_busy(self) -> bool:
         return self.session.live_busy()
+
+    def map_scale(self) -> float:
+        """The map's scale on screen (px per metre; the camera part knows the browser's)."""
+        return 90.0
 
     def request_render(self, within_s: float = 0.0) -> None:
         """Ask for a redraw of the current state within ``within_s`` seconds (requests

@@ -12,6 +12,7 @@ import threading
 import viser
 from viser import _messages
 
+from app.viz import layout
 from app.viz.scene import fit_camera
 from app.viz.viewer.actions import ActionsMixin
 
@@ -73,6 +74,17 @@ class CameraMixin(ActionsMixin):
         with client.atomic():
             client.camera.position = pos  # position first: on a client camera it drags look_at along
             client.camera.look_at = look
+        self.request_render()  # labels are laid out for the new scale
+
+    def map_scale(self) -> float:
+        """px per metre of the map as fitted to this browser's canvas (90 before it is known)."""
+        w, h = self.canvas_px()
+        if w <= 0 or h <= 0:
+            return 90.0
+        s = self.sensor
+        span_x = (s.fov_x[1] - s.fov_x[0]) + 0.65  # fit_camera's margins
+        span_y = s.fov_y[1] + 0.75
+        return layout.px_per_m_for(w, h, 0 if self.presenter else PANEL_PX, span_x, span_y)
 
     def set_presenter(self, on: bool) -> None:
         """Presenter mode (see `ActionsMixin.set_presenter`); for a browser also: its GUI panel

@@ -100,6 +100,9 @@ class PlaybackMixin(ViewerBase):
             selected=selected,
             gt_history=self._gt_history(t) if self._gt_tracks else None,
             show_label_names=not self.presenter,
+            px_per_m=self.map_scale(),
+            font_scale=self.scene.font_scale,
+            bounds=self._bounds,
         )
         self.scene.update(sd, image)
         n = len(frame.tracks)
