@@ -53,3 +53,55 @@
     send(String(ev.data.key));
   });
 })();
+
+// EchoTrack: the Metrics charts' current-frame marker and click-to-seek. The server sends each
+// chart's time range (window.__echotrackPlots, by chart title) and the frame shown
+// (window.__echotrackNow, s); a yellow line is drawn over each chart at that time, and a click
+// on a chart asks the server to show the frame at that time (POST .../seek).
+(function () {
+  "use strict";
+  window.__echotrackPlots = window.__echotrackPlots || {};
+  window.__echotrackNow = window.__echotrackNow == null ? null : window.__echotrackNow;
+  function charts() {
+    var out = [];
+    document.querySelectorAll(".uplot").forEach(function (u) {
+      var title = u.querySelector(".u-title");
+      var over = u.querySelector(".u-over");
+      if (title && over) out.push({ title: title.textContent, over: over });
+    });
+    return out;
+  }
+  function draw() {
+    charts().forEach(function (c) {
+      var r = window.__echotrackPlots[c.title];
+      var t = window.__echotrackNow;
+      var m = c.over.querySelector(".echotrack-now");
+      if (!r || t == null || !(r[1] > r[0])) {
+        if (m) m.remove();
+        return;
+      }
+      if (!m) {
+        m = document.createElement("div");
+        m.className = "echotrack-now";
+        m.style.cssText = "position:absolute;top:0;bottom:0;width:2px;margin-left:-1px;background:#ffd400;pointer-events:none;";
+        c.over.appendChild(m);
+      }
+      var f = Math.max(0, Math.min(1, (t - r[0]) / (r[1] - r[0])));
+      m.style.left = (100 * f).toFixed(3) + "%";
+      m.dataset.t = String(t);
+    });
+  }
+  window.__echotrackDraw = draw;
+  setInterval(draw, 500); // charts are re-created when their tab is opened again
+  document.addEventListener("click", function (ev) {
+    var over = ev.target instanceof Element ? ev.target.closest(".u-over") : null;
+    var me = window.__echotrack;
+    if (!over || !me) return;
+    var u = over.closest(".uplot");
+    var title = u ? u.querySelector(".u-title") : null;
+    if (!title || !window.__echotrackPlots[title.textContent]) return;
+    var b = over.getBoundingClientRect();
+    var f = Math.max(0, Math.min(1, (ev.clientX - b.left) / b.width));
+    fetch("/viser/s/" + me.sid + "/clients/" + me.client + "/seek?plot=" + encodeURIComponent(title.textContent) + "&fraction=" + f, { method: "POST" });
+  }, true);
+})();

@@ -7,6 +7,7 @@
   listens on 127.0.0.1 on a free port (the subprotocol carries the viser version and is passed
   through).
 - ``POST /viser/s/{sid}/clients/{cid}/key?key=`` a key pressed in one viewer (Space, Escape, P).
+- ``POST /viser/s/{sid}/clients/{cid}/seek?plot=&fraction=`` a click on a Metrics chart.
 - ``GET /viser/s/{sid}/replay.html`` downloads a standalone offline HTML replay of the session.
 - ``GET /favicon.ico`` answers ``static/favicon.svg`` (the landing page links it as its icon).
 """
@@ -152,6 +153,26 @@ def make_router() -> APIRouter:
         except ValueError as exc:
             raise BadInput(str(exc)) from exc
         return {"key": key.lower(), "done": done}
+
+    @router.post(
+        "/viser/s/{sid}/clients/{cid}/seek", summary="A click on a Metrics chart of one viewer: show that frame",
+        responses={404: {"description": "Unknown session or viewer"}, 422: {"description": "Unknown chart or fraction outside 0-1"}},
+    )
+    async def viser_seek(
+        request: Request, sid: int, cid: int, plot: Annotated[str, Query(max_length=200)], fraction: float
+    ) -> dict[str, int]:
+        """``fraction`` (0-1) of the chart's width, left to right = its time axis."""
+        hub = _hub(request)
+        if not await run_in_threadpool(hub.session_exists, sid):
+            raise HTTPException(404, f"session {sid} not found")
+        view = (await run_in_threadpool(hub.viewer, sid)).view_of(cid)
+        if view is None:
+            raise HTTPException(404, f"viewer {cid} of session {sid} not connected")
+        try:
+            index = await run_in_threadpool(view.seek_plot, plot, fraction)
+        except ValueError as exc:
+            raise BadInput(str(exc)) from exc
+        return {"index": index}
 
     @router.websocket("/viser/s/{sid}")
     @router.websocket("/viser/s/{sid}/")

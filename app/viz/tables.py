@@ -274,3 +274,17 @@ def metrics_md(m: Mapping[str, Any] | None) -> str:
     if m.get("tracking_note"):
         out.append(f"\n_{m['tracking_note']}_")
     return "\n".join(out)
+
+
+#: the "Mark as" button of the selected track's current label carries this mark
+CURRENT_MARK = "✓ "
+
+
+def label_buttons(current: str | None) -> tuple[str, ...]:
+    """The "Mark as" buttons, the selected track's current label marked (``✓ noise``)."""
+    return tuple(f"{CURRENT_MARK}{lab}" if lab == current else lab for lab in LABELS)
+
+
+def label_of_button(value: str) -> str:
+    """The label a "Mark as" button stands for (its current-label mark dropped)."""
+    return value[len(CURRENT_MARK):] if value.startswith(CURRENT_MARK) else value

@@ -124,6 +124,7 @@ class ViewerBase:
     gui_params: Any
     gui_preset_name: Any
     gui_preset_list: Any
+    gui_preset_status: Any
     gui_excl: Any
     gui_excl_preview: Any
     gui_mask_status: Any
@@ -247,6 +248,9 @@ class ViewerBase:
 
     def _live_busy(self) -> bool:
         return self.session.live_busy()
+
+    def _after_render(self, index: int, t: float) -> None:
+        """Hook after a frame is drawn (the camera part moves the charts' frame marker)."""
 
     def map_scale(self) -> float:
         """The map's scale on screen (px per metre; the camera part knows the browser's)."""

@@ -26,6 +26,7 @@ class CameraMixin(ActionsMixin):
     """Fitting this viewer's camera; presenter mode's page side; keys from the page."""
 
     _fitted: tuple[int, int, bool] | None = None
+    _marker_t: float | None = None
     _camera_lock: threading.Lock
 
     def _start_camera(self) -> None:
@@ -76,6 +77,18 @@ class CameraMixin(ActionsMixin):
             client.camera.look_at = look
         self.request_render()  # labels are laid out for the new scale
 
+    def _push_plot_ranges(self) -> None:
+        """The charts' x ranges to the page (its script draws the frame marker, maps clicks)."""
+        ranges = {k: list(v) for k, v in self.plot_ranges.items()}
+        self._run_js(f"window.__echotrackPlots = {json.dumps(ranges)}; window.__echotrackDraw && window.__echotrackDraw();")
+
+    def _after_render(self, index: int, t: float) -> None:
+        """Move the charts' current-frame marker to ``t`` (s)."""
+        if self.client is None or t == self._marker_t:
+            return
+        self._marker_t = t
+        self._run_js(f"window.__echotrackNow = {float(t)!r}; window.__echotrackDraw && window.__echotrackDraw();")
+
     def map_scale(self) -> float:
         """px per metre of the map as fitted to this browser's canvas (90 before it is known)."""
         w, h = self.canvas_px()
@@ -120,7 +133,7 @@ class CameraMixin(ActionsMixin):
         if key == "p":
             self.set_presenter(not self.presenter)
             return f"presenter {'on' if self.presenter else 'off'}"
-        raise ValueError(f"key {key!r}: expected one of space, escape, p")
+        raise ValueError(f"key={key!r}: expected one of space, escape, p")
 
     def toggle_play(self) -> None:
         self.playing = not self.playing

@@ -12,9 +12,51 @@ from app.viz.viewer.base import (
 )
 from app.viz.viewer.playback import PlaybackMixin
 
+#: the Metrics tab's charts (their titles name them to the page's marker / seek script)
+COUNTS_TITLE = "Per-frame counts"
+ERROR_TITLE = "Prediction error over time (+1 s, m)"
+
 
 class PanelsMixin(PlaybackMixin):
     """Refreshing the panels from the shown run."""
+
+    #: chart title -> its x range (t, s), for the current-frame marker and click-to-seek
+    plot_ranges: dict[str, tuple[float, float]] = {}
+
+    def _push_plot_ranges(self) -> None:
+        """Hook: the camera part sends the ranges to the browser."""
+
+    def save_preset(self, name: str) -> None:
+        """Save the params shown in Tune as preset ``name`` and say so (or why not)."""
+        name = name.strip()
+        if not name:
+            self.gui_preset_status.content = "**Not saved:** give the preset a name."
+            return
+        try:
+            self.backend.save_preset(name, self.params)
+        except (ValueError, LookupError) as exc:
+            self.gui_preset_status.content = f"**Not saved:** {exc}"
+            return
+        self._refresh_presets(select=name)
+        src = f"run {self.run_id}'s" if self.run_id is not None and not self._edits_pending() else "the edited"
+        self.gui_preset_status.content = f"✓ Saved preset **{name}** ({src} params as shown in Tune)."
+
+    def seek_plot(self, title: str, fraction: float) -> int:
+        """A click on chart ``title`` at ``fraction`` (0-1) of its width: show the frame nearest
+        to that time (playback pauses). Returns the frame index."""
+        rng = self.plot_ranges.get(title)
+        if rng is None:
+            raise ValueError(f"plot {title!r}: expected one of {sorted(self.plot_ranges)}")
+        if not 0.0 <= fraction <= 1.0:
+            raise ValueError(f"fraction={fraction}: expected 0 <= fraction <= 1")
+        t = rng[0] + fraction * (rng[1] - rng[0])
+        times = np.asarray(self.times, np.float64)
+        if not len(times):
+            raise ValueError("the session has no frames")
+        index = int(np.argmin(np.abs(times - t)))
+        self.playing = False
+        self.set_index(index)
+        return index
 
     def _refresh_panels(self) -> None:
         self._refresh_run_dropdown()
@@ -61,6 +103,9 @@ class PanelsMixin(PlaybackMixin):
         rows = self.rows
         self._refresh_track_dropdown()
         sel = next((r for r in rows if r.id == self.selected), None)
+        buttons = tables.label_buttons(sel.label if sel is not None else None)
+        if tuple(self.gui_label_buttons.options) != buttons:
+            self.gui_label_buttons.options = buttons
         if sel is None:
             self.gui_track_info.content = "_Select a track (click it in the map or pick it here)._"
         else:
@@ -151,10 +196,14 @@ class PanelsMixin(PlaybackMixin):
             return
         t, d, k = tables.frame_series(res)
         self.gui_counts_plot.data = (t, d, k)
+        ranges = {COUNTS_TITLE: (float(t[0]), float(t[-1]))}
         te, err = tables.prediction_errors(res)
         ok = ~np.isnan(err)
         if ok.sum() >= 2:
             self.gui_err_plot.data = (te[ok], err[ok])
+            ranges[ERROR_TITLE] = (float(te[ok][0]), float(te[ok][-1]))
+        self.plot_ranges = ranges
+        self._push_plot_ranges()
 
     def _refresh_metrics(self) -> None:
         rid, prev = self.run_id, self.prev_run_id

@@ -107,6 +107,7 @@ class PlaybackMixin(ViewerBase):
         self.scene.update(sd, image)
         n = len(frame.tracks)
         self.gui_frame_info.content = frame_info_text(index, len(self.times), t, len(frame.detections), n)
+        self._after_render(index, t)
 
     def set_index(self, index: int, from_slider: bool = False) -> None:
         n = len(self.times)

@@ -17,6 +17,7 @@ from app.viz.viewer.base import (
     SPEEDS,
 )
 from app.viz.viewer.camera import CameraMixin
+from app.viz.viewer.panels import COUNTS_TITLE, ERROR_TITLE
 
 
 class TabsMixin(CameraMixin):
@@ -39,7 +40,11 @@ class TabsMixin(CameraMixin):
             with gui.add_folder("Layers"):
                 self.gui_layers: dict[str, viser.GuiCheckboxHandle] = {}
                 for key in draw.ALL_LAYERS:
-                    self.gui_layers[key] = gui.add_checkbox(draw.LAYER_TITLES[key], initial_value=key in draw.DEFAULT_ON)
+                    # the Ground truth layer only for a session that has ground truth
+                    shown = key != "ground_truth" or bool(self.session.gt_tracks)
+                    self.gui_layers[key] = gui.add_checkbox(
+                        draw.LAYER_TITLES[key], initial_value=key in draw.DEFAULT_ON, visible=shown
+                    )
                 self.gui_trail = gui.add_slider("Trail length (s)", min=0.5, max=20.0, step=0.5, initial_value=3.0)
             gui.add_markdown(LEGEND)
 
@@ -107,6 +112,7 @@ class TabsMixin(CameraMixin):
             with gui.add_folder("Presets"):
                 self.gui_preset_name = gui.add_text("Preset name", initial_value="my-preset")
                 save_preset = gui.add_button("Save preset")
+                self.gui_preset_status = gui.add_markdown("")
                 self.gui_preset_list = gui.add_dropdown("Saved presets", (NONE_OPT,), initial_value=NONE_OPT)
                 load_preset = gui.add_button("Load preset")
             with gui.add_folder("Site exclusion mask"):
@@ -128,10 +134,7 @@ class TabsMixin(CameraMixin):
 
         @save_preset.on_click
         def _(ev: viser.GuiEvent) -> None:
-            name = self.gui_preset_name.value.strip()
-            if name:
-                self.backend.save_preset(name, self.params)
-                self._refresh_presets(select=name)
+            self.save_preset(self.gui_preset_name.value)
 
         @load_preset.on_click
         def _(ev: viser.GuiEvent) -> None:
@@ -191,7 +194,7 @@ class TabsMixin(CameraMixin):
         @self.gui_label_buttons.on_click
         def _(ev: viser.GuiEvent) -> None:
             if self.selected is not None:
-                self.set_label(self.selected, self.gui_label_buttons.value)
+                self.set_label(self.selected, tables.label_of_button(self.gui_label_buttons.value))
 
         @clear.on_click
         def _(ev: viser.GuiEvent) -> None:
@@ -219,7 +222,7 @@ class TabsMixin(CameraMixin):
                     viser.uplot.Series(label="detections", stroke="#ffffff", width=1),
                     viser.uplot.Series(label="tracks", stroke="#ff9f1c", width=2),
                 ),
-                title="Per-frame counts",
+                title=COUNTS_TITLE,
                 scales={"x": {"time": False}},
                 aspect=2.0,
             )
@@ -229,7 +232,7 @@ class TabsMixin(CameraMixin):
                     viser.uplot.Series(label="t (s)"),
                     viser.uplot.Series(label="+1 s error (m)", stroke="#ff00ff", width=2, spanGaps=False),
                 ),
-                title="Prediction error over time (+1 s, m)",
+                title=ERROR_TITLE,
                 scales={"x": {"time": False}},
                 aspect=2.0,
             )
