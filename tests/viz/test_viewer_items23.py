@@ -85,10 +85,9 @@ class WsClient:
     """A websocket client of a viser server (what a browser tab is to it), its messages drained."""
 
     def __init__(self, port: int):
-        from websockets.sync.client import connect
-
         import msgspec.msgpack
         from viser import _messages
+        from websockets.sync.client import connect
 
         self.ws = connect(f"ws://127.0.0.1:{port}/", subprotocols=["viser-v1.1.1"], max_size=None)  # type: ignore[list-item]
         # viser counts a client as connected from its first camera message (a 1280 x 760 canvas)
