@@ -22,7 +22,7 @@ def _serve_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="python -m app",
         description="EchoTrack dashboard server. Sub-commands: 'ingest' (stream a folder), "
-        "'bench' (measure), 'soak' (load / soak figures). Settings also come from ECHOTRACK_* environment variables.",
+        "'bench' (measure), 'bench-switch' (session switch in headless Chromium), 'soak' (load / soak figures). Settings also come from ECHOTRACK_* environment variables.",
     )
     p.add_argument("--host", default=None, help="bind address (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=None, help="port (default 8000; 0 = any free)")
@@ -103,6 +103,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         from app.bench import main as bench_main
 
         return bench_main(argv[1:])
+    if argv and argv[0] == "bench-switch":
+        from app.viz.bench_switch import main as bench_switch_main
+
+        return bench_switch_main(argv[1:])
     if argv and argv[0] == "soak":
         from app.soak import main as soak_main
 

@@ -92,17 +92,79 @@ function renderLiveSources() {
   if (cur && opts.some((s) => String(s.id) === cur)) sel.value = cur;
 }
 
+// Viewers are kept warm: each session's viewer is its own iframe (its own viser client and view
+// state); switching shows the session's iframe and hides the others, so a session seen before
+// (or pre-loaded in the background) shows at once, where it was left. At most MAX_WARM iframes
+// live (the least recently shown is closed); the shown one has id="viewer".
+const MAX_WARM = 4;
+const warm = new Map(); // session id -> iframe, most recently shown last
+
+function viewerFrame(id) {
+  let frame = warm.get(id);
+  if (!frame) {
+    frame = document.createElement("iframe");
+    frame.className = "viewer";
+    frame.title = "EchoTrack viewer";
+    frame.dataset.sid = String(id);
+    frame.classList.add("off");
+    frame.src = `/viser/s/${id}/`;
+    $("#view").insertBefore(frame, $("#presenter-off"));
+    warm.set(id, frame);
+  }
+  return frame;
+}
+
+function dropViewer(id) {
+  const frame = warm.get(id);
+  if (!frame) return;
+  warm.delete(id);
+  frame.remove(); // its websocket closes: the server drops that viewer
+}
+
+function trimWarm(keep) {
+  for (const id of [...warm.keys()]) {
+    if (warm.size <= MAX_WARM) break;
+    if (id !== keep) dropViewer(id);
+  }
+}
+
 function selectSession(id) {
   state.selected = id;
   history.replaceState(null, "", `#session=${id}`);
-  const frame = $("#viewer");
-  const url = `/viser/s/${id}/`;
-  if (frame.getAttribute("src") !== url) { frame.setAttribute("src", url); showPresenter(false); }
-  frame.hidden = false;
+  const frame = viewerFrame(id);
+  warm.delete(id);
+  warm.set(id, frame); // most recently shown
+  for (const f of warm.values()) {
+    const shown = f === frame;
+    f.classList.toggle("off", !shown); // kept laid out (not display: none): it stays sized and connected
+    f.id = shown ? "viewer" : `viewer-${f.dataset.sid}`;
+  }
+  trimWarm(id);
+  showPresenter(false);
   $("#placeholder").hidden = true;
-  $("#open-viewer").href = url;
+  $("#open-viewer").href = `/viser/s/${id}/`;
   renderSessions();
+  prewarmSoon();
 }
+
+// Pre-load the viewers of the next sessions in the list, one at a time, once the shown one has
+// loaded (so the first switch to them is instant too).
+let prewarmTimer = null;
+function prewarmSoon() {
+  clearTimeout(prewarmTimer);
+  prewarmTimer = setTimeout(prewarm, 3000);
+}
+function prewarm() {
+  const shown = warm.get(state.selected);
+  if (shown && !shown.dataset.loaded) { prewarmSoon(); return; }
+  const next = state.sessions.find((s) => !warm.has(s.id) && s.frame_count > 0 && s.source !== "stream");
+  if (!next || warm.size >= MAX_WARM) return;
+  const frame = viewerFrame(next.id);
+  frame.addEventListener("load", prewarmSoon, { once: true });
+}
+document.addEventListener("load", (ev) => {
+  if (ev.target instanceof HTMLIFrameElement) ev.target.dataset.loaded = "1";
+}, true);
 
 $("#sessions").addEventListener("click", async (ev) => {
   const del = ev.target.closest("[data-del]");
@@ -113,7 +175,8 @@ $("#sessions").addEventListener("click", async (ev) => {
     if (!confirm(`Delete session "${s ? s.name : id}" and all its runs and labels?`)) return;
     try {
       await api(`/api/sessions/${id}`, { method: "DELETE" });
-      if (state.selected === id) { state.selected = null; $("#viewer").hidden = true; $("#viewer").removeAttribute("src"); }
+      dropViewer(id);
+      if (state.selected === id) state.selected = null;
       await refreshSessions();
     } catch (e) { alert(`Delete failed: ${e.message}`); }
     return;
@@ -291,7 +354,7 @@ $("#toggle-side").addEventListener("click", () => $("#side").classList.toggle("h
 // pressed here (outside the iframe) to it
 function toViewer(key) {
   const frame = $("#viewer");
-  if (frame.hidden || !frame.contentWindow) return;
+  if (!frame || !frame.contentWindow) return;
   frame.contentWindow.postMessage({ echotrack: "key", key }, location.origin);
 }
 function showPresenter(on) {
@@ -300,7 +363,8 @@ function showPresenter(on) {
 }
 window.addEventListener("message", (ev) => {
   if (ev.origin !== location.origin || !ev.data || ev.data.echotrack !== "presenter") return;
-  if (ev.source !== $("#viewer").contentWindow) return;
+  const frame = $("#viewer");
+  if (!frame || ev.source !== frame.contentWindow) return;
   showPresenter(Boolean(ev.data.on));
 });
 $("#presenter-on").addEventListener("click", () => toViewer("p"));

@@ -23,6 +23,7 @@ from __future__ import annotations
 import logging
 import queue
 import threading
+import time
 from typing import Any
 
 import viser
@@ -41,10 +42,16 @@ class ClientView(TabsMixin):
     """The dashboard as one browser tab sees it (see module doc)."""
 
     def __init__(self, session: SessionCore, target: Any):
+        t0 = time.perf_counter()
+        #: wall-clock time (time.time()) the viewer started: the browser's connection is complete
+        self.created_at = time.time()
         super().__init__(session, target)
+        #: where this viewer's start went (s): GUI build, loading the run shown, the first draw
+        self.timings: dict[str, float] = {}
         target.gui.configure_theme(control_width="large", dark_mode=True, show_logo=False, show_share_button=False)
         self.scene = SceneLayers(target, self.sensor)
         self._build_gui()
+        self.timings["gui_build_s"] = time.perf_counter() - t0
 
         @target.scene.on_click()
         def _(event: viser.SceneClickEvent) -> None:
@@ -63,8 +70,10 @@ class ClientView(TabsMixin):
         # the stream's live run, else the newest batch run, else the newest run (a finished live run)
         info = self.backend.session(self.sid)
         rid = info.get("live_run_id") or info.get("latest_run_id") or info.get("last_run_id")
+        t1 = time.perf_counter()
         if rid is not None:
             self.show_run(int(rid))
+            self.timings["show_run_s"] = time.perf_counter() - t1
         else:  # e.g. a fresh upload: say there is no run yet, and how to make one
             self._refresh_label_panel()
             self.gui_run_status.content = (

@@ -75,6 +75,7 @@ class PlaybackMixin(ViewerBase):
         return draw.compose_image(raw, layers, vis, noise=noise, exclusion=excl, shape=(self.sensor.height, self.sensor.width))
 
     def render(self) -> None:
+        t0 = time.perf_counter()
         with self._lock:
             index = self.index
             pos = self._position(index)
@@ -108,6 +109,10 @@ class PlaybackMixin(ViewerBase):
         n = len(frame.tracks)
         self.gui_frame_info.content = frame_info_text(index, len(self.times), t, len(frame.detections), n)
         self._after_render(index, t)
+        timings = getattr(self, "timings", None)
+        if timings is not None and "first_render_s" not in timings:
+            timings["first_render_s"] = time.perf_counter() - t0
+            timings["first_frame_sent_at"] = time.time()
 
     def set_index(self, index: int, from_slider: bool = False) -> None:
         n = len(self.times)
