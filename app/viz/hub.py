@@ -82,6 +82,13 @@ class ServicesBackend:
             label = "unsure"
         self.services.set_label(rid, track_id, label)
 
+    def suggestions(self, rid: int) -> list[dict[str, Any]]:
+        """Labels carried to run ``rid`` from earlier labelled runs (every status)."""
+        return [s.model_dump(mode="json") for s in self.services.suggestions(rid)]
+
+    def accept_suggestions(self, rid: int, track_ids: list[int] | None = None) -> None:
+        self.services.accept_suggestions(rid, track_ids)
+
     def metrics(self, rid: int) -> dict[str, Any]:
         return dict(self.services.metrics(rid).model_dump(mode="json"))
 

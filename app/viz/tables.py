@@ -109,9 +109,15 @@ def label_counts(rows: Sequence[TrackRow]) -> dict[str, int]:
     return out
 
 
+#: the labelled noise-ID share as the dashboard states it (one definition, the backend's
+#: ``labelled_noise_share`` of ``/api/runs/{rid}/metrics``)
+NOISE_SHARE_DEFINITION = "noise / (pedestrian + noise) labelled track IDs; unsure and unlabelled not counted"
+
+
 def noise_share(counts: Mapping[str, int]) -> float | None:
-    """Share of labelled tracks marked noise (None when nothing is labelled)."""
-    labelled = counts.get("pedestrian", 0) + counts.get("noise", 0) + counts.get("unsure", 0)
+    """The labelled noise-ID share: noise / (pedestrian + noise) labelled tracks (None when no
+    track is labelled pedestrian or noise); the backend's ``labelled_noise_share``."""
+    labelled = counts.get("pedestrian", 0) + counts.get("noise", 0)
     return counts.get("noise", 0) / labelled if labelled else None
 
 

@@ -58,6 +58,9 @@ def test_track_rows_suggestions_and_navigation() -> None:
     counts = tables.label_counts(rows)
     assert counts == {"pedestrian": 0, "noise": 1, "unsure": 0, "unlabelled": 2, "total": 3}
     assert tables.noise_share(counts) == 1.0
+    # one definition with the backend: noise / (pedestrian + noise); 1 / 2 / 1 labelled -> 2/3
+    assert tables.noise_share({"pedestrian": 1, "noise": 2, "unsure": 1}) == pytest.approx(2 / 3)
+    assert tables.noise_share({"unsure": 3}) is None
     assert "| 2 | noise |" in tables.track_table_md(rows)
 
 

@@ -81,13 +81,14 @@ def test_label_tab_names_the_run_and_offers_the_run_with_labels(two_runs: tuple[
         assert f"**Run {plain} has 1 labelled track**" in note
         assert viewer.gui_show_labelled.visible and viewer.gui_show_labelled.label == f"Show run {plain} (its 1 label)"
         assert f"Export labelled dataset of run {tuned} (CSV)](/api/runs/{tuned}/export.csv)" in viewer.gui_export.content
-        assert "only its header" in viewer.gui_export.content
+        assert "the label column is empty" in viewer.gui_export.content
+        assert f"[MOTChallenge (mot.txt)](/api/runs/{tuned}/mot.txt)" in viewer.gui_export.content
         viewer.show_run(plain)
         assert viewer.labels == {tid: "pedestrian"}
         assert viewer.gui_label_run.content.startswith(f"**Labels of run {plain}**: 1 tracks labelled.")
         assert not viewer.gui_show_labelled.visible
         assert viewer.gui_export.content.startswith(f"[Export labelled dataset of run {plain} (CSV)](/api/runs/{plain}/export.csv)")
-        assert "only its header" not in viewer.gui_export.content
+        assert "the label column is empty" not in viewer.gui_export.content
     finally:
         viewer.close()
 

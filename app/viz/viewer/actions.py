@@ -59,6 +59,20 @@ class ActionsMixin(RunsMixin):
         self._refresh_label_panel()
         self.request_render()
 
+    def accept_carried(self, track_ids: list[int] | None) -> None:
+        """Take carried labels (these tracks', or every waiting one) through the backend."""
+        if self.run_id is None:
+            return
+        self.backend.accept_suggestions(self.run_id, track_ids)
+        with self._lock:
+            for tid, c in self.carried.items():
+                if c.get("status") == "carried" and (track_ids is None or tid in track_ids):
+                    self.labels[tid] = str(c["label"])
+            self.rows = tables.track_rows(self.results, self.labels)
+        self._load_carried()
+        self._refresh_label_panel()
+        self.request_render()
+
     def set_params(self, params: dict[str, Any], rerun: bool, name: str = "dashboard") -> None:
         """Show these params in the controls; with ``rerun``, start a run named ``name``."""
         self.params = json.loads(json.dumps(params))

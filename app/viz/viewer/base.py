@@ -137,6 +137,9 @@ class ViewerBase:
     gui_track_info: Any
     gui_label_buttons: Any
     gui_export: Any
+    gui_carried: Any
+    gui_accept_one: Any
+    gui_accept_all: Any
     gui_track_table: Any
     gui_counts_plot: Any
     gui_err_plot: Any

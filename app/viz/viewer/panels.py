@@ -4,6 +4,8 @@ run holds the labels), the plots and the Metrics panel.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from app.viz import tables
@@ -19,6 +21,17 @@ ERROR_TITLE = "Prediction error over time (+1 s, m)"
 
 class PanelsMixin(PlaybackMixin):
     """Refreshing the panels from the shown run."""
+
+    #: track id -> the label carried to it from an earlier run (backend suggestion rows)
+    carried: dict[int, dict[str, Any]] = {}
+
+    def _load_carried(self) -> None:
+        rid = self.run_id
+        try:
+            rows = self.backend.suggestions(rid) if rid is not None else []
+        except (LookupError, ValueError, AttributeError):
+            rows = []
+        self.carried = {int(r["track_id"]): r for r in rows}
 
     #: chart title -> its x range (t, s), for the current-frame marker and click-to-seek
     plot_ranges: dict[str, tuple[float, float]] = {}
@@ -109,18 +122,39 @@ class PanelsMixin(PlaybackMixin):
         if sel is None:
             self.gui_track_info.content = "_Select a track (click it in the map or pick it here)._"
         else:
+            carried = self.carried.get(sel.id)
+            note = ""
+            if carried is not None and carried.get("status") == "carried":
+                note = (
+                    f"  \n**Carried: {carried['label']}** (from run {carried['source_run_id']} track "
+                    f"{carried['source_track_id']}, {100 * float(carried.get('overlap', 0)):.0f} % of its rows): "
+                    "*Accept carried label* takes it, *Mark as* changes it."
+                )
             self.gui_track_info.content = (
                 f"**ID {sel.id}** · label: **{sel.label or 'unlabelled'}** · {sel.n_points} frames "
                 f"({sel.duration_s:.1f} s) · mean {sel.mean_speed:.2f} m/s · path {sel.path_m:.1f} m  \n"
-                f"Suggested: _{sel.suggestion}_ ({sel.reason}); not applied until you click."
+                f"Suggested: _{sel.suggestion}_ ({sel.reason}); not applied until you click." + note
             )
+        pending = [tid for tid, c in self.carried.items() if c.get("status") == "carried"]
+        sel_pending = sel is not None and sel.id in pending
+        self.gui_accept_one.visible = sel_pending
+        self.gui_accept_all.visible = bool(pending)
+        self.gui_accept_all.label = f"Accept all carried labels ({len(pending)})"
+        n_carried = len(self.carried)
+        self.gui_carried.content = (
+            f"**{n_carried} label{'s' if n_carried != 1 else ''} carried** from earlier runs: "
+            f"{len(pending)} waiting, {sum(c.get('status') == 'accepted' for c in self.carried.values())} accepted, "
+            f"{sum(c.get('status') == 'changed' for c in self.carried.values())} changed."
+            if n_carried else ""
+        )
         counts = tables.label_counts(rows)
         share = tables.noise_share(counts)
         pm = self._pedestrian_prediction_metrics()
         self.gui_counts.content = (
             f"{counts['total']} tracks · {counts['pedestrian']} pedestrian · {counts['noise']} noise · "
             f"{counts['unsure']} unsure · {counts['unlabelled']} unlabelled  \n"
-            f"Noise-ID share: **{tables.fmt(share * 100 if share is not None else None, 1)} %**"
+            f"Labelled noise-ID share: **{tables.fmt(share * 100 if share is not None else None, 1)} %** "
+            f"({tables.NOISE_SHARE_DEFINITION})"
             + (f"  \n+1 s RMSE / hit rate (pedestrians): {pm}" if pm else "")
         )
         self.gui_track_table.content = tables.track_table_md(rows, self.selected)
@@ -150,20 +184,24 @@ class PanelsMixin(PlaybackMixin):
         head = f"**Labels of run {rid}**" + (f" ({name})" if name else "") + f": {len(self.labels)} tracks labelled."
         other = self._labelled_elsewhere()
         if other is None:
-            self.gui_label_run.content = head + " Labels belong to one run: a re-run has new track IDs and starts unlabelled."
+            self.gui_label_run.content = head + (
+                " Labels belong to one run; a re-run gets them carried over as suggestions (tracks that "
+                "follow a labelled track), for you to accept or change."
+            )
             self.gui_show_labelled.visible = False
         else:
             n = self._label_counts.get(other, 0)
             self.gui_label_run.content = (
                 f"{head}  \n**Run {other} has {n} labelled track{'s' if n != 1 else ''}**: labels belong to one "
-                "run (track IDs differ between runs), so they are not carried over to this one."
+                "run (track IDs differ between runs); those carried over to this one are listed below."
             )
             self.gui_show_labelled.label = f"Show run {other} (its {n} label{'s' if n != 1 else ''})"
             self.gui_show_labelled.visible = True
-        note = "" if pedestrians else " (no pedestrian labels in this run yet: the dataset CSV has only its header)"
+        note = "" if self.labels else " (no labels in this run yet: the label column is empty)"
         self.gui_export.content = (
-            f"[Export labelled dataset of run {rid} (CSV)](/api/runs/{rid}/export.csv) · "
-            f"[tracks.csv](/api/runs/{rid}/tracks.csv){note}"
+            f"[Export labelled dataset of run {rid} (CSV)](/api/runs/{rid}/export.csv) "
+            f"(every track row with its label) · [tracks.csv](/api/runs/{rid}/tracks.csv) · "
+            f"[MOTChallenge (mot.txt)](/api/runs/{rid}/mot.txt){note}"
         )
 
     def _pedestrian_prediction_metrics(self) -> str:

@@ -75,6 +75,7 @@ class RunsMixin(PanelsMixin):
             self.times = self.backend.frame_times(self.sid)
         if not keep_edits:
             self._sync_param_controls()
+        self._load_carried()
         self._load_metrics(rid, results)
         self._refresh_panels()
         self.request_render()
@@ -172,6 +173,9 @@ class RunsMixin(PanelsMixin):
                 self.gui_run_status.content = f"Run {ev.run_id}: {kind.replace('run_', '')} {err if kind == 'run_failed' else ''}"
         elif kind == "run_created":
             self._refresh_run_dropdown()
+        elif kind == "labels_carried" and ev.run_id == self.run_id:
+            self._load_carried()
+            self._refresh_label_panel()
         elif kind == "label_changed" and ev.run_id != self.run_id:
             self._label_counts = self._labelled_runs()  # another run's labels: for the note
             self._refresh_label_panel()
@@ -183,6 +187,8 @@ class RunsMixin(PanelsMixin):
                     self.labels.pop(tid, None)
                 else:
                     self.labels[tid] = str(lab)
+            if tid in self.carried:
+                self._load_carried()  # accepted or changed
             self._refresh_tables()
             self.request_render()
 

@@ -167,9 +167,12 @@ class TabsMixin(CameraMixin):
             self.gui_unlabelled = gui.add_checkbox("Only unlabelled", initial_value=False)
             self.gui_track_info = gui.add_markdown("_Select a track (click it in the map or pick it here)._")
             self.gui_label_buttons = gui.add_button_group("Mark as", tables.LABELS)
+            self.gui_accept_one = gui.add_button("Accept carried label", icon=viser.Icon.CHECK, visible=False)
             clear = gui.add_button("Clear label")
             nxt = gui.add_button("Next unlabelled ▶")
             goto = gui.add_button("Jump to its first frame")
+            self.gui_carried = gui.add_markdown("")
+            self.gui_accept_all = gui.add_button("Accept all carried labels", icon=viser.Icon.CHECKS, visible=False)
             self.gui_export = gui.add_markdown("")
             with gui.add_folder("All tracks", expand_by_default=True):
                 self.gui_track_table = gui.add_markdown("")
@@ -195,6 +198,15 @@ class TabsMixin(CameraMixin):
         def _(ev: viser.GuiEvent) -> None:
             if self.selected is not None:
                 self.set_label(self.selected, tables.label_of_button(self.gui_label_buttons.value))
+
+        @self.gui_accept_one.on_click
+        def _(ev: viser.GuiEvent) -> None:
+            if self.selected is not None:
+                self.accept_carried([self.selected])
+
+        @self.gui_accept_all.on_click
+        def _(ev: viser.GuiEvent) -> None:
+            self.accept_carried(None)
 
         @clear.on_click
         def _(ev: viser.GuiEvent) -> None:
