@@ -40,8 +40,15 @@ SEGMENT_LAYER = {
     "ground_truth": "ground_truth",
     "selected": "ids",
     "label_leaders": "ids",
+    "compare_trails": "trails",
 }
-POINT_LAYER = {"detections": "detections", "predictions": "predictions", "ground_truth": "ground_truth"}
+POINT_LAYER = {
+    "detections": "detections",
+    "predictions": "predictions",
+    "ground_truth": "ground_truth",
+    "compare": "ids",
+    "compare_a": "ids",
+}
 SEGMENT_THICKNESS = {
     "red_boxes": 0.015,
     "occlusion": 0.012,
@@ -51,6 +58,7 @@ SEGMENT_THICKNESS = {
     "ground_truth": 0.012,
     "selected": 0.03,
     "label_leaders": 0.008,
+    "compare_trails": 0.03,
 }
 
 
@@ -215,7 +223,7 @@ class SceneLayers:
                 f"/map/layers/pts_{key}",
                 pts.points,
                 pts.colors,
-                point_size=0.09 if key != "detections" else 0.07,
+                point_size={"detections": 0.07, "compare": 0.14, "compare_a": 0.14}.get(key, 0.09),
                 point_shape="circle",
                 point_shading="flat",
                 precision="float32",

@@ -252,11 +252,12 @@ def metrics_md(m: Mapping[str, Any] | None) -> str:
     out: list[str] = []
     c = m.get("counts") or {}
     if c:
-        share = c.get("noise_id_share")
+        share = c.get("labelled_noise_share", c.get("noise_id_share"))
         out.append(
             f"**Labels:** {c.get('tracks', 0)} tracks · {c.get('pedestrian', 0)} pedestrian · "
             f"{c.get('noise', 0)} noise · {c.get('unsure', 0)} unsure · {c.get('unlabelled', 0)} unlabelled · "
-            f"noise-ID share {fmt(share * 100 if isinstance(share, float) else None, 1)} %"
+            f"labelled noise-ID share {fmt(share * 100 if isinstance(share, float) else None, 1)} % "
+            f"({NOISE_SHARE_DEFINITION})"
         )
     pred = m.get("prediction")
     out.append("\n**Prediction (+1 s) on pedestrian-labelled tracks**")

@@ -112,3 +112,32 @@ def test_green_is_for_ground_truth_only() -> None:
     frame = draw.FrameView(index=2, t=0.5, detections=np.zeros((0, 2)), gt=np.array([[7, 0.2, 1.0]]))
     gt = draw.scene_draw(frame, [frame], 0, {}, gt_history=gt_hist).segments["ground_truth"]
     assert gt.n > 0 and all(greenish(tuple(int(v) for v in c)) for c in gt.colors[:, 0, :] if c.max() > 60)
+
+
+def test_two_runs_overlaid_in_their_own_colours() -> None:
+    from app.viz import compare
+
+    a_tracks = (draw.TrackView(1, 0.0, 1.0, 1.0, 0.0), draw.TrackView(2, 1.0, 2.0, 0.0, 0.0))
+    hist_b = [  # B's track 5 of the walker A tracks as 1, ending at (0.0, 1.02)
+        draw.FrameView(index=i, t=0.25 * i, detections=np.zeros((0, 2)), tracks=(draw.TrackView(5, -0.75 + 0.25 * i, 1.02, 1.0, 0.0),))
+        for i in range(4)
+    ]
+    fa = draw.FrameView(index=3, t=0.75, detections=np.zeros((0, 2)), tracks=a_tracks)
+    sd = draw.scene_draw(fa, [fa], 0, {}, px_per_m=90.0)
+    out = compare.overlay(sd, fa, hist_b[-1], hist_b, 3, 3.0, 90.0)
+    assert out.points["compare"].n == 1 and tuple(out.points["compare"].colors[0]) == compare.COLOR_B
+    assert out.points["compare_a"].n == 2 and {tuple(c) for c in out.points["compare_a"].colors} == {compare.COLOR_A}
+    assert out.segments["compare_trails"].n >= 3  # B's trail (3 segments) and its arrow
+    assert {lab.key for lab in out.labels} == {"t1", "t2", "b5"}
+    assert next(lab.text for lab in out.labels if lab.key == "b5") == "B ID 5"
+    boxes = []
+    for lab in out.labels:  # bottom-centre anchored boxes of the drawn labels
+        w, h = layout.label_box_m(lab.text, 90.0)
+        boxes.append((lab.x - w / 2, lab.y, lab.x + w / 2, lab.y + h))
+    for a, b in itertools.combinations(boxes, 2):
+        assert not _overlap(a, b), (a, b)
+    # A's arrows are A's colour (brightness kept)
+    cols = out.arrows.colors[:, 0, :].astype(float)
+    assert np.allclose(cols / cols.max(axis=1, keepdims=True), np.asarray(compare.COLOR_A) / max(compare.COLOR_A), atol=0.02)
+    cleared = compare.without_compare(sd)
+    assert cleared.points["compare"].n == 0 and cleared.segments["compare_trails"].n == 0

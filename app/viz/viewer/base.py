@@ -116,6 +116,8 @@ class ViewerBase:
     gui_loop: Any
     gui_follow: Any
     gui_run: Any
+    gui_compare_run: Any
+    gui_ab_metrics: Any
     gui_layers: Any
     gui_trail: Any
     gui_run_status: Any
@@ -184,6 +186,9 @@ class ViewerBase:
         self.prev_run_id: int | None = None
         self.pending_run_id: int | None = None
         self.results: list[dict[str, Any]] = []
+        # run B of a comparison (None: no comparison): its frame views, drawn over the run shown
+        self.compare_run_id: int | None = None
+        self.compare_views: list[draw.FrameView] = []
         self.views: list[draw.FrameView] = []
         self.labels: dict[int, str] = {}
         self.rows: list[tables.TrackRow] = []

@@ -39,6 +39,32 @@ class PanelsMixin(PlaybackMixin):
     def _push_plot_ranges(self) -> None:
         """Hook: the camera part sends the ranges to the browser."""
 
+    def _refresh_ab_metrics(self) -> None:
+        """Metrics tab: run A (shown) and run B (compared) side by side, when comparing."""
+        b = self.compare_run_id
+        if b is None or self.run_id is None:
+            self.gui_ab_metrics.content = ""
+            return
+        self.gui_ab_metrics.content = f"#### Compare: A = run {self.run_id}, B = run {b}\n" + tables.compare_md(
+            self.metrics.get(self.run_id), self.metrics.get(b), f"A: run {self.run_id}", f"B: run {b}"
+        )
+
+    def set_compare(self, rid: int | None) -> None:
+        """Overlay run ``rid`` (B) on the run shown (A) at the same frame; None ends it."""
+        if rid is None or rid == self.run_id:
+            with self._lock:
+                self.compare_run_id, self.compare_views = None, []
+        else:
+            results = self.backend.results(rid)
+            views = [self._view(r) for r in results]
+            if rid not in self.metrics:
+                self._load_metrics(rid, results)
+            with self._lock:
+                self.compare_run_id, self.compare_views = rid, views
+        self._refresh_run_dropdown()
+        self._refresh_ab_metrics()
+        self.request_render()
+
     def save_preset(self, name: str) -> None:
         """Save the params shown in Tune as preset ``name`` and say so (or why not)."""
         name = name.strip()
@@ -85,10 +111,14 @@ class PanelsMixin(PlaybackMixin):
             return
         opts = tuple(f"run {r['id']} · {r.get('status', '')}" + (f" · {r['name']}" if r.get("name") else "") for r in runs) or (NONE_OPT,)
         cur = next((o for o in opts if self.run_id is not None and o.startswith(f"run {self.run_id} ")), opts[0])
+        b_opts = (NONE_OPT,) + tuple(o for o in opts if o != NONE_OPT)
+        b_cur = next((o for o in b_opts if self.compare_run_id is not None and o.startswith(f"run {self.compare_run_id} ")), NONE_OPT)
         self._suppress = True
         try:
             self.gui_run.options = opts
             self.gui_run.value = cur  # type: ignore[misc]
+            self.gui_compare_run.options = b_opts
+            self.gui_compare_run.value = b_cur  # type: ignore[misc]
         finally:
             self._suppress = False
 
@@ -258,6 +288,7 @@ class PanelsMixin(PlaybackMixin):
                 prev = int(runs[-1]["id"])
         if prev is not None and prev not in self.metrics:
             self._load_metrics(prev)
+        self._refresh_ab_metrics()
         self.gui_compare.content = tables.compare_md(
             self.metrics.get(prev) if prev is not None else None, cur, f"run {prev}" if prev else "—", f"run {rid}"
         )

@@ -10,7 +10,7 @@ import time
 import numpy as np
 from numpy.typing import NDArray
 
-from app.viz import draw
+from app.viz import compare, draw
 from app.viz.layers import lower_thread_priority, yield_while
 from app.viz.viewer.base import (
     MIN_RENDER_INTERVAL_S,
@@ -83,6 +83,7 @@ class PlaybackMixin(ViewerBase):
             frame = views[pos] if pos is not None else None
             labels = dict(self.labels)
             selected = self.selected
+            compare_views = self.compare_views
             t = self.times[index] if 0 <= index < len(self.times) else 0.0
         image = draw.to_texture(self.compose(index))
         if frame is None:
@@ -105,6 +106,15 @@ class PlaybackMixin(ViewerBase):
             font_scale=self.scene.font_scale,
             bounds=self._bounds,
         )
+        if compare_views:
+            pos_b = next((i for i, v in enumerate(compare_views) if v.index == index), None)
+            sd = compare.overlay(
+                sd, frame, compare_views[pos_b] if pos_b is not None else None, compare_views,
+                pos_b if pos_b is not None else 0, self.trail_seconds, self.map_scale(),
+                self.scene.font_scale, self._bounds,
+            )
+        else:
+            sd = compare.without_compare(sd)
         self.scene.update(sd, image)
         n = len(frame.tracks)
         self.gui_frame_info.content = frame_info_text(index, len(self.times), t, len(frame.detections), n)

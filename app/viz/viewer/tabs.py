@@ -37,6 +37,10 @@ class TabsMixin(CameraMixin):
             self.gui_loop = gui.add_checkbox("Loop", initial_value=True)
             self.gui_follow = gui.add_checkbox("Follow live stream", initial_value=True)
             self.gui_run = gui.add_dropdown("Run shown", (NONE_OPT,), initial_value=NONE_OPT)
+            self.gui_compare_run = gui.add_dropdown(
+                "Compare with (B)", (NONE_OPT,), initial_value=NONE_OPT,
+                hint="Overlay another run at the same frame: A (run shown) amber, B sky blue; metrics side by side in Metrics.",
+            )
             with gui.add_folder("Layers"):
                 self.gui_layers: dict[str, viser.GuiCheckboxHandle] = {}
                 for key in draw.ALL_LAYERS:
@@ -86,6 +90,14 @@ class TabsMixin(CameraMixin):
                 return
             rid = int(self.gui_run.value.split()[1])
             threading.Thread(target=self.show_run, args=(rid,), daemon=True).start()
+
+        @self.gui_compare_run.on_update
+        def _(ev: viser.GuiEvent) -> None:
+            if self._suppress or ev.client is None:
+                return
+            v = self.gui_compare_run.value
+            rid = None if v == NONE_OPT else int(v.split()[1])
+            threading.Thread(target=self.set_compare, args=(rid,), daemon=True).start()
 
         for cb in self.gui_layers.values():
             cb.on_update(self._on_layer_toggle_event)
@@ -249,6 +261,7 @@ class TabsMixin(CameraMixin):
                 aspect=2.0,
             )
             self.gui_metrics = gui.add_markdown("")
+            self.gui_ab_metrics = gui.add_markdown("")
 
         # ---- Demo tab
         with tabs.add_tab("Demo", viser.Icon.PRESENTATION):
