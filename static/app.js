@@ -214,6 +214,7 @@ $("#upload-form").addEventListener("submit", (ev) => {
       bar.value = 100;
       await refreshSessions();
       selectSession(out.session.id);
+      if (out.run) followRun(out.run.id, `Session "${out.session.name}": ${out.session.frame_count} frames.${warn}`);
     } else {
       let msg = xhr.statusText;
       try { const b = JSON.parse(xhr.responseText); msg = typeof b.detail === "string" ? b.detail : JSON.stringify(b.detail); } catch (_) { /* keep */ }
@@ -226,6 +227,26 @@ $("#upload-form").addEventListener("submit", (ev) => {
   bar.value = 0;
   xhr.send(form);
 });
+
+// The default run an upload starts: its progress in the upload bar and status line until done.
+async function followRun(rid, head) {
+  const status = $("#upload-status");
+  const bar = $("#upload-progress");
+  for (;;) {
+    let run;
+    try { run = await api(`/api/runs/${rid}`); } catch (e) { status.textContent = `${head}\nDefault run ${rid}: ${e.message}`; return; }
+    const pct = run.total ? Math.min(100, Math.round((100 * run.done) / run.total)) : 0;
+    bar.value = pct;
+    if (run.status === "done") { status.textContent = `${head}\nDefault run ${rid} done: shown in the viewer.`; bar.value = 100; refreshSessions(); return; }
+    if (run.status === "failed" || run.status === "cancelled") {
+      status.classList.add("err");
+      status.textContent = `${head}\nDefault run ${rid} ${run.status}${run.error ? ": " + run.error : ""}`;
+      return;
+    }
+    status.textContent = `${head}\nDefault run ${rid}: ${run.status} ${pct} % (${run.done}/${run.total || "?"} frames)`;
+    await new Promise((r) => setTimeout(r, 500));
+  }
+}
 
 // ---- live stream: replay a stored session's frames into a new session via POST frames
 async function startLive() {

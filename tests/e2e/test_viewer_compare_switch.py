@@ -1,0 +1,122 @@
+"""Issue 23 in a real headless Chromium: two runs overlaid (A / B) with their labels laid out
+without overlap, A / B metrics side by side, the charts' current-frame marker and
+click-to-seek, and a session switch that shows a pre-loaded (warm) viewer."""
+
+from __future__ import annotations
+
+import io
+import re
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pytest
+from PIL import Image
+from scipy import ndimage
+
+from tests.e2e.conftest import LiveServer
+from tests.e2e.test_dashboard import control_id, dismiss_notice, open_tab, poll, wait_viewer
+from tests.e2e.test_viewer_per_client import frame_number
+
+pytestmark = pytest.mark.e2e
+
+
+def label_boxes(png: bytes, roi: tuple[int, int, int, int]) -> list[tuple[int, int, int, int]]:
+    """Bounding boxes (x0, y0, x1, y1) of the map's text labels inside ``roi``: connected
+    near-white areas wider than tall and at least 10 px high (viser draws a label as white box
+    with dark text; detections are round dots)."""
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(np.int32)
+    x0, y0, x1, y1 = roi
+    white = (img[y0:y1, x0:x1] > 215).all(axis=2)
+    lab, _ = ndimage.label(white)
+    out = []
+    for sl in ndimage.find_objects(lab):
+        if sl is None:
+            continue
+        h = sl[0].stop - sl[0].start
+        w = sl[1].stop - sl[1].start
+        if h >= 10 and w >= 1.3 * h:
+            out.append((x0 + sl[1].start, y0 + sl[0].start, x0 + sl[1].stop, y0 + sl[0].stop))
+    return out
+
+
+def test_compare_overlay_labels_do_not_overlap_marker_and_seek(live_server: LiveServer, open_browser: Callable[..., Any]) -> None:
+    sid, rid = live_server.session_id, live_server.run_id
+    # run B: the same params again (same tracks: without the layout A's and B's labels would coincide)
+    params = live_server.get(f"/api/runs/{rid}")["params"]
+    r = live_server.client.post(f"{live_server.url}/api/sessions/{sid}/runs", json={"params": params, "name": "B"})
+    r.raise_for_status()
+    rid_b = int(r.json()["id"])
+    poll(lambda: live_server.get(f"/api/runs/{rid_b}")["status"] == "done", 120, "run B done")
+    frames = live_server.get(f"/api/runs/{rid}/results")["frames"]
+    best = max(frames, key=lambda f: len(f["tracks"]))
+    n_tracks = len(best["tracks"])
+    assert n_tracks >= 1
+
+    page = open_browser(1280, 800)
+    page.goto(f"{live_server.url}/viser/s/{sid}/")
+    wait_viewer(page)
+    dismiss_notice(page)
+    box = page.locator(f'[id="{control_id(page, "Frame")}"]').locator("xpath=../..").locator("input").last
+    box.fill(str(best["index"]))
+    box.press("Enter")
+    page.get_by_text(f"Frame {best['index']} of 0-").first.wait_for(timeout=60_000)
+    page.locator(f'[id="{control_id(page, "Compare with (B)")}"]').click()
+    page.get_by_role("option", name=re.compile(f"^run {rid_b} ")).click()
+    roi = (60, 150, 1280 - 440, 760)  # the map left of the GUI panel
+
+    def labelled() -> list[tuple[int, int, int, int]] | None:
+        boxes = label_boxes(page.screenshot(), roi)
+        return boxes if len(boxes) >= 2 * n_tracks else None
+
+    boxes = poll(labelled, 60, f"{2 * n_tracks} separate A / B labels", step=0.5)
+    for i, a in enumerate(boxes):
+        for b in boxes[i + 1 :]:
+            assert not (a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]), (a, b)
+
+    # Metrics: A / B side by side, the current-frame marker at the frame's time, click-to-seek
+    open_tab(page, "Metrics")
+    page.get_by_text(f"Compare: A = run {rid}, B = run {rid_b}").first.wait_for(timeout=60_000)
+    marker = page.locator(".echotrack-now").first
+    marker.wait_for(state="attached", timeout=60_000)
+    poll(lambda: abs(float(marker.get_attribute("data-t") or "nan") - float(best["t"])) < 1e-6, 30, "the marker at the frame's time")
+    over = page.locator(".uplot").filter(has=page.locator(".u-title", has_text="Per-frame counts")).locator(".u-over").first
+    ob = over.bounding_box()
+    assert ob is not None
+    over.click(position={"x": ob["width"] * 0.25, "y": ob["height"] / 2})
+    times = [float(f["t"]) for f in frames]
+    want_t = times[0] + 0.25 * (times[-1] - times[0])
+    want = int(np.argmin(np.abs(np.asarray(times) - want_t)))
+    poll(lambda: frame_number(page) == want, 60, f"the click on the chart to show frame {want}")
+    poll(lambda: abs(float(marker.get_attribute("data-t") or "nan") - times[want]) < 1e-6, 30, "the marker following the seek")
+
+
+def test_switching_to_a_session_shows_its_preloaded_viewer(live_server: LiveServer, open_browser: Callable[..., Any]) -> None:
+    sid = live_server.session_id
+    # a second session: the first 8 frames of the sample uploaded again
+    pngs = [live_server.client.get(f"{live_server.url}/api/sessions/{sid}/frames/{i}").content for i in range(8)]
+    r = live_server.client.post(
+        f"{live_server.url}/api/sessions/upload", data={"name": "second"},
+        files=[("files", (f"{i:03d}.png", p, "image/png")) for i, p in enumerate(pngs)],
+    )
+    r.raise_for_status()
+    sid2 = int(r.json()["session"]["id"])
+    page = open_browser(1440, 900)
+    page.goto(f"{live_server.url}/#session={sid}")
+    wait_viewer(page.frame_locator("#viewer"))
+    # the landing page pre-loads the other session's viewer in the background
+    warm = page.locator(f"iframe.viewer[data-sid='{sid2}']")
+    warm.wait_for(state="attached", timeout=60_000)
+    page.frame_locator(f"iframe.viewer[data-sid='{sid2}']").get_by_text("Frame 0 of 0-7").first.wait_for(state="attached", timeout=120_000)
+    origin = warm.evaluate("f => f.contentWindow.performance.timeOrigin")
+    page.locator(f"tr.session[data-id='{sid2}']").click()
+    # the switch shows that viewer (no new page load), the other one kept warm
+    page.frame_locator("#viewer").get_by_text("Frame 0 of 0-7").first.wait_for(timeout=60_000)
+    assert page.locator("#viewer").get_attribute("data-sid") == str(sid2)
+    assert page.locator("#viewer").evaluate("f => f.contentWindow.performance.timeOrigin") == origin
+    assert page.locator(f"iframe.viewer[data-sid='{sid}']").count() == 1
+    assert "off" in (page.locator(f"iframe.viewer[data-sid='{sid}']").get_attribute("class") or "")
+    # and back: the first viewer as it was
+    page.locator(f"tr.session[data-id='{sid}']").click()
+    assert page.locator("#viewer").get_attribute("data-sid") == str(sid)
+    wait_viewer(page.frame_locator("#viewer"))
