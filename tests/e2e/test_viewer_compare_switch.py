@@ -61,22 +61,25 @@ def test_compare_overlay_labels_do_not_overlap_marker_and_seek(live_server: Live
     box.fill(str(best["index"]))
     box.press("Enter")
     page.get_by_text(f"Frame {best['index']} of 0-").first.wait_for(timeout=60_000)
-    page.locator(f'[id="{control_id(page, "Compare with (B)")}"]').click()
-    page.get_by_role("option", name=re.compile(f"^run {rid_b} ")).click()
     roi = (60, 150, 1280 - 440, 760)  # the map left of the GUI panel
+    # the viewer shows the newest run (B's twin, rid_b) as A; compare it with the sample's run
+    n0 = poll(lambda: len(label_boxes(page.screenshot(), roi)) or None, 60, "the track labels", step=0.5)
+    page.locator(f'[id="{control_id(page, "Compare with (B)")}"]').click()
+    page.get_by_role("option", name=re.compile(f"^run {rid} ")).click()
 
     def labelled() -> list[tuple[int, int, int, int]] | None:
         boxes = label_boxes(page.screenshot(), roi)
-        return boxes if len(boxes) >= 2 * n_tracks else None
+        return boxes if len(boxes) >= n0 + n_tracks else None
 
-    boxes = poll(labelled, 60, f"{2 * n_tracks} separate A / B labels", step=0.5)
+    # B's labels of the same tracks come on top of A's: each must be a box of its own
+    boxes = poll(labelled, 60, f"{n_tracks} more labels apart from A's {n0}", step=0.5)
     for i, a in enumerate(boxes):
         for b in boxes[i + 1 :]:
             assert not (a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]), (a, b)
 
     # Metrics: A / B side by side, the current-frame marker at the frame's time, click-to-seek
     open_tab(page, "Metrics")
-    page.get_by_text(f"Compare: A = run {rid}, B = run {rid_b}").first.wait_for(timeout=60_000)
+    page.get_by_text(f"Compare: A = run {rid_b}, B = run {rid}").first.wait_for(timeout=60_000)
     marker = page.locator(".echotrack-now").first
     marker.wait_for(state="attached", timeout=60_000)
     poll(lambda: abs(float(marker.get_attribute("data-t") or "nan") - float(best["t"])) < 1e-6, 30, "the marker at the frame's time")
