@@ -89,6 +89,18 @@ class ServicesBackend:
     def accept_suggestions(self, rid: int, track_ids: list[int] | None = None) -> None:
         self.services.accept_suggestions(rid, track_ids)
 
+    def start_autotune(self, sid: int, objective: str | None, trials: int) -> dict[str, Any]:
+        return dict(self.services.start_autotune(sid, objective=objective, trials=trials).model_dump(mode="json"))
+
+    def get_autotune(self, tid: int) -> dict[str, Any]:
+        return dict(self.services.get_autotune(tid).model_dump(mode="json"))
+
+    def cancel_autotune(self, tid: int) -> dict[str, Any]:
+        return dict(self.services.cancel_autotune(tid).model_dump(mode="json"))
+
+    def apply_autotune(self, tid: int) -> dict[str, Any]:
+        return dict(self.services.apply_autotune(tid).model_dump(mode="json"))
+
     def metrics(self, rid: int) -> dict[str, Any]:
         return dict(self.services.metrics(rid).model_dump(mode="json"))
 

@@ -139,3 +139,29 @@ def test_two_viewers_keep_their_own_view_state_and_share_labels(one_run: tuple[S
         for c in clients:
             c.close()
         session.close()
+
+
+def test_autotune_controls_start_follow_and_apply(one_run: tuple[Services, int, int]) -> None:
+    svc, sid, rid = one_run
+    session = SessionViewer(ServicesBackend(svc), sid, serve_clients=False)
+    try:
+        view = session.open_view()
+        view.start_autotune(None, 2)  # nothing to score against yet: says why
+        assert view.gui_at_status.content.startswith("**Not started:** objective: session")
+        rows = view.rows
+        assert len(rows) >= 2
+        svc.set_label(rid, rows[0].id, "pedestrian")
+        svc.set_label(rid, rows[1].id, "noise")
+        view.start_autotune("labels", 2)
+        assert view.autotune_id is not None
+        svc.wait_autotune(view.autotune_id, timeout=300)
+        wait_for(lambda: "**done**, 2/2 trials" in view.gui_at_status.content, "the finished job in the status line", 60)
+        assert view.gui_at_apply.visible and not view.gui_at_cancel.visible, view.gui_at_status.content
+        assert view.gui_at_progress.value == 100.0
+        view.apply_autotune()
+        assert f"autotune-{view.autotune_id}" in [p.name for p in svc.list_presets()]
+        assert view.pending_run_id is not None and view.gui_at_status.content.startswith("Best params saved as preset")
+        svc.wait_run(view.pending_run_id)
+        wait_for(lambda: view.run_id == svc.get_autotune(view.autotune_id or 0).applied_run_id, "the applied run shown", 60)
+    finally:
+        session.close()

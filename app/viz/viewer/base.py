@@ -257,6 +257,9 @@ class ViewerBase:
     def _live_busy(self) -> bool:
         return self.session.live_busy()
 
+    def _on_autotune_event(self, kind: str, payload: dict[str, Any]) -> None:
+        """Hook: an ``autotune_*`` bus event of the session (the Auto-tune part shows it)."""
+
     def _after_render(self, index: int, t: float) -> None:
         """Hook after a frame is drawn (the camera part moves the charts' frame marker)."""
 

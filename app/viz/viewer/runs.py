@@ -173,6 +173,8 @@ class RunsMixin(PanelsMixin):
                 self.gui_run_status.content = f"Run {ev.run_id}: {kind.replace('run_', '')} {err if kind == 'run_failed' else ''}"
         elif kind == "run_created":
             self._refresh_run_dropdown()
+        elif kind.startswith("autotune_"):
+            self._on_autotune_event(kind, dict(ev.payload))
         elif kind == "labels_carried" and ev.run_id == self.run_id:
             self._load_carried()
             self._refresh_label_panel()

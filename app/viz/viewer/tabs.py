@@ -10,17 +10,17 @@ import viser
 import viser.uplot
 
 from app.viz import draw, params_ui, tables
+from app.viz.viewer.autotune import AutotuneMixin
 from app.viz.viewer.base import (
     LEGEND,
     NONE_OPT,
     SERVER_PATH_PARAMS,
     SPEEDS,
 )
-from app.viz.viewer.camera import CameraMixin
 from app.viz.viewer.panels import COUNTS_TITLE, ERROR_TITLE
 
 
-class TabsMixin(CameraMixin):
+class TabsMixin(AutotuneMixin):
     """Building the tabs (their callbacks call the actions)."""
 
     def _build_gui(self) -> None:
@@ -127,6 +127,7 @@ class TabsMixin(CameraMixin):
                 self.gui_preset_status = gui.add_markdown("")
                 self.gui_preset_list = gui.add_dropdown("Saved presets", (NONE_OPT,), initial_value=NONE_OPT)
                 load_preset = gui.add_button("Load preset")
+            self._build_autotune(gui)
             with gui.add_folder("Site exclusion mask"):
                 gui.add_markdown("Derived from the noise map: pixels active in more than the threshold share of frames.")
                 self.gui_excl = gui.add_slider("Activity threshold", min=0.05, max=1.0, step=0.01, initial_value=0.5)
