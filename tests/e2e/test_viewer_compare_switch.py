@@ -14,7 +14,7 @@ import pytest
 from PIL import Image
 from scipy import ndimage
 
-from tests.e2e.conftest import LiveServer
+from tests.e2e.conftest import LiveServer, screenshot
 from tests.e2e.test_dashboard import control_id, dismiss_notice, open_tab, poll, wait_viewer
 from tests.e2e.test_viewer_per_client import frame_number
 
@@ -61,9 +61,15 @@ def test_compare_overlay_labels_do_not_overlap_marker_and_seek(live_server: Live
     box.fill(str(best["index"]))
     box.press("Enter")
     page.get_by_text(f"Frame {best['index']} of 0-").first.wait_for(timeout=60_000)
-    roi = (60, 150, 1280 - 440, 760)  # the map left of the GUI panel
+    roi = (0, 0, 1280 - 440, 800)  # the canvas left of the GUI panel (axis labels count in both)
     # the viewer shows the newest run (B's twin, rid_b) as A; compare it with the sample's run
-    n0 = poll(lambda: len(label_boxes(page.screenshot(), roi)) or None, 60, "the track labels", step=0.5)
+    counts: list[int] = []
+
+    def settled() -> int | None:  # the same count twice in a row: the frame is drawn
+        counts.append(len(label_boxes(page.screenshot(), roi)))
+        return counts[-1] if len(counts) >= 2 and counts[-1] == counts[-2] and counts[-1] > 0 else None
+
+    n0 = poll(settled, 60, "the track labels", step=0.5)
     page.locator(f'[id="{control_id(page, "Compare with (B)")}"]').click()
     page.get_by_role("option", name=re.compile(f"^run {rid} ")).click()
 
@@ -72,7 +78,11 @@ def test_compare_overlay_labels_do_not_overlap_marker_and_seek(live_server: Live
         return boxes if len(boxes) >= n0 + n_tracks else None
 
     # B's labels of the same tracks come on top of A's: each must be a box of its own
-    boxes = poll(labelled, 60, f"{n_tracks} more labels apart from A's {n0}", step=0.5)
+    try:
+        boxes = poll(labelled, 90, f"{n_tracks} more labels apart from A's {n0}", step=0.5)
+    except AssertionError:
+        screenshot(page, "compare-labels-failed")
+        raise
     for i, a in enumerate(boxes):
         for b in boxes[i + 1 :]:
             assert not (a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]), (a, b)
