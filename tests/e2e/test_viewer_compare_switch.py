@@ -117,19 +117,20 @@ def test_switching_to_a_session_shows_its_preloaded_viewer(live_server: LiveServ
     page = open_browser(1440, 900)
     page.goto(f"{live_server.url}/#session={sid}")
     wait_viewer(page.frame_locator("#viewer"))
-    # the landing page pre-loads the other session's viewer in the background
-    warm = page.locator(f"iframe.viewer[data-sid='{sid2}']")
-    warm.wait_for(state="attached", timeout=60_000)
-    page.frame_locator(f"iframe.viewer[data-sid='{sid2}']").get_by_text("Frame 0 of 0-7").first.wait_for(state="attached", timeout=120_000)
-    origin = warm.evaluate("f => f.contentWindow.performance.timeOrigin")
-    page.locator(f"tr.session[data-id='{sid2}']").click()
-    # the switch shows that viewer (no new page load), the other one kept warm
-    page.frame_locator("#viewer").get_by_text("Frame 0 of 0-7").first.wait_for(timeout=60_000)
+    page.locator(f"tr.session[data-id='{sid2}']").click()  # first visit (or pre-loaded)
+    page.frame_locator("#viewer").get_by_text("Frame 0 of 0-7").first.wait_for(timeout=120_000)
     assert page.locator("#viewer").get_attribute("data-sid") == str(sid2)
-    assert page.locator("#viewer").evaluate("f => f.contentWindow.performance.timeOrigin") == origin
-    assert page.locator(f"iframe.viewer[data-sid='{sid}']").count() == 1
-    assert "off" in (page.locator(f"iframe.viewer[data-sid='{sid}']").get_attribute("class") or "")
-    # and back: the first viewer as it was
+    # the first session's viewer stays warm (laid out, hidden, connected)
+    first = page.locator(f"iframe.viewer[data-sid='{sid}']")
+    assert first.count() == 1 and "off" in (first.get_attribute("class") or "")
+    origin = first.evaluate("f => f.contentWindow.performance.timeOrigin")
     page.locator(f"tr.session[data-id='{sid}']").click()
+    # the switch back shows that viewer as it was: no new page load
     assert page.locator("#viewer").get_attribute("data-sid") == str(sid)
     wait_viewer(page.frame_locator("#viewer"))
+    assert page.locator("#viewer").evaluate("f => f.contentWindow.performance.timeOrigin") == origin
+    second = page.locator(f"iframe.viewer[data-sid='{sid2}']")
+    assert second.count() == 1 and "off" in (second.get_attribute("class") or "")
+    # other sessions' viewers are pre-loaded in the background (at most 4 iframes in all)
+    poll(lambda: page.locator("iframe.viewer").count() >= min(4, len(live_server.get("/api/sessions"))), 120, "pre-loaded viewers")
+    assert page.locator("iframe.viewer").count() <= 4

@@ -119,10 +119,26 @@ def test_client_drops_mid_frame_then_reconnects(crash: Crash, frames: list[bytes
         assert h.get(f"/api/sessions/{sid}/frames/1").content == frames[1]
 
 
+def _camera_hello() -> bytes:
+    """What a viser client sends first (its camera, 1280 x 760 canvas)."""
+    import msgspec.msgpack
+    from viser import _messages
+
+    cam = _messages.ViewerCameraMessage(
+        wxyz=(1.0, 0.0, 0.0, 0.0), position=(0.0, 1.8, 6.0), fov=0.9, near=0.01, far=100.0,
+        image_height=760, image_width=1280, look_at=(0.0, 1.8, 0.0), up_direction=(0.0, 1.0, 0.0),
+    )
+    return bytes(msgspec.msgpack.encode(cam.as_serializable_dict()))
+
+
+CAMERA_HELLO = _camera_hello()
+
+
 def test_viewer_reconnect_gets_its_view_back(crash: Crash, frames: list[bytes]) -> None:
     """The events websocket starts with a ``hello`` snapshot (the session as it is now and its
     live run), so a viewer that reconnects after missing events is current again; the viser
-    websocket (proxied at /viser) sends the whole scene again to a reconnecting client."""
+    websocket (proxied at /viser) sends a reconnecting client (from its first camera message)
+    its whole view again."""
     server = crash.srv
     with httpx.Client(base_url=server.url, timeout=30) as h:
         sid = h.post("/api/sessions", json={"name": "watched"}).json()["id"]
@@ -147,6 +163,7 @@ def test_viewer_reconnect_gets_its_view_back(crash: Crash, frames: list[bytes]) 
         for _ in range(2):
             with connect(f"{server.ws}/viser/s/{sid}/", subprotocols=[proto], max_size=None) as vw:  # type: ignore[list-item]
                 assert vw.subprotocol == proto
+                vw.send(CAMERA_HELLO)  # a browser's first camera message: from then on it has a view
                 got = [vw.recv(timeout=30)]  # the first message may wait for the viewer to start
                 with contextlib.suppress(TimeoutError):
                     while True:  # then the rest of the initial state, until the socket is quiet
