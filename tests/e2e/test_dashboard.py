@@ -203,6 +203,8 @@ def test_arrow_key_on_a_focused_slider_moves_the_slider_not_the_map(live_server:
         time.sleep(0.5)
         return first if len(first) >= 5 and rows() == first else None
 
+    # the server fits the camera to the canvas once the client has reported it: wait for that
+    page.wait_for_function("() => (window.__echotrackFitted || 0) >= 1", timeout=60_000)
     level = poll(settled, 30, "the map's grid drawn level")
     thumb.focus()
     page.keyboard.down("ArrowRight")  # held: viser's camera turns 0.1 deg per ms while held

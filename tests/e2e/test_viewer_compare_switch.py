@@ -62,6 +62,13 @@ def test_compare_overlay_labels_do_not_overlap_marker_and_seek(live_server: Live
     box.press("Enter")
     page.get_by_text(f"Frame {best['index']} of 0-").first.wait_for(timeout=60_000)
     roi = (0, 0, 1280 - 440, 800)  # the canvas left of the GUI panel (axis labels count in both)
+    # only the grid, axis labels and track labels: nothing else crosses a label's white box
+    for title in ("Raw frame (grayscale)", "PaTS bands (red/blue)", "Red-cluster boxes", "Occlusion boxes",
+                  "Candidate clusters", "Detections", "Trails", "Velocity arrows", "Predicted +1 s (95 % circle)"):
+        cb = page.locator(f'[id="{control_id(page, title)}"]')
+        if cb.is_checked():
+            cb.click()
+        poll(lambda cb=cb: not cb.is_checked(), 30, f"{title} off")
     # the viewer shows the newest run (B's twin, rid_b) as A; compare it with the sample's run
     counts: list[int] = []
 

@@ -75,6 +75,8 @@ class CameraMixin(ActionsMixin):
         with client.atomic():
             client.camera.position = pos  # position first: on a client camera it drags look_at along
             client.camera.look_at = look
+        # the page counts the fits (tests wait for the first before judging the camera)
+        self._run_js("window.__echotrackFitted = (window.__echotrackFitted || 0) + 1;")
         self.request_render()  # labels are laid out for the new scale
 
     def _push_plot_ranges(self) -> None:
