@@ -92,17 +92,79 @@ function renderLiveSources() {
   if (cur && opts.some((s) => String(s.id) === cur)) sel.value = cur;
 }
 
+// Viewers are kept warm: each session's viewer is its own iframe (its own viser client and view
+// state); switching shows the session's iframe and hides the others, so a session seen before
+// (or pre-loaded in the background) shows at once, where it was left. At most MAX_WARM iframes
+// live (the least recently shown is closed); the shown one has id="viewer".
+const MAX_WARM = 4;
+const warm = new Map(); // session id -> iframe, most recently shown last
+
+function viewerFrame(id) {
+  let frame = warm.get(id);
+  if (!frame) {
+    frame = document.createElement("iframe");
+    frame.className = "viewer";
+    frame.title = "EchoTrack viewer";
+    frame.dataset.sid = String(id);
+    frame.classList.add("off");
+    frame.src = `/viser/s/${id}/`;
+    $("#view").insertBefore(frame, $("#presenter-off"));
+    warm.set(id, frame);
+  }
+  return frame;
+}
+
+function dropViewer(id) {
+  const frame = warm.get(id);
+  if (!frame) return;
+  warm.delete(id);
+  frame.remove(); // its websocket closes: the server drops that viewer
+}
+
+function trimWarm(keep) {
+  for (const id of [...warm.keys()]) {
+    if (warm.size <= MAX_WARM) break;
+    if (id !== keep) dropViewer(id);
+  }
+}
+
 function selectSession(id) {
   state.selected = id;
   history.replaceState(null, "", `#session=${id}`);
-  const frame = $("#viewer");
-  const url = `/viser/s/${id}/`;
-  if (frame.getAttribute("src") !== url) frame.setAttribute("src", url);
-  frame.hidden = false;
+  const frame = viewerFrame(id);
+  warm.delete(id);
+  warm.set(id, frame); // most recently shown
+  for (const f of warm.values()) {
+    const shown = f === frame;
+    f.classList.toggle("off", !shown); // kept laid out (not display: none): it stays sized and connected
+    f.id = shown ? "viewer" : `viewer-${f.dataset.sid}`;
+  }
+  trimWarm(id);
+  showPresenter(false);
   $("#placeholder").hidden = true;
-  $("#open-viewer").href = url;
+  $("#open-viewer").href = `/viser/s/${id}/`;
   renderSessions();
+  prewarmSoon();
 }
+
+// Pre-load the viewers of the next sessions in the list, one at a time, once the shown one has
+// loaded (so the first switch to them is instant too).
+let prewarmTimer = null;
+function prewarmSoon() {
+  clearTimeout(prewarmTimer);
+  prewarmTimer = setTimeout(prewarm, 3000);
+}
+function prewarm() {
+  const shown = warm.get(state.selected);
+  if (shown && !shown.dataset.loaded) { prewarmSoon(); return; }
+  const next = state.sessions.find((s) => !warm.has(s.id) && s.frame_count > 0 && s.source !== "stream");
+  if (!next || warm.size >= MAX_WARM) return;
+  const frame = viewerFrame(next.id);
+  frame.addEventListener("load", prewarmSoon, { once: true });
+}
+document.addEventListener("load", (ev) => {
+  if (ev.target instanceof HTMLIFrameElement) ev.target.dataset.loaded = "1";
+}, true);
 
 $("#sessions").addEventListener("click", async (ev) => {
   const del = ev.target.closest("[data-del]");
@@ -113,7 +175,8 @@ $("#sessions").addEventListener("click", async (ev) => {
     if (!confirm(`Delete session "${s ? s.name : id}" and all its runs and labels?`)) return;
     try {
       await api(`/api/sessions/${id}`, { method: "DELETE" });
-      if (state.selected === id) { state.selected = null; $("#viewer").hidden = true; $("#viewer").removeAttribute("src"); }
+      dropViewer(id);
+      if (state.selected === id) state.selected = null;
       await refreshSessions();
     } catch (e) { alert(`Delete failed: ${e.message}`); }
     return;
@@ -151,6 +214,7 @@ $("#upload-form").addEventListener("submit", (ev) => {
       bar.value = 100;
       await refreshSessions();
       selectSession(out.session.id);
+      if (out.run) followRun(out.run.id, `Session "${out.session.name}": ${out.session.frame_count} frames.${warn}`);
     } else {
       let msg = xhr.statusText;
       try { const b = JSON.parse(xhr.responseText); msg = typeof b.detail === "string" ? b.detail : JSON.stringify(b.detail); } catch (_) { /* keep */ }
@@ -163,6 +227,26 @@ $("#upload-form").addEventListener("submit", (ev) => {
   bar.value = 0;
   xhr.send(form);
 });
+
+// The default run an upload starts: its progress in the upload bar and status line until done.
+async function followRun(rid, head) {
+  const status = $("#upload-status");
+  const bar = $("#upload-progress");
+  for (;;) {
+    let run;
+    try { run = await api(`/api/runs/${rid}`); } catch (e) { status.textContent = `${head}\nDefault run ${rid}: ${e.message}`; return; }
+    const pct = run.total ? Math.min(100, Math.round((100 * run.done) / run.total)) : 0;
+    bar.value = pct;
+    if (run.status === "done") { status.textContent = `${head}\nDefault run ${rid} done: shown in the viewer.`; bar.value = 100; refreshSessions(); return; }
+    if (run.status === "failed" || run.status === "cancelled") {
+      status.classList.add("err");
+      status.textContent = `${head}\nDefault run ${rid} ${run.status}${run.error ? ": " + run.error : ""}`;
+      return;
+    }
+    status.textContent = `${head}\nDefault run ${rid}: ${run.status} ${pct} % (${run.done}/${run.total || "?"} frames)`;
+    await new Promise((r) => setTimeout(r, 500));
+  }
+}
 
 // ---- live stream: replay a stored session's frames into a new session via POST frames
 async function startLive() {
@@ -285,6 +369,35 @@ async function endLiveRun(sid) {
 $("#live-start").addEventListener("click", startLive);
 $("#live-stop").addEventListener("click", () => stopLive());
 $("#toggle-side").addEventListener("click", () => $("#side").classList.toggle("hidden"));
+
+// ---- presenter mode and keys: the viewer (iframe) owns the state; this page hides its header
+// and side panel while the viewer says presenter mode is on, and forwards Space / Escape / P
+// pressed here (outside the iframe) to it
+function toViewer(key) {
+  const frame = $("#viewer");
+  if (!frame || !frame.contentWindow) return;
+  frame.contentWindow.postMessage({ echotrack: "key", key }, location.origin);
+}
+function showPresenter(on) {
+  document.body.classList.toggle("presenter", on);
+  $("#presenter-off").hidden = !on;
+}
+window.addEventListener("message", (ev) => {
+  if (ev.origin !== location.origin || !ev.data || ev.data.echotrack !== "presenter") return;
+  const frame = $("#viewer");
+  if (!frame || ev.source !== frame.contentWindow) return;
+  showPresenter(Boolean(ev.data.on));
+});
+$("#presenter-on").addEventListener("click", () => toViewer("p"));
+$("#presenter-off").addEventListener("click", () => { toViewer("escape"); showPresenter(false); });
+const PAGE_KEYS = { Space: "space", Escape: "escape", KeyP: "p" };
+document.addEventListener("keydown", (ev) => {
+  const key = PAGE_KEYS[ev.code];
+  if (!key || ev.ctrlKey || ev.metaKey || ev.altKey || ev.repeat) return;
+  if (key !== "escape" && ev.target.closest("input,textarea,select,button,a")) return;
+  if (key === "space") ev.preventDefault();
+  toViewer(key);
+});
 
 refreshHealth();
 refreshSessions();

@@ -22,3 +22,86 @@
     }
   });
 })();
+
+// EchoTrack: the keys the viser client has no use for, sent to this viewer's server side
+// (POST /viser/s/{sid}/clients/{cid}/key; the server sets window.__echotrack on connect):
+// Space plays / pauses, Escape leaves presenter mode, P toggles it. Not while typing in a
+// field or with the focus on a control that uses the key itself (a button's Space clicks it).
+(function () {
+  "use strict";
+  var KEYS = { Space: "space", Escape: "escape", KeyP: "p" };
+  var OWN =
+    'input,textarea,select,button,[contenteditable="true"],[role="slider"],[role="button"],' +
+    '[role="checkbox"],[role="combobox"],[role="option"],[role="tab"],[role="menuitem"]';
+  function send(key) {
+    var me = window.__echotrack;
+    if (!me) return false;
+    fetch("/viser/s/" + me.sid + "/clients/" + me.client + "/key?key=" + key, { method: "POST" });
+    return true;
+  }
+  window.__echotrackKey = send;
+  document.addEventListener("keydown", function (ev) {
+    var key = KEYS[ev.code];
+    if (!key || ev.ctrlKey || ev.metaKey || ev.altKey || ev.repeat) return;
+    var t = ev.target;
+    if (key !== "escape" && t instanceof Element && t.closest(OWN)) return;
+    if (send(key) && key === "space") ev.preventDefault();
+  });
+  // the landing page forwards the keys pressed while its own page has the focus
+  window.addEventListener("message", function (ev) {
+    if (ev.origin !== location.origin || !ev.data || ev.data.echotrack !== "key") return;
+    send(String(ev.data.key));
+  });
+})();
+
+// EchoTrack: the Metrics charts' current-frame marker and click-to-seek. The server sends each
+// chart's time range (window.__echotrackPlots, by chart title) and the frame shown
+// (window.__echotrackNow, s); a yellow line is drawn over each chart at that time, and a click
+// on a chart asks the server to show the frame at that time (POST .../seek).
+(function () {
+  "use strict";
+  window.__echotrackPlots = window.__echotrackPlots || {};
+  window.__echotrackNow = window.__echotrackNow == null ? null : window.__echotrackNow;
+  function charts() {
+    var out = [];
+    document.querySelectorAll(".uplot").forEach(function (u) {
+      var title = u.querySelector(".u-title");
+      var over = u.querySelector(".u-over");
+      if (title && over) out.push({ title: title.textContent, over: over });
+    });
+    return out;
+  }
+  function draw() {
+    charts().forEach(function (c) {
+      var r = window.__echotrackPlots[c.title];
+      var t = window.__echotrackNow;
+      var m = c.over.querySelector(".echotrack-now");
+      if (!r || t == null || !(r[1] > r[0])) {
+        if (m) m.remove();
+        return;
+      }
+      if (!m) {
+        m = document.createElement("div");
+        m.className = "echotrack-now";
+        m.style.cssText = "position:absolute;top:0;bottom:0;width:2px;margin-left:-1px;background:#ffd400;pointer-events:none;";
+        c.over.appendChild(m);
+      }
+      var f = Math.max(0, Math.min(1, (t - r[0]) / (r[1] - r[0])));
+      m.style.left = (100 * f).toFixed(3) + "%";
+      m.dataset.t = String(t);
+    });
+  }
+  window.__echotrackDraw = draw;
+  setInterval(draw, 500); // charts are re-created when their tab is opened again
+  document.addEventListener("click", function (ev) {
+    var over = ev.target instanceof Element ? ev.target.closest(".u-over") : null;
+    var me = window.__echotrack;
+    if (!over || !me) return;
+    var u = over.closest(".uplot");
+    var title = u ? u.querySelector(".u-title") : null;
+    if (!title || !window.__echotrackPlots[title.textContent]) return;
+    var b = over.getBoundingClientRect();
+    var f = Math.max(0, Math.min(1, (ev.clientX - b.left) / b.width));
+    fetch("/viser/s/" + me.sid + "/clients/" + me.client + "/seek?plot=" + encodeURIComponent(title.textContent) + "&fraction=" + f, { method: "POST" });
+  }, true);
+})();

@@ -82,6 +82,25 @@ class ServicesBackend:
             label = "unsure"
         self.services.set_label(rid, track_id, label)
 
+    def suggestions(self, rid: int) -> list[dict[str, Any]]:
+        """Labels carried to run ``rid`` from earlier labelled runs (every status)."""
+        return [s.model_dump(mode="json") for s in self.services.suggestions(rid)]
+
+    def accept_suggestions(self, rid: int, track_ids: list[int] | None = None) -> None:
+        self.services.accept_suggestions(rid, track_ids)
+
+    def start_autotune(self, sid: int, objective: str | None, trials: int) -> dict[str, Any]:
+        return dict(self.services.start_autotune(sid, objective=objective, trials=trials).model_dump(mode="json"))
+
+    def get_autotune(self, tid: int) -> dict[str, Any]:
+        return dict(self.services.get_autotune(tid).model_dump(mode="json"))
+
+    def cancel_autotune(self, tid: int) -> dict[str, Any]:
+        return dict(self.services.cancel_autotune(tid).model_dump(mode="json"))
+
+    def apply_autotune(self, tid: int) -> dict[str, Any]:
+        return dict(self.services.apply_autotune(tid).model_dump(mode="json"))
+
     def metrics(self, rid: int) -> dict[str, Any]:
         return dict(self.services.metrics(rid).model_dump(mode="json"))
 
@@ -152,7 +171,14 @@ class VizHub:
     def replay_html(self, sid: int, start: int = 0, stop: int | None = None, max_width: int = 300) -> str:
         from app.viz.replay import replay_html
 
-        return replay_html(self.viewer(sid), start, stop, max_width)
+        view = self.viewer(sid).newest_view()
+        if view is not None:  # the run and layers a browser shows
+            return replay_html(view, start, stop, max_width)
+        scratch = SessionViewer(self.backend, sid, host=self.host, serve_clients=False)
+        try:  # nobody is watching: the session's default run on a private server
+            return replay_html(scratch.open_view(), start, stop, max_width)
+        finally:
+            scratch.close()
 
     def _on_event(self, ev: Event) -> None:
         if ev.session_id is None:

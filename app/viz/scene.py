@@ -2,8 +2,8 @@
 
 `SceneLayers` owns one handle per layer under ``/map/...``; `update` sets the image, segments,
 points, arrows and labels of one frame inside one ``atomic()`` batch, and `set_visible`
-toggles layers. It works on a server-wide `viser.SceneApi`, so every viewer of a session sees
-the same scene.
+toggles layers. It writes to one scope: a client's own scene (``client.scene``: that browser
+only) or a whole server's (the replay's scratch server).
 """
 
 from __future__ import annotations
@@ -39,8 +39,16 @@ SEGMENT_LAYER = {
     "predictions": "predictions",
     "ground_truth": "ground_truth",
     "selected": "ids",
+    "label_leaders": "ids",
+    "compare_trails": "trails",
 }
-POINT_LAYER = {"detections": "detections", "predictions": "predictions", "ground_truth": "ground_truth"}
+POINT_LAYER = {
+    "detections": "detections",
+    "predictions": "predictions",
+    "ground_truth": "ground_truth",
+    "compare": "ids",
+    "compare_a": "ids",
+}
 SEGMENT_THICKNESS = {
     "red_boxes": 0.015,
     "occlusion": 0.012,
@@ -49,6 +57,8 @@ SEGMENT_THICKNESS = {
     "predictions": 0.015,
     "ground_truth": 0.012,
     "selected": 0.03,
+    "label_leaders": 0.008,
+    "compare_trails": 0.03,
 }
 
 
@@ -72,12 +82,12 @@ def fit_camera(
 
     ``fov`` is the vertical field of view (rad). The camera looks straight down (-z).
     """
-    x0, x1 = sensor.fov_x[0] - 0.55, sensor.fov_x[1] + 0.25
+    x0, x1 = sensor.fov_x[0] - 0.45, sensor.fov_x[1] + 0.2
     y0, y1 = -0.4, sensor.fov_y[1] + 0.35
     aspect = max(width_px, 1) / max(height_px, 1)
     usable = max(0.35, (width_px - panel_px) / max(width_px, 1))
     tan2 = 2.0 * math.tan(fov / 2.0)
-    d = max((x1 - x0) / (usable * tan2 * aspect), (y1 - y0) / tan2) * 1.04
+    d = max((x1 - x0) / (usable * tan2 * aspect), (y1 - y0) / tan2) * 1.02
     visible_w = d * tan2 * aspect
     cx = (x0 + x1) / 2 + (1.0 - usable) / 2 * visible_w
     cy = (y0 + y1) / 2
@@ -90,8 +100,8 @@ _UNSET = object()
 class SceneLayers:
     """The map scene of one session: static decorations plus per-frame layer handles."""
 
-    def __init__(self, server: viser.ViserServer, sensor: SensorConfig, jpeg_quality: int = 85):
-        self.server = server
+    def __init__(self, server: viser.ViserServer | viser.ClientHandle, sensor: SensorConfig, jpeg_quality: int = 85):
+        self.server = server  # the scope written to: a whole server, or one client
         self.scene = server.scene
         self.sensor = sensor
         self.visible: set[str] = set(DEFAULT_ON)
@@ -213,7 +223,7 @@ class SceneLayers:
                 f"/map/layers/pts_{key}",
                 pts.points,
                 pts.colors,
-                point_size=0.09 if key != "detections" else 0.07,
+                point_size={"detections": 0.07, "compare": 0.14, "compare_a": 0.14}.get(key, 0.09),
                 point_shape="circle",
                 point_shading="flat",
                 precision="float32",

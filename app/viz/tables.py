@@ -109,9 +109,15 @@ def label_counts(rows: Sequence[TrackRow]) -> dict[str, int]:
     return out
 
 
+#: the labelled noise-ID share as the dashboard states it (one definition, the backend's
+#: ``labelled_noise_share`` of ``/api/runs/{rid}/metrics``)
+NOISE_SHARE_DEFINITION = "noise / (pedestrian + noise) labelled track IDs; unsure and unlabelled not counted"
+
+
 def noise_share(counts: Mapping[str, int]) -> float | None:
-    """Share of labelled tracks marked noise (None when nothing is labelled)."""
-    labelled = counts.get("pedestrian", 0) + counts.get("noise", 0) + counts.get("unsure", 0)
+    """The labelled noise-ID share: noise / (pedestrian + noise) labelled tracks (None when no
+    track is labelled pedestrian or noise); the backend's ``labelled_noise_share``."""
+    labelled = counts.get("pedestrian", 0) + counts.get("noise", 0)
     return counts.get("noise", 0) / labelled if labelled else None
 
 
@@ -246,11 +252,12 @@ def metrics_md(m: Mapping[str, Any] | None) -> str:
     out: list[str] = []
     c = m.get("counts") or {}
     if c:
-        share = c.get("noise_id_share")
+        share = c.get("labelled_noise_share", c.get("noise_id_share"))
         out.append(
             f"**Labels:** {c.get('tracks', 0)} tracks · {c.get('pedestrian', 0)} pedestrian · "
             f"{c.get('noise', 0)} noise · {c.get('unsure', 0)} unsure · {c.get('unlabelled', 0)} unlabelled · "
-            f"noise-ID share {fmt(share * 100 if isinstance(share, float) else None, 1)} %"
+            f"labelled noise-ID share {fmt(share * 100 if isinstance(share, float) else None, 1)} % "
+            f"({NOISE_SHARE_DEFINITION})"
         )
     pred = m.get("prediction")
     out.append("\n**Prediction (+1 s) on pedestrian-labelled tracks**")
@@ -274,3 +281,17 @@ def metrics_md(m: Mapping[str, Any] | None) -> str:
     if m.get("tracking_note"):
         out.append(f"\n_{m['tracking_note']}_")
     return "\n".join(out)
+
+
+#: the "Mark as" button of the selected track's current label carries this mark
+CURRENT_MARK = "✓ "
+
+
+def label_buttons(current: str | None) -> tuple[str, ...]:
+    """The "Mark as" buttons, the selected track's current label marked (``✓ noise``)."""
+    return tuple(f"{CURRENT_MARK}{lab}" if lab == current else lab for lab in LABELS)
+
+
+def label_of_button(value: str) -> str:
+    """The label a "Mark as" button stands for (its current-label mark dropped)."""
+    return value[len(CURRENT_MARK):] if value.startswith(CURRENT_MARK) else value

@@ -224,6 +224,8 @@ def test_arrow_key_on_a_focused_slider_moves_the_slider_not_the_map(live_server:
         animation_frames(page, HOLD_FRAMES)
         return first if len(first) >= 3 and rows() == first else None
 
+    # the server fits the camera to the canvas once the client has reported it: wait for that
+    page.wait_for_function("() => (window.__echotrackFitted || 0) >= 1", timeout=60_000)
     poll(settled, 90, "the map's grid drawn level")
     thumb.focus()
     # held: viser's camera turns 0.1 deg per ms while held, moved on each animation frame; the

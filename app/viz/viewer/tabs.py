@@ -10,20 +10,21 @@ import viser
 import viser.uplot
 
 from app.viz import draw, params_ui, tables
-from app.viz.viewer.actions import ActionsMixin
+from app.viz.viewer.autotune import AutotuneMixin
 from app.viz.viewer.base import (
     LEGEND,
     NONE_OPT,
     SERVER_PATH_PARAMS,
     SPEEDS,
 )
+from app.viz.viewer.panels import COUNTS_TITLE, ERROR_TITLE
 
 
-class TabsMixin(ActionsMixin):
+class TabsMixin(AutotuneMixin):
     """Building the tabs (their callbacks call the actions)."""
 
     def _build_gui(self) -> None:
-        gui = self.server.gui
+        gui = self.target.gui
         n = max(1, len(self.times))
         tabs = gui.add_tab_group()
 
@@ -36,10 +37,18 @@ class TabsMixin(ActionsMixin):
             self.gui_loop = gui.add_checkbox("Loop", initial_value=True)
             self.gui_follow = gui.add_checkbox("Follow live stream", initial_value=True)
             self.gui_run = gui.add_dropdown("Run shown", (NONE_OPT,), initial_value=NONE_OPT)
+            self.gui_compare_run = gui.add_dropdown(
+                "Compare with (B)", (NONE_OPT,), initial_value=NONE_OPT,
+                hint="Overlay another run at the same frame: A (run shown) amber, B sky blue; metrics side by side in Metrics.",
+            )
             with gui.add_folder("Layers"):
                 self.gui_layers: dict[str, viser.GuiCheckboxHandle] = {}
                 for key in draw.ALL_LAYERS:
-                    self.gui_layers[key] = gui.add_checkbox(draw.LAYER_TITLES[key], initial_value=key in draw.DEFAULT_ON)
+                    # the Ground truth layer only for a session that has ground truth
+                    shown = key != "ground_truth" or bool(self.session.gt_tracks)
+                    self.gui_layers[key] = gui.add_checkbox(
+                        draw.LAYER_TITLES[key], initial_value=key in draw.DEFAULT_ON, visible=shown
+                    )
                 self.gui_trail = gui.add_slider("Trail length (s)", min=0.5, max=20.0, step=0.5, initial_value=3.0)
             gui.add_markdown(LEGEND)
 
@@ -82,6 +91,14 @@ class TabsMixin(ActionsMixin):
             rid = int(self.gui_run.value.split()[1])
             threading.Thread(target=self.show_run, args=(rid,), daemon=True).start()
 
+        @self.gui_compare_run.on_update
+        def _(ev: viser.GuiEvent) -> None:
+            if self._suppress or ev.client is None:
+                return
+            v = self.gui_compare_run.value
+            rid = None if v == NONE_OPT else int(v.split()[1])
+            threading.Thread(target=self.set_compare, args=(rid,), daemon=True).start()
+
         for cb in self.gui_layers.values():
             cb.on_update(self._on_layer_toggle_event)
 
@@ -107,8 +124,10 @@ class TabsMixin(ActionsMixin):
             with gui.add_folder("Presets"):
                 self.gui_preset_name = gui.add_text("Preset name", initial_value="my-preset")
                 save_preset = gui.add_button("Save preset")
+                self.gui_preset_status = gui.add_markdown("")
                 self.gui_preset_list = gui.add_dropdown("Saved presets", (NONE_OPT,), initial_value=NONE_OPT)
                 load_preset = gui.add_button("Load preset")
+            self._build_autotune(gui)
             with gui.add_folder("Site exclusion mask"):
                 gui.add_markdown("Derived from the noise map: pixels active in more than the threshold share of frames.")
                 self.gui_excl = gui.add_slider("Activity threshold", min=0.05, max=1.0, step=0.01, initial_value=0.5)
@@ -128,10 +147,7 @@ class TabsMixin(ActionsMixin):
 
         @save_preset.on_click
         def _(ev: viser.GuiEvent) -> None:
-            name = self.gui_preset_name.value.strip()
-            if name:
-                self.backend.save_preset(name, self.params)
-                self._refresh_presets(select=name)
+            self.save_preset(self.gui_preset_name.value)
 
         @load_preset.on_click
         def _(ev: viser.GuiEvent) -> None:
@@ -164,9 +180,12 @@ class TabsMixin(ActionsMixin):
             self.gui_unlabelled = gui.add_checkbox("Only unlabelled", initial_value=False)
             self.gui_track_info = gui.add_markdown("_Select a track (click it in the map or pick it here)._")
             self.gui_label_buttons = gui.add_button_group("Mark as", tables.LABELS)
+            self.gui_accept_one = gui.add_button("Accept carried label", icon=viser.Icon.CHECK, visible=False)
             clear = gui.add_button("Clear label")
             nxt = gui.add_button("Next unlabelled ▶")
             goto = gui.add_button("Jump to its first frame")
+            self.gui_carried = gui.add_markdown("")
+            self.gui_accept_all = gui.add_button("Accept all carried labels", icon=viser.Icon.CHECKS, visible=False)
             self.gui_export = gui.add_markdown("")
             with gui.add_folder("All tracks", expand_by_default=True):
                 self.gui_track_table = gui.add_markdown("")
@@ -191,7 +210,16 @@ class TabsMixin(ActionsMixin):
         @self.gui_label_buttons.on_click
         def _(ev: viser.GuiEvent) -> None:
             if self.selected is not None:
-                self.set_label(self.selected, self.gui_label_buttons.value)
+                self.set_label(self.selected, tables.label_of_button(self.gui_label_buttons.value))
+
+        @self.gui_accept_one.on_click
+        def _(ev: viser.GuiEvent) -> None:
+            if self.selected is not None:
+                self.accept_carried([self.selected])
+
+        @self.gui_accept_all.on_click
+        def _(ev: viser.GuiEvent) -> None:
+            self.accept_carried(None)
 
         @clear.on_click
         def _(ev: viser.GuiEvent) -> None:
@@ -219,7 +247,7 @@ class TabsMixin(ActionsMixin):
                     viser.uplot.Series(label="detections", stroke="#ffffff", width=1),
                     viser.uplot.Series(label="tracks", stroke="#ff9f1c", width=2),
                 ),
-                title="Per-frame counts",
+                title=COUNTS_TITLE,
                 scales={"x": {"time": False}},
                 aspect=2.0,
             )
@@ -229,11 +257,12 @@ class TabsMixin(ActionsMixin):
                     viser.uplot.Series(label="t (s)"),
                     viser.uplot.Series(label="+1 s error (m)", stroke="#ff00ff", width=2, spanGaps=False),
                 ),
-                title="Prediction error over time (+1 s, m)",
+                title=ERROR_TITLE,
                 scales={"x": {"time": False}},
                 aspect=2.0,
             )
             self.gui_metrics = gui.add_markdown("")
+            self.gui_ab_metrics = gui.add_markdown("")
 
         # ---- Demo tab
         with tabs.add_tab("Demo", viser.Icon.PRESENTATION):
@@ -249,6 +278,8 @@ class TabsMixin(ActionsMixin):
 
         @self.gui_presenter.on_update
         def _(ev: viser.GuiEvent) -> None:
+            if self._suppress:
+                return
             self.set_presenter(bool(self.gui_presenter.value))
 
         @export.on_click
