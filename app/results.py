@@ -86,7 +86,11 @@ def frame_result_dict(r: FrameResult) -> dict[str, Any]:
             for tr in r.tracks
         ],
         "predictions": [
-            {"track_id": int(p.track_id), "x": float(p.x), "y": float(p.y), "horizon_s": float(p.horizon_s)}
+            {
+                "track_id": int(p.track_id), "x": float(p.x), "y": float(p.y), "horizon_s": float(p.horizon_s),
+                # per-axis 1-sigma spread of the forecast (m), None when the predictor gives none
+                "sigma_m": None if p.sigma_m is None else float(p.sigma_m),
+            }
             for p in sorted(r.predictions.values(), key=lambda p: p.track_id)
         ],
         "timings_ms": {k: float(v) for k, v in r.timings_ms.items()},

@@ -131,6 +131,9 @@ class PredictionOut(_Out):
     x: float
     y: float
     horizon_s: float
+    #: per-axis 1-sigma spread of the forecast in metres (the dashboard draws 2.45 sigma, about
+    #: 95 %); None when the predictor gives none (cv, kalman, stay, the LSTMs)
+    sigma_m: float | None = None
 
 
 class FrameResultOut(_Out):
