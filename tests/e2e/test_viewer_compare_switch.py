@@ -64,7 +64,8 @@ def test_compare_overlay_labels_do_not_overlap_marker_and_seek(live_server: Live
     roi = (0, 0, 1280 - 440, 800)  # the canvas left of the GUI panel (axis labels count in both)
     # only the grid, axis labels and track labels: nothing else crosses a label's white box
     for title in ("Raw frame (grayscale)", "PaTS bands (red/blue)", "Red-cluster boxes", "Occlusion boxes",
-                  "Candidate clusters", "Detections", "Trails", "Velocity arrows", "Predicted +1 s (95 % circle)"):
+                  "Candidate clusters", "Detections", "Trails", "Velocity arrows", "Predicted +1 s (95 % circle)",
+                  "Ground truth"):
         cb = page.locator(f'[id="{control_id(page, title)}"]')
         if cb.is_checked():
             cb.click()
