@@ -32,6 +32,7 @@ from app.services import BadInput
 
 if TYPE_CHECKING:
     from app.viz.hub import VizHub
+    from app.viz.viewer import ClientView
 
 log = logging.getLogger(__name__)
 
@@ -62,6 +63,17 @@ def _hub(conn: Request | WebSocket) -> VizHub:
     if hub is None:
         raise HTTPException(503, "the viewer is not running")
     return hub  # type: ignore[no-any-return]
+
+
+async def _client_view(request: Request, sid: int, cid: int) -> ClientView:
+    """The connected viewer ``cid`` of session ``sid``; 404 naming what is unknown."""
+    hub = _hub(request)
+    if not await run_in_threadpool(hub.session_exists, sid):
+        raise HTTPException(404, f"session {sid} not found")
+    view = (await run_in_threadpool(hub.viewer, sid)).view_of(cid)
+    if view is None:
+        raise HTTPException(404, f"viewer {cid} of session {sid} not connected")
+    return view
 
 
 def make_router() -> APIRouter:
@@ -142,12 +154,7 @@ def make_router() -> APIRouter:
     async def viser_key(request: Request, sid: int, cid: int, key: Annotated[str, Query(max_length=16)]) -> dict[str, str]:
         """What the viewer page sends for the keys the viser client does not know: ``space``
         plays / pauses, ``escape`` leaves presenter mode, ``p`` toggles it (that viewer only)."""
-        hub = _hub(request)
-        if not await run_in_threadpool(hub.session_exists, sid):
-            raise HTTPException(404, f"session {sid} not found")
-        view = (await run_in_threadpool(hub.viewer, sid)).view_of(cid)
-        if view is None:
-            raise HTTPException(404, f"viewer {cid} of session {sid} not connected")
+        view = await _client_view(request, sid, cid)
         try:
             done = await run_in_threadpool(view.on_key, key.lower())
         except ValueError as exc:
@@ -162,12 +169,7 @@ def make_router() -> APIRouter:
         request: Request, sid: int, cid: int, plot: Annotated[str, Query(max_length=200)], fraction: float
     ) -> dict[str, int]:
         """``fraction`` (0-1) of the chart's width, left to right = its time axis."""
-        hub = _hub(request)
-        if not await run_in_threadpool(hub.session_exists, sid):
-            raise HTTPException(404, f"session {sid} not found")
-        view = (await run_in_threadpool(hub.viewer, sid)).view_of(cid)
-        if view is None:
-            raise HTTPException(404, f"viewer {cid} of session {sid} not connected")
+        view = await _client_view(request, sid, cid)
         try:
             index = await run_in_threadpool(view.seek_plot, plot, fraction)
         except ValueError as exc:
