@@ -36,6 +36,7 @@ class LiveServer:
     session_id: int
     run_id: int
     client: httpx.Client
+    app: Any  # the FastAPI app (in this process): tests read server-side viewer state from app.state.viz
 
     def get(self, path: str, **kw: Any) -> Any:
         r = self.client.get(self.url + path, **kw)
@@ -83,7 +84,7 @@ def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer
             raise RuntimeError("the sample run did not finish")
         time.sleep(0.1)
     try:
-        yield LiveServer(url=url, session_id=sid, run_id=rid, client=client)
+        yield LiveServer(url=url, session_id=sid, run_id=rid, client=client, app=app)
     finally:
         server.should_exit = True
         thread.join(timeout=15)

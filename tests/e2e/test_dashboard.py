@@ -170,18 +170,6 @@ def test_threshold_slider_changes_params_and_starts_rerun(live_server: LiveServe
     screenshot(page, "tune_rerun")
 
 
-def grid_rows(png: bytes, box: tuple[int, int, int, int]) -> tuple[int, ...]:
-    """Rows of the screenshot inside ``box`` (x0, y0, x1, y1) crossed by a horizontal grid line
-    of the map: >= 150 light-grey pixels. Top-down, the 0.5 m grid gives one row per line;
-    once the camera turns, the lines slant and no row has that many. Track labels, overlays
-    and the grey frame image do not make such rows, so a redraw of the frame changes nothing."""
-    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(np.int32)
-    x0, y0, x1, y1 = box
-    r, g, b = (img[y0:y1, x0:x1, k] for k in range(3))
-    grey = (r > 110) & (g > 110) & (b > 110) & (abs(r - g) < 20) & (abs(g - b) < 20)
-    return tuple(int(y) for y in np.flatnonzero(grey.sum(axis=1) >= 150))
-
-
 HOLD_FRAMES = 30  # animation frames a key is held (0.5 s at 60 Hz: the camera would turn ~50 deg)
 
 
@@ -200,52 +188,61 @@ def animation_frames(page: Any, n: int, timeout_s: float = 30.0) -> None:
     assert done, f"the page drew fewer than {n} animation frames in {timeout_s} s"
 
 
+def client_view(live_server: LiveServer, page: Any) -> Any:
+    """The server side of this page's viewer (its `ClientView`), found by the client id the
+    server gave the page (``window.__echotrack``)."""
+    me = poll(lambda: page.evaluate("() => window.__echotrack || null"), 60, "the page's client id")
+    viewer = live_server.app.state.viz.viewer(int(me["sid"]))
+    return poll(lambda: viewer.view_of(int(me["client"])), 60, "the page's view on the server")
+
+
+def turned_deg(a: Any, b: Any) -> float:
+    """Angle (deg) between two camera orientations given as wxyz quaternions."""
+    dot = abs(float(np.dot(np.asarray(a, dtype=float), np.asarray(b, dtype=float))))
+    return float(np.degrees(2.0 * np.arccos(min(1.0, dot))))
+
+
 def test_arrow_key_on_a_focused_slider_moves_the_slider_not_the_map(live_server: LiveServer, open_browser: Callable[..., Any]) -> None:
     """viser 1.1.1's client turns the camera on the arrow keys unless the focus is in an
     <input>; a slider thumb is a <div role="slider">, so ArrowRight on a focused slider used to
-    move the slider *and* turn the map (no grid line stayed level). static/viser_keys.js stops
-    camera keys whose target is a GUI widget."""
+    move the slider *and* turn the map. static/viser_keys.js stops camera keys whose target is a
+    GUI widget. The camera is judged by the orientation the browser reports to the server (its
+    wxyz quaternion), not by pixels: a turn by a multiple of 90 deg leaves a square grid level."""
     page = open_browser()
     page.goto(f"{live_server.url}/viser/s/{live_server.session_id}/")
     wait_viewer(page)
     dismiss_notice(page)
+    view = client_view(live_server, page)
+    camera = view.client.camera
     thumb = page.locator(f'[id="{control_id(page, "Trail length (s)")}"] [role=slider]')
     value = float(thumb.get_attribute("aria-valuenow"))
-    roi = (10, 10, 840, 740)  # the map, left of the GUI panel (1280 x 760 viewport)
-
-    def rows() -> tuple[int, ...]:
-        return grid_rows(page.screenshot(), roi)
-
-    def level() -> bool:  # >= 3 horizontal grid lines in the box; a turned camera leaves none
-        return len(rows()) >= 3
-
-    def settled() -> tuple[int, ...] | None:  # the initial top-down camera, drawn twice alike
-        first = rows()
-        animation_frames(page, HOLD_FRAMES)
-        return first if len(first) >= 3 and rows() == first else None
-
     # the server fits the camera to the canvas once the client has reported it: wait for that
     page.wait_for_function("() => (window.__echotrackFitted || 0) >= 1", timeout=60_000)
-    poll(settled, 90, "the map's grid drawn level")
+    start = np.array(camera.wxyz, dtype=float)
+    pause = page.get_by_role("button", name="Pause", exact=True).first
+
     thumb.focus()
-    # held: viser's camera turns 0.1 deg per ms while held, moved on each animation frame; the
-    # hold and the look after it are counted in frames the page drew, not in seconds, so a
-    # slow machine holds and looks just as many render loops
+    # held for as many frames as the page draws (viser turns the camera 0.1 deg per ms held)
     page.keyboard.down("ArrowRight")
     animation_frames(page, HOLD_FRAMES)
     page.keyboard.up("ArrowRight")
     assert float(thumb.get_attribute("aria-valuenow")) == value + 0.5  # one slider step
-    animation_frames(page, HOLD_FRAMES)  # any turn the hold caused is drawn by now
-    # still level (the lines may have moved: the viewer's camera fit to the session can land
-    # late and zoom, which keeps them horizontal; a turn does not)
-    assert level(), f"the map turned while the slider had the focus (grid rows {rows()})"
-    # anywhere else (here a button just clicked, which keeps the focus) the same hold turns it
-    page.get_by_role("button", name="Pause", exact=True).first.click()
+    animation_frames(page, HOLD_FRAMES)  # a turn the hold caused is drawn and sent by now
+    # a GUI message after it: once the server has it, every camera message sent before it has
+    # arrived too (one websocket, in order)
+    clicks: list[Any] = []
+    view.gui_play.on_click(clicks.append)
+    pause.click()
+    poll(lambda: clicks, 30, "the Pause click to reach the server")
+    assert turned_deg(camera.wxyz, start) < 0.5, f"the map turned {turned_deg(camera.wxyz, start):.1f} deg while the slider had the focus"
+
+    # anywhere else (here the button just clicked, which keeps the focus) the same key turns it
     assert page.evaluate("document.activeElement.tagName") == "BUTTON"
     page.keyboard.down("ArrowRight")
-    animation_frames(page, HOLD_FRAMES)
-    page.keyboard.up("ArrowRight")
-    poll(lambda: not rows(), 10, "the camera to turn on ArrowRight with the focus on a button")
+    try:
+        poll(lambda: turned_deg(camera.wxyz, start) > 2.0, 60, "the camera to turn on ArrowRight with the focus on a button", step=0.05)
+    finally:
+        page.keyboard.up("ArrowRight")
 
 
 def start_stream(page: Any, source: int, rate: float) -> None:

@@ -37,5 +37,15 @@ def open_viewer(backend: Any, sid: int) -> Any:
 
     session = SessionViewer(backend, sid, serve_clients=False)
     view = session.open_view()
-    view.close = session.close  # type: ignore[method-assign]
+    close_view = view.close
+    closed: list[bool] = []
+
+    def close() -> None:  # the view first (its render thread ends), then the session viewer,
+        if closed:  # whose own close calls this one again for its views
+            return
+        closed.append(True)
+        close_view()
+        session.close()
+
+    view.close = close  # type: ignore[method-assign]
     return view

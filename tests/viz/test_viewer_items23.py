@@ -160,7 +160,11 @@ def test_autotune_controls_start_follow_and_apply(one_run: tuple[Services, int, 
         assert view.gui_at_progress.value == 100.0
         view.apply_autotune()
         assert f"autotune-{view.autotune_id}" in [p.name for p in svc.list_presets()]
-        assert view.pending_run_id is not None and view.gui_at_status.content.startswith("Best params saved as preset")
+        assert view.pending_run_id is not None
+        # the apply's own line, or the job's line once its "applied" event has come in
+        status = view.gui_at_status.content
+        name = f"autotune-{view.autotune_id}"
+        assert status.startswith(f"Best params saved as preset **{name}**") or f"Applied as preset **{name}** (run {view.pending_run_id})" in status, status
         svc.wait_run(view.pending_run_id)
         wait_for(lambda: view.run_id == svc.get_autotune(view.autotune_id or 0).applied_run_id, "the applied run shown", 60)
     finally:

@@ -105,6 +105,7 @@ class SessionViewer(SessionCore):
         super().__init__(backend, sid, host)
         self._views: dict[int, ClientView] = {}
         self._views_lock = threading.Lock()
+        self._stopping = False  # set (under the lock) when close starts: no view is added after
         if serve_clients:
             self.server.on_client_connect(self._on_connect)
             self.server.on_client_disconnect(self._on_disconnect)
@@ -115,11 +116,16 @@ class SessionViewer(SessionCore):
         try:
             view = ClientView(self, client)
         except Exception:  # noqa: BLE001 - a client gone while its view was built
+            if self._stopping:  # the viewer (and maybe the services) closed meanwhile
+                log.debug("viewer %s: view of client %s not built: closing", self.sid, client.client_id)
+                return
             log.exception("viewer %s: building the view of client %s failed", self.sid, client.client_id)
             return
         with self._views_lock:
-            self._views[client.client_id] = view
-        if self._closed:
+            stopping = self._stopping
+            if not stopping:
+                self._views[client.client_id] = view
+        if stopping:  # the viewer closed while this view was built: nobody else will close it
             view.close()
 
     def _on_disconnect(self, client: viser.ClientHandle) -> None:
@@ -148,7 +154,10 @@ class SessionViewer(SessionCore):
         return views[-1] if views else None
 
     def close(self) -> None:
+        """Close every view (their render threads end before the services they read close),
+        then the session's server."""
         with self._views_lock:
+            self._stopping = True
             views = list(self._views.values())
             self._views.clear()
         for v in views:
