@@ -81,15 +81,19 @@ def serve(argv: Sequence[str]) -> int:
         server.run()
     except KeyboardInterrupt:
         # uvicorn shuts down gracefully on Ctrl-C / SIGINT (runs stopped, database closed),
-        # then raises the signal again: a stop asked for, not a crash to show a traceback for.
-        # A second Ctrl-C during that shutdown forces the exit and skips it.
+        # then raises the signal again, which asyncio turns into KeyboardInterrupt or not
+        # depending on where its task is: either way a stop asked for, not a crash to show a
+        # traceback for. A second Ctrl-C during that shutdown forces the exit and skips it.
         if server.force_exit:
             print("EchoTrack: forced stop (shutdown skipped: runs in flight resume or are "
                   "marked interrupted on the next start)", flush=True)
             return 130
-        print("EchoTrack: stopped", flush=True)
     finally:
         trimmer.stop()
+    if not server.started:  # e.g. the port is taken: uvicorn has logged why
+        print("error: the server did not start (the reason is logged above)", file=sys.stderr)
+        return 3
+    print("EchoTrack: stopped", flush=True)
     return 0
 
 
