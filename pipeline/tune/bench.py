@@ -4,10 +4,11 @@
   workers (no pruning, so every trial runs every session; the Ray start-up is timed apart).
 - ``batch``: sessions per minute of ``batch`` over ``--batch-sessions`` sessions, the in-process
   serial loop vs a local Ray.
-- ``heldout``: simulated sessions rendered into ``--work`` (kept, re-used): a study of
-  ``--trials`` trials on the training seeds from the package defaults (or ``--base PROFILE``), then the defaults, the
-  bundled ``tracking_tuned`` profile and the tuned params scored on held-out seeds (HOTA,
-  IDF1, noise-ID share, objective).
+- ``heldout``: simulated sessions rendered into ``--work`` (kept and re-used per simulator
+  version): a fresh study of ``--trials`` trials on the training seeds from the package
+  defaults (or ``--base PROFILE|FILE``, optionally within ``--space``), then the defaults, the
+  ``dissertation`` preset, the base and the tuned params scored on the training and the
+  held-out seeds (objective, HOTA, IDF1, noise-ID share).
 
 Prints one JSON object (``--json``) or a table; wall-clock figures depend on the machine's load.
 """
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 import time
 from pathlib import Path
@@ -84,12 +86,14 @@ def bench_batch(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _render(work: Path, sets: tuple[tuple[str, int], ...], seconds: float) -> list[str]:
+    """Render (or re-use) one session per (scene, seed) under ``work/sim``; the folder name
+    carries the simulator version, so sessions of another simulator are never re-used."""
     from pipeline.sim.scenes import load_scene
-    from pipeline.sim.session import simulate_session
+    from pipeline.sim.session import SIMULATOR_VERSION, simulate_session
 
     out = []
     for scene, seed in sets:
-        d = work / "sim" / f"{scene}_s{seed}_{seconds:g}s"
+        d = work / "sim" / f"{scene}_s{seed}_{seconds:g}s_v{SIMULATOR_VERSION}"
         if not (d / "ground_truth.csv").is_file():
             simulate_session(load_scene(scene), seconds, seed, d)
         out.append(str(d))
@@ -97,6 +101,8 @@ def _render(work: Path, sets: tuple[tuple[str, int], ...], seconds: float) -> li
 
 
 def _score(params: Params, sessions: list[str]) -> dict[str, Any]:
+    """Mean objective (the study's: HOTA - 0.5 x noise-ID share), HOTA, IDF1 and noise-ID
+    share of ``params`` over ``sessions``, plus HOTA per session."""
     from pipeline.tune.objective import ObjectiveConfig, SessionTarget, evaluate_session
 
     cfg = ObjectiveConfig()
@@ -111,35 +117,58 @@ def _score(params: Params, sessions: list[str]) -> dict[str, Any]:
     }
 
 
+def _slug(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9]+", "-", text.replace("*", "all")).strip("-")
+
+
 def bench_heldout(args: argparse.Namespace) -> dict[str, Any]:
-    from pipeline.detect.profiles import load_profile
+    """A fresh study on the training seeds from ``--base`` (a bundled profile name or a params
+    file, default the package defaults), then the defaults, the ``dissertation`` preset, the
+    base (when it is neither) and the study's best params scored on the training and the
+    held-out seeds."""
+    import shutil
+
+    from pipeline.detect.profiles import load_params_arg, load_profile
     from pipeline.tune.study import TuneJob, run_tuning
 
     work = Path(args.work)
-    train = _render(work, TRAIN, args.seconds)
-    held = _render(work, HELDOUT, args.seconds)
-    base = Params() if args.base is None else load_profile(args.base)
-    name = "heldout_study" if args.base is None else f"heldout_study_{args.base}"
+    train = _render(work, TRAIN[: args.scenes], args.seconds)
+    held = _render(work, HELDOUT[: args.scenes], args.seconds)
+    base_name = "defaults" if args.base is None else str(args.base)
+    base = Params() if args.base is None else load_params_arg(args.base)
+    name = "heldout_study_" + _slug(Path(base_name).stem)
     if args.space:
-        name += "_" + "_".join(s.replace("*", "all").replace(".", "-") for s in args.space)
-    job = TuneJob(sessions=tuple(train), out_dir=str(work / name), trials=args.trials, seed=args.seed,
+        name += "_" + "_".join(_slug(s) for s in args.space)
+    out_dir = work / name
+    shutil.rmtree(out_dir, ignore_errors=True)  # a kept study would be continued, not re-run
+    job = TuneJob(sessions=tuple(train), out_dir=str(out_dir), trials=args.trials, seed=args.seed,
                   ray=args.ray, workers=args.workers, base_params=base, include=tuple(args.space))
     t0 = time.perf_counter()
     res = run_tuning(job)
     wall = time.perf_counter() - t0
+    compared: dict[str, Params] = {"defaults": Params(), "dissertation": load_profile("dissertation")}
+    if base_name not in compared:
+        compared["base_params"] = base
+    compared["auto_tuned"] = res.best_params
+    base_values = {d.path: d.default for d in res.dims}
     out: dict[str, Any] = {
         "heldout_train": [Path(s).name for s in train],
         "heldout_test": [Path(s).name for s in held],
-        "heldout_base": args.base or "defaults",
+        "heldout_base": base_name,
         "heldout_space": args.space or "all",
+        "heldout_dimensions": len(res.dims),
         "heldout_trials_in_study": len(res.trials),
+        "heldout_complete_trials": sum(t.state == "complete" for t in res.trials),
         "heldout_tune_minutes": round(wall / 60.0, 1),
+        "heldout_best_trial": res.best_number,
         "heldout_best_train_objective": res.best_value,
         "heldout_best_params_file": res.files["best_params"],
-        "heldout_defaults": _score(Params(), held),
-        "heldout_tracking_tuned": _score(load_profile("tracking_tuned"), held),
-        "heldout_auto_tuned": _score(res.best_params, held),
+        "heldout_changed": {
+            k: [base_values.get(k), v] for k, v in sorted(res.best_values.items()) if base_values.get(k) != v
+        },
     }
+    for label, params in compared.items():
+        out[f"heldout_{label}"] = {"train": _score(params, train), "heldout": _score(params, held)}
     return out
 
 
@@ -157,7 +186,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--trials", type=int, default=40, help="heldout: trials of the study")
     p.add_argument("--seconds", type=float, default=30.0, help="heldout: length of each simulated session")
     p.add_argument("--ray", default="local", help="heldout: where the study runs (local, an address, or 'none')")
-    p.add_argument("--base", default=None, help="heldout: bundled profile the study starts from (default: package defaults)")
+    p.add_argument("--base", default=None,
+                   help="heldout: params the study starts from, a bundled profile name (e.g. dissertation) or a "
+                   "params file (default: the package defaults)")
+    p.add_argument("--scenes", type=int, default=len(TRAIN), choices=range(1, len(TRAIN) + 1),
+                   help="heldout: the first N scenes of corridor, crowd, stop_and_go, lab")
     p.add_argument("--space", nargs="+", default=[], help="heldout: search-space patterns (default: all)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", action="store_true")
