@@ -94,23 +94,55 @@ function renderLiveSources() {
 
 // Viewers are kept warm: each session's viewer is its own iframe (its own viser client and view
 // state); switching shows the session's iframe and hides the others, so a session seen before
-// (or pre-loaded in the background) shows at once, where it was left. At most MAX_WARM iframes
-// live (the least recently shown is closed); the shown one has id="viewer".
-const MAX_WARM = 4;
+// (or pre-loaded in the background) shows at once, where it was left. At most maxWarm iframes
+// live; the shown one has id="viewer". Each iframe loads a re-pointable viewer page ("slot",
+// /viser/slot/{slot}/): a session with no iframe is shown by moving a booted iframe to it (POST
+// /viser/slots/{slot}; its viser client reconnects to the new session, no page load and no
+// client boot), preferring one only pre-loaded, then the least recently shown, then the shown
+// one; a new iframe (a client boot, several seconds in software WebGL) is made only when none
+// is there yet. The pre-loading then refills the iframes in the background.
+window.viewerPolicy = { maxWarm: 4, prewarm: true, reuse: true };
 const warm = new Map(); // session id -> iframe, most recently shown last
 
 function viewerFrame(id) {
-  let frame = warm.get(id);
-  if (!frame) {
-    frame = document.createElement("iframe");
-    frame.className = "viewer";
-    frame.title = "EchoTrack viewer";
-    frame.dataset.sid = String(id);
-    frame.classList.add("off");
-    frame.src = `/viser/s/${id}/`;
-    $("#view").insertBefore(frame, $("#presenter-off"));
-    warm.set(id, frame);
-  }
+  const frame = document.createElement("iframe");
+  frame.className = "viewer";
+  frame.title = "EchoTrack viewer";
+  frame.dataset.sid = String(id);
+  frame.classList.add("off");
+  $("#view").insertBefore(frame, $("#presenter-off"));
+  warm.set(id, frame);
+  api(`/viser/slots?session=${id}`, { method: "POST" }).then((r) => {
+    frame.dataset.slot = r.slot;
+    frame.src = `/viser/slot/${r.slot}/`;
+  }).catch((e) => {
+    console.warn(`viewer of session ${id}: ${e.message}`);
+    if (warm.get(Number(frame.dataset.sid)) === frame) warm.delete(Number(frame.dataset.sid));
+    frame.remove();
+  });
+  return frame;
+}
+
+// A booted iframe to move to session `id`: one only pre-loaded (never shown), else the least
+// recently shown hidden one, else the shown one; null when none has loaded its page yet.
+function spareFrame() {
+  const ready = [...warm.values()].filter((f) => f.dataset.slot && f.dataset.loaded);
+  const hidden = ready.filter((f) => f.classList.contains("off"));
+  return hidden.find((f) => !f.dataset.shown) || hidden[0] || ready[0] || null;
+}
+
+function moveFrame(frame, id) {
+  warm.delete(Number(frame.dataset.sid));
+  frame.dataset.sid = String(id);
+  delete frame.dataset.shown;
+  warm.set(id, frame);
+  try { frame.contentWindow.__echotrack = null; } catch (_) { /* not loaded */ }
+  api(`/viser/slots/${frame.dataset.slot}?session=${id}`, { method: "POST" }).catch((e) => {
+    console.warn(`moving a viewer to session ${id}: ${e.message}`);
+    if (warm.get(id) === frame) warm.delete(id);
+    frame.remove();
+    if (state.selected === id) selectSession(id); // a new iframe instead
+  });
   return frame;
 }
 
@@ -123,7 +155,7 @@ function dropViewer(id) {
 
 function trimWarm(keep) {
   for (const id of [...warm.keys()]) {
-    if (warm.size <= MAX_WARM) break;
+    if (warm.size <= viewerPolicy.maxWarm) break;
     if (id !== keep) dropViewer(id);
   }
 }
@@ -131,9 +163,14 @@ function trimWarm(keep) {
 function selectSession(id) {
   state.selected = id;
   history.replaceState(null, "", `#session=${id}`);
-  const frame = viewerFrame(id);
+  let frame = warm.get(id);
+  if (!frame) {
+    const spare = viewerPolicy.reuse ? spareFrame() : null;
+    frame = spare ? moveFrame(spare, id) : viewerFrame(id);
+  }
   warm.delete(id);
   warm.set(id, frame); // most recently shown
+  frame.dataset.shown = "1";
   for (const f of warm.values()) {
     const shown = f === frame;
     f.classList.toggle("off", !shown); // kept laid out (not display: none): it stays sized and connected
@@ -155,15 +192,18 @@ function prewarmSoon() {
   prewarmTimer = setTimeout(prewarm, 3000);
 }
 function prewarm() {
+  if (!viewerPolicy.prewarm) return;
   const shown = warm.get(state.selected);
   if (shown && !shown.dataset.loaded) { prewarmSoon(); return; }
   const next = state.sessions.find((s) => !warm.has(s.id) && s.frame_count > 0 && s.source !== "stream");
-  if (!next || warm.size >= MAX_WARM) return;
-  const frame = viewerFrame(next.id);
-  frame.addEventListener("load", prewarmSoon, { once: true });
+  if (!next || warm.size >= viewerPolicy.maxWarm) return;
+  viewerFrame(next.id); // its page's load pre-loads the next one
 }
 document.addEventListener("load", (ev) => {
-  if (ev.target instanceof HTMLIFrameElement) ev.target.dataset.loaded = "1";
+  const f = ev.target;
+  if (!(f instanceof HTMLIFrameElement) || !f.classList.contains("viewer") || !f.getAttribute("src")) return;
+  f.dataset.loaded = "1"; // the viewer page, not the about:blank an iframe starts with
+  prewarmSoon();
 }, true);
 
 $("#sessions").addEventListener("click", async (ev) => {

@@ -105,3 +105,14 @@
     fetch("/viser/s/" + me.sid + "/clients/" + me.client + "/seek?plot=" + encodeURIComponent(title.textContent) + "&fraction=" + f, { method: "POST" });
   }, true);
 })();
+
+// EchoTrack: an embedded viewer (the landing page's iframe) reconnects at once when the server
+// moves it to another session (POST /viser/slots/{slot} closes its websocket). viser 1.1.1's
+// client only retries a lost connection while `document.hasFocus()`, and an iframe has no focus
+// after a click on the landing page's session list, so it would sit disconnected; embedded,
+// it counts as focused (a stand-alone viewer tab keeps viser's behaviour).
+(function () {
+  "use strict";
+  if (window.parent === window) return;
+  document.hasFocus = function () { return true; };
+})();

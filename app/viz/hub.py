@@ -3,13 +3,19 @@
 One `SessionViewer` (with its own `viser.ViserServer` on 127.0.0.1, free port) per session that
 someone opened; the proxy in `app.viz.proxy` forwards ``/viser/s/{sid}/`` to it. Viewers are
 created lazily and closed with the hub (or when their session is deleted).
+`ViewerSlots`: the landing page's embedded viewers connect through re-pointable "slots"
+(``/viser/slot/{token}/``), so one booted viser client can be moved to another session.
 `ServicesBackend` adapts ``app.services.Services`` to the `VizBackend` protocol.
 """
 
 from __future__ import annotations
 
 import logging
+import re
+import secrets
 import threading
+import time
+from collections import OrderedDict
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -135,6 +141,76 @@ class ServicesBackend:
         return int(self.services.live_backlog())
 
 
+SLOT_RE = re.compile(r"[A-Za-z0-9_-]{16}")
+
+
+class ViewerSlots:
+    """Which session each embedded viewer page ("slot") shows, and how to move it (thread-safe).
+
+    A slot is a random 16-character token naming one viewer page of the landing page
+    (``/viser/slot/{token}/``); its websocket is proxied to the slot's current session. `point`
+    moves a slot to another session and closes the slot's open websockets (the ``on_repoint``
+    callbacks their proxies registered): viser's client reconnects to the same URL, which now
+    leads to the new session's server, clears its GUI and scene and applies that server's state,
+    so a switch skips the client's boot. At most ``max_slots`` are remembered (the least recently
+    pointed are forgotten first; a forgotten slot's page answers 404 on reload).
+    """
+
+    def __init__(self, max_slots: int = 256):
+        self.max_slots = max_slots
+        self._target: OrderedDict[str, int] = OrderedDict()
+        self._closers: dict[str, set[Callable[[], None]]] = {}
+        #: when (time.time()) each slot's websocket last reached the proxy (`python -m app bench-switch`)
+        self.connected_at: dict[str, float] = {}
+        self._lock = threading.Lock()
+
+    def new(self, sid: int) -> str:
+        """A new slot showing session ``sid``; returns its token."""
+        token = secrets.token_urlsafe(12)  # 16 characters of [A-Za-z0-9_-]
+        with self._lock:
+            self._target[token] = sid
+            while len(self._target) > self.max_slots:
+                old, _ = self._target.popitem(last=False)
+                self._closers.pop(old, None)
+                self.connected_at.pop(old, None)
+        return token
+
+    def target(self, slot: str) -> int | None:
+        """The session slot ``slot`` shows (None: unknown slot)."""
+        with self._lock:
+            return self._target.get(slot)
+
+    def point(self, slot: str, sid: int) -> bool:
+        """Show session ``sid`` in slot ``slot`` (False: unknown slot). Closes the slot's open
+        websockets when the session changes."""
+        with self._lock:
+            if slot not in self._target:
+                return False
+            changed = self._target[slot] != sid
+            self._target[slot] = sid
+            self._target.move_to_end(slot)
+            closers = list(self._closers.get(slot, ())) if changed else []
+        for close in closers:
+            close()
+        return True
+
+    def attach(self, slot: str, on_repoint: Callable[[], None]) -> Callable[[], None]:
+        """Call ``on_repoint`` when slot ``slot`` is moved to another session; returns the detach."""
+        with self._lock:
+            self._closers.setdefault(slot, set()).add(on_repoint)
+            self.connected_at[slot] = time.time()
+
+        def detach() -> None:
+            with self._lock:
+                fns = self._closers.get(slot)
+                if fns is not None:
+                    fns.discard(on_repoint)
+                    if not fns:
+                        del self._closers[slot]
+
+        return detach
+
+
 class VizHub:
     """Lazily created `SessionViewer`s keyed by session id (thread-safe)."""
 
@@ -143,6 +219,8 @@ class VizHub:
         self.host = host
         self._viewers: dict[int, SessionViewer] = {}
         self._lock = threading.Lock()
+        #: the landing page's re-pointable viewer pages
+        self.slots = ViewerSlots()
         self._sub = backend.bus.subscribe(self._on_event, kinds=("session_deleted",))
 
     @classmethod

@@ -3,6 +3,11 @@
 - ``GET /viser/`` (``?session=ID``) redirects to ``/viser/s/{ID}/`` (the latest session if none).
 - ``GET /viser/s/{sid}/`` serves the viser client bundled in the wheel (works offline) and makes
   sure the session's viewer exists.
+- ``POST /viser/slots?session=ID`` a new embedded viewer page ("slot", ``app.viz.hub.ViewerSlots``)
+  showing a session; ``GET /viser/slot/{slot}/`` serves the client for it and ``WS
+  /viser/slot/{slot}/`` proxies its websocket to the slot's current session;
+  ``POST /viser/slots/{slot}?session=ID`` moves the slot to another session (its websocket is
+  closed, the booted client reconnects to the new session: a switch without a page load).
 - ``WS  /viser/s/{sid}/`` proxies the client's websocket to that viewer's `ViserServer`, which
   listens on 127.0.0.1 on a free port (the subprotocol carries the viser version and is passed
   through).
@@ -18,17 +23,19 @@ import asyncio
 import contextlib
 import logging
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import viser
 import websockets
 import websockets.asyncio.client
 from fastapi import APIRouter, HTTPException, Query, Request, WebSocket, WebSocketDisconnect
+from fastapi import Path as FPath
 from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse, Response
 from starlette.concurrency import run_in_threadpool
 
 from app.api.deps import MAX_ID, ws_close_not_found
 from app.services import BadInput
+from app.viz.hub import SLOT_RE
 
 if TYPE_CHECKING:
     from app.viz.hub import VizHub
@@ -43,6 +50,7 @@ STATIC_TYPES = {".html": "text/html", ".css": "text/css", ".js": "text/javascrip
 
 
 KEY_GUARD_JS = "viser_keys.js"
+SLOT_PATTERN = "^" + SLOT_RE.pattern + "$"
 
 
 def client_html() -> str:
@@ -76,10 +84,90 @@ async def _client_view(request: Request, sid: int, cid: int) -> ClientView:
     return view
 
 
+async def _ensure_viewer(hub: VizHub, sid: int) -> None:
+    """404 for an unknown session, else start its viewer (its viser server) if not running."""
+    if not await run_in_threadpool(hub.session_exists, sid):
+        raise HTTPException(404, f"session {sid} not found")
+    await run_in_threadpool(hub.viewer, sid)
+
+
+_page_cache: dict[str, str] = {}
+
+
+def _page() -> str:
+    if "page" not in _page_cache:
+        _page_cache["page"] = client_html()
+    return _page_cache["page"]
+
+
+async def _proxy_ws(websocket: WebSocket, sid: int, repointed: asyncio.Event | None) -> None:
+    """Proxy the viser client's websocket to session ``sid``'s `ViserServer` until either side
+    closes (or ``repointed`` is set: the slot now shows another session, so the client is
+    disconnected and reconnects there)."""
+    hub = getattr(websocket.app.state, "viz", None)
+    if hub is None:
+        await websocket.close(code=1011)
+        return
+    protocols = list(websocket.scope.get("subprotocols") or [])
+    chosen = next((p for p in protocols if p.startswith("viser-v")), None)
+    if not await run_in_threadpool(hub.session_exists, sid):
+        await ws_close_not_found(websocket, f"session {sid} not found", subprotocol=chosen)
+        return
+    viewer = await run_in_threadpool(hub.viewer, sid)
+    url = f"ws://127.0.0.1:{viewer.port}/"
+    try:
+        upstream = await websockets.asyncio.client.connect(
+            url,
+            subprotocols=[websockets.Subprotocol(chosen)] if chosen else None,
+            max_size=None,
+            compression=None,
+            open_timeout=10,
+        )
+    except (OSError, websockets.WebSocketException) as exc:
+        log.warning("viser upstream for session %s unavailable: %s", sid, exc)
+        await websocket.close(code=1011)
+        return
+    await websocket.accept(subprotocol=chosen)
+
+    async def client_to_upstream() -> None:
+        try:
+            while True:
+                msg = await websocket.receive()
+                if msg["type"] == "websocket.disconnect":
+                    break
+                if msg.get("bytes") is not None:
+                    await upstream.send(msg["bytes"])
+                elif msg.get("text") is not None:
+                    await upstream.send(msg["text"])
+        except (WebSocketDisconnect, websockets.ConnectionClosed):
+            pass
+
+    async def upstream_to_client() -> None:
+        try:
+            async for data in upstream:
+                if isinstance(data, bytes):
+                    await websocket.send_bytes(data)
+                else:
+                    await websocket.send_text(data)
+        except (WebSocketDisconnect, websockets.ConnectionClosed, RuntimeError):
+            pass
+
+    tasks: list[asyncio.Task[Any]] = [asyncio.create_task(client_to_upstream()), asyncio.create_task(upstream_to_client())]
+    if repointed is not None:
+        tasks.append(asyncio.create_task(repointed.wait()))
+    try:
+        await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        for t in tasks:
+            t.cancel()
+        await upstream.close()
+        with contextlib.suppress(RuntimeError, WebSocketDisconnect):
+            await websocket.close(code=1000, reason="moved to another session" if repointed is not None and repointed.is_set() else None)
+
+
 def make_router() -> APIRouter:
     """Routes for the landing page and the viewer; the hub is ``app.state.viz`` (lifespan)."""
     router = APIRouter(tags=["viewer"])
-    page_cache: dict[str, str] = {}
 
     @router.get("/", include_in_schema=False)
     def landing() -> Response:
@@ -119,9 +207,7 @@ def make_router() -> APIRouter:
         if not await run_in_threadpool(hub.session_exists, sid):
             raise HTTPException(404, f"session {sid} not found")
         await run_in_threadpool(hub.viewer, sid)
-        if "page" not in page_cache:
-            page_cache["page"] = client_html()
-        return HTMLResponse(page_cache["page"], headers={"Cache-Control": "no-cache"})
+        return HTMLResponse(_page(), headers={"Cache-Control": "no-cache"})
 
     @router.get(
         "/viser/s/{sid}/replay.html", summary="Standalone offline HTML replay of a session",
@@ -179,62 +265,64 @@ def make_router() -> APIRouter:
     @router.websocket("/viser/s/{sid}")
     @router.websocket("/viser/s/{sid}/")
     async def viser_ws(websocket: WebSocket, sid: int) -> None:
+        await _proxy_ws(websocket, sid, None)
+
+    @router.post(
+        "/viser/slots", summary="A new embedded viewer page (slot) showing a session", status_code=201,
+        responses={404: {"description": "Unknown session"}},
+    )
+    async def viser_slot_new(request: Request, session: Annotated[int, Query(ge=0, le=MAX_ID)]) -> dict[str, int | str]:
+        """The landing page's viewer iframes load ``/viser/slot/{slot}/``; a slot can later be
+        moved to another session (``POST /viser/slots/{slot}``) without reloading its page."""
+        hub = _hub(request)
+        await _ensure_viewer(hub, session)
+        return {"slot": hub.slots.new(session), "session": session}
+
+    @router.post(
+        "/viser/slots/{slot}", summary="Show another session in an embedded viewer page (slot)",
+        responses={404: {"description": "Unknown slot or session"}},
+    )
+    async def viser_slot_point(
+        request: Request, slot: Annotated[str, FPath(pattern=SLOT_PATTERN)], session: Annotated[int, Query(ge=0, le=MAX_ID)]
+    ) -> dict[str, int | str]:
+        """The slot's websocket is closed; its viser client reconnects at once to the same URL,
+        now proxied to ``session``'s viewer, and shows that session from its first frame (a new
+        viewer: frame, layers and camera start afresh, as on a first visit)."""
+        hub = _hub(request)
+        await _ensure_viewer(hub, session)
+        if not hub.slots.point(slot, session):
+            raise HTTPException(404, f"viewer slot {slot} not found")
+        return {"slot": slot, "session": session}
+
+    @router.get("/viser/slot/{slot}", include_in_schema=False)
+    def viser_slot_noslash(slot: Annotated[str, FPath(pattern=SLOT_PATTERN)]) -> Response:
+        return RedirectResponse(f"/viser/slot/{slot}/", status_code=307)
+
+    @router.get("/viser/slot/{slot}/", include_in_schema=False)
+    async def viser_slot_page(request: Request, slot: Annotated[str, FPath(pattern=SLOT_PATTERN)]) -> Response:
+        hub = _hub(request)
+        sid = hub.slots.target(slot)
+        if sid is None:
+            raise HTTPException(404, f"viewer slot {slot} not found")
+        await _ensure_viewer(hub, sid)
+        return HTMLResponse(_page(), headers={"Cache-Control": "no-cache"})
+
+    @router.websocket("/viser/slot/{slot}")
+    @router.websocket("/viser/slot/{slot}/")
+    async def viser_slot_ws(websocket: WebSocket, slot: str) -> None:
         hub = getattr(websocket.app.state, "viz", None)
-        if hub is None:
-            await websocket.close(code=1011)
+        sid = hub.slots.target(slot) if hub is not None and SLOT_RE.fullmatch(slot) else None
+        if sid is None:
+            chosen = next((p for p in websocket.scope.get("subprotocols") or [] if p.startswith("viser-v")), None)
+            await ws_close_not_found(websocket, f"viewer slot {slot} not found", subprotocol=chosen)
             return
-        protocols = list(websocket.scope.get("subprotocols") or [])
-        chosen = next((p for p in protocols if p.startswith("viser-v")), None)
-        if not await run_in_threadpool(hub.session_exists, sid):
-            await ws_close_not_found(websocket, f"session {sid} not found", subprotocol=chosen)
-            return
-        viewer = await run_in_threadpool(hub.viewer, sid)
-        url = f"ws://127.0.0.1:{viewer.port}/"
+        assert hub is not None
+        loop = asyncio.get_running_loop()
+        repointed = asyncio.Event()
+        detach = hub.slots.attach(slot, lambda: loop.call_soon_threadsafe(repointed.set))
         try:
-            upstream = await websockets.asyncio.client.connect(
-                url,
-                subprotocols=[websockets.Subprotocol(chosen)] if chosen else None,
-                max_size=None,
-                compression=None,
-                open_timeout=10,
-            )
-        except (OSError, websockets.WebSocketException) as exc:
-            log.warning("viser upstream for session %s unavailable: %s", sid, exc)
-            await websocket.close(code=1011)
-            return
-        await websocket.accept(subprotocol=chosen)
-
-        async def client_to_upstream() -> None:
-            try:
-                while True:
-                    msg = await websocket.receive()
-                    if msg["type"] == "websocket.disconnect":
-                        break
-                    if msg.get("bytes") is not None:
-                        await upstream.send(msg["bytes"])
-                    elif msg.get("text") is not None:
-                        await upstream.send(msg["text"])
-            except (WebSocketDisconnect, websockets.ConnectionClosed):
-                pass
-
-        async def upstream_to_client() -> None:
-            try:
-                async for data in upstream:
-                    if isinstance(data, bytes):
-                        await websocket.send_bytes(data)
-                    else:
-                        await websocket.send_text(data)
-            except (WebSocketDisconnect, websockets.ConnectionClosed, RuntimeError):
-                pass
-
-        tasks = [asyncio.create_task(client_to_upstream()), asyncio.create_task(upstream_to_client())]
-        try:
-            await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+            await _proxy_ws(websocket, sid, repointed)
         finally:
-            for t in tasks:
-                t.cancel()
-            await upstream.close()
-            with contextlib.suppress(RuntimeError, WebSocketDisconnect):
-                await websocket.close()
+            detach()
 
     return router

@@ -37,6 +37,10 @@ from app.viz.viewer.tabs import TabsMixin
 
 log = logging.getLogger("app.viz.viewer")
 
+#: a new viewer's start (GUI, run, first frame) is held back and sent as one message window;
+#: at most this long (s) is waited for the first frame
+FIRST_FRAME_WAIT_S = 2.0
+
 
 class ClientView(TabsMixin):
     """The dashboard as one browser tab sees it (see module doc)."""
@@ -82,6 +86,15 @@ class ClientView(TabsMixin):
             )
             self.request_render()
 
+    def wait_first_frame(self, timeout: float) -> bool:
+        """Wait (at most ``timeout`` s) until the first frame has been drawn (False: not yet)."""
+        end = time.perf_counter() + timeout
+        while "first_frame_sent_at" not in self.timings and not self._closed:
+            if time.perf_counter() > end:
+                return False
+            time.sleep(0.01)
+        return "first_frame_sent_at" in self.timings
+
     def close(self) -> None:
         """Stop this viewer's threads and give back its image layers (the session stays)."""
         if self._closed:
@@ -113,7 +126,11 @@ class SessionViewer(SessionCore):
         if self._closed:
             return
         try:
-            view = ClientView(self, client)
+            # one message window for the whole start (GUI, run, first frame): the client applies
+            # it in one go and draws once, instead of once per window as they trickle in
+            with client.atomic():
+                view = ClientView(self, client)
+                view.wait_first_frame(FIRST_FRAME_WAIT_S)
         except Exception:  # noqa: BLE001 - a client gone while its view was built
             log.exception("viewer %s: building the view of client %s failed", self.sid, client.client_id)
             return
