@@ -101,7 +101,8 @@ function renderLiveSources() {
 // client boot), preferring one only pre-loaded, then the least recently shown, then the shown
 // one; a new iframe (a client boot, several seconds in software WebGL) is made only when none
 // is there yet. The pre-loading then refills the iframes in the background.
-window.viewerPolicy = { maxWarm: 4, prewarm: true, reuse: true };
+// (window.viewerPolicy set before this script, e.g. by a benchmark, overrides these)
+window.viewerPolicy = Object.assign({ maxWarm: 4, prewarm: true, reuse: true }, window.viewerPolicy || {});
 const warm = new Map(); // session id -> iframe, most recently shown last
 
 function viewerFrame(id) {

@@ -36,7 +36,7 @@ CHROME_ARGS = ["--headless", "--no-sandbox", "--disable-gpu"]
 WAIT_JS = """(n) => {
   const f = document.querySelector('#viewer');
   const d = f && f.contentDocument;
-  if (d && d.body && d.body.innerText.includes('of 0-' + (n - 1) + ' ')) { window.__shown = performance.now(); return true; }
+  if (d && d.body && !f.classList.contains('off') && d.body.innerText.includes('of 0-' + (n - 1) + ' ')) { window.__shown = performance.now(); return true; }
   return false;
 }"""
 # Every session's viewer iframe pre-loaded and showing its first frame.
@@ -147,8 +147,8 @@ def run(switches: int, seconds: tuple[float, ...], seed: int, kinds: Sequence[st
 
 def _time_kind(page: Any, hub: Any, url: str, kind: str, frames: dict[int, int], ids: list[int], switches: int) -> list[dict[str, Any]]:
     policy = KINDS[kind]
+    page.add_init_script(f"window.viewerPolicy = {json.dumps(policy)};")
     page.goto(url + "/")
-    page.evaluate("(p) => Object.assign(window.viewerPolicy, p)", policy)  # before the 3 s pre-load timer
     page.wait_for_function(WAIT_JS, arg=frames[ids[0]], timeout=120_000)
     if policy["prewarm"]:  # as a user who looks at the first session for a while: the others pre-loaded
         page.wait_for_function(WARM_JS, arg=[[i, frames[i]] for i in ids], timeout=180_000, polling=200)

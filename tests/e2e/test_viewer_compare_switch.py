@@ -1,6 +1,7 @@
 """Issue 23 in a real headless Chromium: two runs overlaid (A / B) with their labels laid out
 without overlap, A / B metrics side by side, the charts' current-frame marker and
-click-to-seek, and a session switch that shows a pre-loaded (warm) viewer."""
+click-to-seek, and session switches: to a pre-loaded (warm) viewer, and to a session with no
+viewer loaded (the booted viewer is moved to it, no page load)."""
 
 from __future__ import annotations
 
@@ -125,7 +126,10 @@ def test_switching_to_a_session_shows_its_preloaded_viewer(live_server: LiveServ
     page = open_browser(1440, 900)
     page.goto(f"{live_server.url}/#session={sid}")
     wait_viewer(page.frame_locator("#viewer"))
-    page.locator(f"tr.session[data-id='{sid2}']").click()  # first visit (or pre-loaded)
+    # the second session's viewer is pre-loaded in the background (a hidden iframe of its own)
+    pre = page.locator(f"iframe.viewer[data-sid='{sid2}']")
+    poll(lambda: pre.count() == 1 and pre.get_attribute("data-loaded") == "1", 120, "the second session's viewer pre-loaded")
+    page.locator(f"tr.session[data-id='{sid2}']").click()
     page.frame_locator("#viewer").get_by_text("Frame 0 of 0-7").first.wait_for(timeout=120_000)
     assert page.locator("#viewer").get_attribute("data-sid") == str(sid2)
     # the first session's viewer stays warm (laid out, hidden, connected)
@@ -142,3 +146,44 @@ def test_switching_to_a_session_shows_its_preloaded_viewer(live_server: LiveServ
     # other sessions' viewers are pre-loaded in the background (at most 4 iframes in all)
     poll(lambda: page.locator("iframe.viewer").count() >= min(4, len(live_server.get("/api/sessions"))), 120, "pre-loaded viewers")
     assert page.locator("iframe.viewer").count() <= 4
+
+
+def test_switching_to_a_session_not_preloaded_moves_the_booted_viewer_to_it(
+    live_server: LiveServer, open_browser: Callable[..., Any]
+) -> None:
+    sid = live_server.session_id
+    frames = int(live_server.get(f"/api/sessions/{sid}")["frame_count"])
+    pngs = [live_server.client.get(f"{live_server.url}/api/sessions/{sid}/frames/{i}").content for i in range(6)]
+    r = live_server.client.post(
+        f"{live_server.url}/api/sessions/upload", data={"name": "not-preloaded"},
+        files=[("files", (f"{i:03d}.png", p, "image/png")) for i, p in enumerate(pngs)],
+    )
+    r.raise_for_status()
+    sid3 = int(r.json()["session"]["id"])
+    page = open_browser(1440, 900)
+    page.add_init_script("window.viewerPolicy = { prewarm: false };")  # nothing pre-loaded
+    page.goto(f"{live_server.url}/#session={sid}")
+    wait_viewer(page.frame_locator("#viewer"))
+    viewer = page.locator("#viewer")
+    origin = viewer.evaluate("f => f.contentWindow.performance.timeOrigin")
+    slot = viewer.get_attribute("data-slot")
+    assert slot and page.locator("iframe.viewer").count() == 1
+
+    def server_side() -> Any:  # the session whose viewer server the iframe's client talks to
+        return viewer.evaluate("f => f.contentWindow.__echotrack && f.contentWindow.__echotrack.sid")
+
+    poll(lambda: server_side() == sid, 60, "the viewer's server side")
+    page.locator(f"tr.session[data-id='{sid3}']").click()
+    # the same iframe (same page load, same slot) now shows the third session, from its frame 0
+    page.frame_locator("#viewer").get_by_text("Frame 0 of 0-5").first.wait_for(timeout=60_000)
+    assert viewer.get_attribute("data-sid") == str(sid3) and viewer.get_attribute("data-slot") == slot
+    assert viewer.evaluate("f => f.contentWindow.performance.timeOrigin") == origin
+    assert page.locator("iframe.viewer").count() == 1
+    poll(lambda: server_side() == sid3, 30, "the moved viewer's server side")
+    assert page.frame_locator("#viewer").get_by_text(f"of 0-{frames - 1} ").count() == 0  # the old GUI is gone
+    # and back: the first session again, in the same page
+    page.locator(f"tr.session[data-id='{sid}']").click()
+    page.frame_locator("#viewer").get_by_text(f"Frame 0 of 0-{frames - 1} ").first.wait_for(timeout=60_000)
+    poll(lambda: server_side() == sid, 30, "the viewer moved back")
+    assert viewer.evaluate("f => f.contentWindow.performance.timeOrigin") == origin
+    assert page.frame_locator("#viewer").get_by_text("of 0-5 ").count() == 0
