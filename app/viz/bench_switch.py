@@ -3,15 +3,22 @@
 The app runs in-process (uvicorn thread, temp data dir) with two simulated lab sessions of
 different lengths; Chromium (``/usr/bin/chromium``, or ``ECHOTRACK_CHROMIUM``) opens the landing
 page at 1440 x 900 and picks the sessions in turn. Each switch is timed from the click on the
-session row to the new viewer's first frame (its header "Frame 0 of 0-N" with N + 1 = the
-session's frames), split into: the viewer page's HTML (request to its last byte), the client's
-start (page parsed, viser client booted and connected), the server's viewer start (GUI built,
-run loaded, first frame drawn and sent) and the client's scene build (messages applied, frame
-shown). Prints one line per switch and the medians; bounded by ``--switches`` and a 60 s wait
-per switch. The landing page keeps recent viewers warm and pre-loads the next sessions' ones
-(``static/app.js``), so a switch normally shows a viewer that is already connected; ``--cold``
-times the switch to a viewer page loaded from scratch (nothing kept or pre-loaded). A figure,
-not a test: nothing is asserted.
+session row to the new viewer's first frame (its iframe shown and its header "Frame 0 of 0-N"
+with N + 1 = the session's frames). Three kinds of switch (``--kinds``, the landing page's
+``window.viewerPolicy`` set before it loads, see ``static/app.js``):
+
+- ``warm``: every session's viewer pre-loaded; the switch shows an iframe that has its frame.
+- ``moved``: nothing pre-loaded (a session the page has not loaded): the one booted iframe is
+  moved to the picked session (``POST /viser/slots/{slot}``, its viser client reconnects).
+  Split into the move request, the client's reconnect (socket closed, new one at the proxy),
+  its first camera message (viser builds a viewer only then: ``upstream``), the server's viewer
+  start (GUI built, run loaded, first frame drawn and sent) and the client's scene build.
+- ``fresh``: nothing pre-loaded or reused: a new iframe loads the viewer page and boots a viser
+  client (what a page's very first viewer costs); split into the page's HTML, the client's boot,
+  the server's start and the scene build.
+
+Prints one line per switch and the medians per kind; bounded by ``--switches`` per kind and a
+60 s wait per switch. A figure, not a test: nothing is asserted.
 """
 
 from __future__ import annotations

@@ -124,11 +124,14 @@ def test_switching_to_a_session_shows_its_preloaded_viewer(live_server: LiveServ
     r.raise_for_status()
     sid2 = int(r.json()["session"]["id"])
     page = open_browser(1440, 900)
+    # the background pre-loading (which picks the sessions in list order) started by hand below
+    page.add_init_script("window.viewerPolicy = { prewarm: false };")
     page.goto(f"{live_server.url}/#session={sid}")
     wait_viewer(page.frame_locator("#viewer"))
-    # the second session's viewer is pre-loaded in the background (a hidden iframe of its own)
+    page.evaluate(f"() => viewerFrame({sid2})")  # what the pre-loading does for the next session
     pre = page.locator(f"iframe.viewer[data-sid='{sid2}']")
     poll(lambda: pre.count() == 1 and pre.get_attribute("data-loaded") == "1", 120, "the second session's viewer pre-loaded")
+    page.frame_locator(f"iframe.viewer[data-sid='{sid2}']").get_by_text("Frame 0 of 0-7").first.wait_for(state="attached", timeout=120_000)
     page.locator(f"tr.session[data-id='{sid2}']").click()
     page.frame_locator("#viewer").get_by_text("Frame 0 of 0-7").first.wait_for(timeout=120_000)
     assert page.locator("#viewer").get_attribute("data-sid") == str(sid2)
@@ -144,6 +147,7 @@ def test_switching_to_a_session_shows_its_preloaded_viewer(live_server: LiveServ
     second = page.locator(f"iframe.viewer[data-sid='{sid2}']")
     assert second.count() == 1 and "off" in (second.get_attribute("class") or "")
     # other sessions' viewers are pre-loaded in the background (at most 4 iframes in all)
+    page.evaluate("() => { viewerPolicy.prewarm = true; prewarmSoon(); }")
     poll(lambda: page.locator("iframe.viewer").count() >= min(4, len(live_server.get("/api/sessions"))), 120, "pre-loaded viewers")
     assert page.locator("iframe.viewer").count() <= 4
 
