@@ -198,7 +198,8 @@ class ViewerSlots:
         """Call ``on_repoint`` when slot ``slot`` is moved to another session; returns the detach."""
         with self._lock:
             self._closers.setdefault(slot, set()).add(on_repoint)
-            self.connected_at[slot] = time.time()
+            if slot in self._target:
+                self.connected_at[slot] = time.time()
 
         def detach() -> None:
             with self._lock:

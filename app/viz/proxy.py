@@ -311,16 +311,19 @@ def make_router() -> APIRouter:
     @router.websocket("/viser/slot/{slot}/")
     async def viser_slot_ws(websocket: WebSocket, slot: str) -> None:
         hub = getattr(websocket.app.state, "viz", None)
-        sid = hub.slots.target(slot) if hub is not None and SLOT_RE.fullmatch(slot) else None
-        if sid is None:
-            chosen = next((p for p in websocket.scope.get("subprotocols") or [] if p.startswith("viser-v")), None)
-            await ws_close_not_found(websocket, f"viewer slot {slot} not found", subprotocol=chosen)
+        if hub is None:
+            await websocket.close(code=1011)
             return
-        assert hub is not None
         loop = asyncio.get_running_loop()
         repointed = asyncio.Event()
+        # attached before the target is read: a move in between still closes this connection
         detach = hub.slots.attach(slot, lambda: loop.call_soon_threadsafe(repointed.set))
         try:
+            sid = hub.slots.target(slot) if SLOT_RE.fullmatch(slot) else None
+            if sid is None:
+                chosen = next((p for p in websocket.scope.get("subprotocols") or [] if p.startswith("viser-v")), None)
+                await ws_close_not_found(websocket, f"viewer slot {slot} not found", subprotocol=chosen)
+                return
             await _proxy_ws(websocket, sid, repointed)
         finally:
             detach()
