@@ -5,40 +5,26 @@ viewer loaded (the booted viewer is moved to it, no page load)."""
 
 from __future__ import annotations
 
-import io
 import re
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 import pytest
-from PIL import Image
-from scipy import ndimage
 
+from app.viz import layout
 from tests.e2e.conftest import LiveServer, screenshot
-from tests.e2e.test_dashboard import control_id, dismiss_notice, open_tab, poll, wait_viewer
+from tests.e2e.test_dashboard import (
+    client_view,
+    control_id,
+    dismiss_notice,
+    open_tab,
+    poll,
+    wait_viewer,
+)
 from tests.e2e.test_viewer_per_client import frame_number
 
 pytestmark = pytest.mark.e2e
-
-
-def label_boxes(png: bytes, roi: tuple[int, int, int, int]) -> list[tuple[int, int, int, int]]:
-    """Bounding boxes (x0, y0, x1, y1) of the map's text labels inside ``roi``: connected
-    near-white areas wider than tall and at least 10 px high (viser draws a label as white box
-    with dark text; detections are round dots)."""
-    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(np.int32)
-    x0, y0, x1, y1 = roi
-    white = (img[y0:y1, x0:x1] > 215).all(axis=2)
-    lab, _ = ndimage.label(white)
-    out = []
-    for sl in ndimage.find_objects(lab):
-        if sl is None:
-            continue
-        h = sl[0].stop - sl[0].start
-        w = sl[1].stop - sl[1].start
-        if h >= 10 and w >= 1.3 * h:
-            out.append((x0 + sl[1].start, y0 + sl[0].start, x0 + sl[1].stop, y0 + sl[0].stop))
-    return out
 
 
 def test_compare_overlay_labels_do_not_overlap_marker_and_seek(live_server: LiveServer, open_browser: Callable[..., Any]) -> None:
@@ -62,39 +48,34 @@ def test_compare_overlay_labels_do_not_overlap_marker_and_seek(live_server: Live
     box.fill(str(best["index"]))
     box.press("Enter")
     page.get_by_text(f"Frame {best['index']} of 0-").first.wait_for(timeout=60_000)
-    roi = (0, 0, 1280 - 440, 800)  # the canvas left of the GUI panel (axis labels count in both)
-    # only the grid, axis labels and track labels: nothing else crosses a label's white box
-    for title in ("Raw frame (grayscale)", "PaTS bands (red/blue)", "Red-cluster boxes", "Occlusion boxes",
-                  "Candidate clusters", "Detections", "Trails", "Velocity arrows", "Predicted +1 s (95 % circle)",
-                  "Ground truth"):
-        cb = page.locator(f'[id="{control_id(page, title)}"]')
-        if cb.is_checked():
-            cb.click()
-        poll(lambda cb=cb: not cb.is_checked(), 30, f"{title} off")
-    # the viewer shows the newest run (B's twin, rid_b) as A; compare it with the sample's run
-    counts: list[int] = []
-
-    def settled() -> int | None:  # the same count twice in a row: the frame is drawn
-        counts.append(len(label_boxes(page.screenshot(), roi)))
-        return counts[-1] if len(counts) >= 2 and counts[-1] == counts[-2] and counts[-1] > 0 else None
-
-    n0 = poll(settled, 60, "the track labels", step=0.5)
+    # the viewer shows the newest run (B's twin, rid_b) as A; compare it with the sample's run.
+    # The labels are judged as the server sent them to this browser (text, spot, this canvas's
+    # scale), not by pixels: B's dots and trails cross label boxes in a screenshot.
+    view = client_view(live_server, page)
     page.locator(f'[id="{control_id(page, "Compare with (B)")}"]').click()
     page.get_by_role("option", name=re.compile(f"^run {rid} ")).click()
+    frame_tracks = {int(t["id"]) for t in best["tracks"]}
 
-    def labelled() -> list[tuple[int, int, int, int]] | None:
-        boxes = label_boxes(page.screenshot(), roi)
-        return boxes if len(boxes) >= n0 + n_tracks else None
+    def laid_out() -> list[tuple[str, float, float]] | None:
+        shown = [(h.text, float(h.position[0]), float(h.position[1])) for h in list(view.scene._labels.values()) if h.visible]
+        a = {t for t, _, _ in shown if t.startswith("A ")}
+        b = {t for t, _, _ in shown if t.startswith("B ")}
+        want_b = {f"B ID {i}" for i in frame_tracks}
+        return shown if len(a) == n_tracks and b == want_b and view.index == best["index"] else None
 
-    # B's labels of the same tracks come on top of A's: each must be a box of its own
     try:
-        boxes = poll(labelled, 90, f"{n_tracks} more labels apart from A's {n0}", step=0.5)
-    except AssertionError:
-        screenshot(page, "compare-labels-failed")
-        raise
+        shown = poll(laid_out, 90, f"A's and B's {n_tracks} labels each", step=0.5)
+    finally:
+        screenshot(page, "compare-labels")
+    # B's labels of the same tracks come on top of A's: each must be a box of its own
+    scale, font = view.map_scale(), view.scene.font_scale
+    boxes = []
+    for text, x, y in shown:
+        w, h = layout.label_box_m(text, scale, font)
+        boxes.append((x - w / 2, y, x + w / 2, y + h))  # anchored bottom-centre
     for i, a in enumerate(boxes):
         for b in boxes[i + 1 :]:
-            assert not (a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]), (a, b)
+            assert not (a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]), (shown, a, b)
 
     # Metrics: A / B side by side, the current-frame marker at the frame's time, click-to-seek
     open_tab(page, "Metrics")
