@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import pytest
 
 from tests.e2e.conftest import LiveServer, screenshot
 from tests.e2e.test_dashboard import control_id, dismiss_notice, open_tab, poll, wait_viewer
-from tests.e2e.uploads import sample_zip, upload_session, wait_run
+from tests.e2e.uploads import private_server, sample_zip, upload_session, wait_run
 
 pytestmark = pytest.mark.e2e
 
@@ -48,15 +49,28 @@ def progress_value(page: Any) -> float:
     return max(float(bars.nth(i).get_attribute("aria-valuenow") or 0) for i in range(bars.count()))
 
 
-def test_autotune_start_progress_cancel_and_apply_best(live_server: LiveServer, open_browser: Callable[..., Any]) -> None:
-    sid, rid = upload_session(live_server, "autotune-e2e", sample_zip(live_server))
-    r = live_server.client.put(
-        f"{live_server.url}/api/runs/{rid}/labels", json={"labels": {"1": "pedestrian", "2": "noise", "3": "noise"}}
+def test_autotune_start_progress_cancel_and_apply_best(
+    live_server: LiveServer, open_browser: Callable[..., Any], tmp_path: Path
+) -> None:
+    frames = sample_zip(live_server)
+    with private_server(tmp_path) as own:
+        page = open_browser(1280, 1000)
+        try:
+            autotune_in_the_tune_tab(own, page, frames)
+        finally:
+            page.context.close()  # before its server stops
+
+
+def autotune_in_the_tune_tab(server: LiveServer, page: Any, frames: bytes) -> None:
+
+
+    sid, rid = upload_session(server, "autotune-e2e", frames)
+    r = server.client.put(
+        f"{server.url}/api/runs/{rid}/labels", json={"labels": {"1": "pedestrian", "2": "noise", "3": "noise"}}
     )
     r.raise_for_status()
-    assert live_server.get(f"/api/sessions/{sid}/autotune/options")["default_objective"] == "labels"
-    page = open_browser(1280, 1000)
-    page.goto(f"{live_server.url}/viser/s/{sid}/")
+    assert server.get(f"/api/sessions/{sid}/autotune/options")["default_objective"] == "labels"
+    page.goto(f"{server.url}/viser/s/{sid}/")
     wait_viewer(page)
     dismiss_notice(page)
     open_tab(page, "Tune")
@@ -70,7 +84,7 @@ def test_autotune_start_progress_cancel_and_apply_best(live_server: LiveServer, 
     cancel = page.get_by_role("button", name="Cancel auto-tune", exact=True)
     cancel.click()
     m = poll(lambda: (s := status(page)) and s.group(3) == "cancelled" and s, 60, "the job cancelled")
-    job = live_server.get(f"/api/autotune/{long_id}")
+    job = server.get(f"/api/autotune/{long_id}")
     assert job["status"] == "cancelled" and 1 <= job["trials_done"] < 50
     assert int(m.group(4)) == job["trials_done"]
     cancel.wait_for(state="hidden")
@@ -78,7 +92,7 @@ def test_autotune_start_progress_cancel_and_apply_best(live_server: LiveServer, 
     # a budget of 2: runs to the end; progress 100 %, the best of the two trials shown and plotted
     tid = start(page, "labels", 2)
     m = poll(lambda: (s := status(page)) and s.group(3) == "done" and s, 120, "the 2-trial job done")
-    job = live_server.get(f"/api/autotune/{tid}")
+    job = server.get(f"/api/autotune/{tid}")
     assert (job["status"], job["trials_done"], job["objective"]) == ("done", 2, "labels")
     assert len(job["history"]) == 2 and job["best_value"] == max(h["value"] for h in job["history"])
     assert float(m.group(6)) == pytest.approx(job["best_value"], abs=5e-4) and int(m.group(7)) == job["best_number"]
@@ -100,22 +114,22 @@ def test_autotune_start_progress_cancel_and_apply_best(live_server: LiveServer, 
     assert float(got["best so far"].replace(",", "")) == pytest.approx(job["best_value"], abs=5e-3), got
 
     # Apply best: a preset of the best params and a re-run with it, shown when done
-    before = {int(r["id"]) for r in live_server.get(f"/api/sessions/{sid}/runs")}
+    before = {int(r["id"]) for r in server.get(f"/api/sessions/{sid}/runs")}
     page.get_by_role("button", name="Apply best", exact=True).click()
     # the line says so (then the job's line: applied as that preset, the run)
     applied = re.compile(rf"Best params saved as preset autotune-{tid}; re-running \(run (\d+)\)|Applied as preset autotune-{tid} \(run (\d+)\)")
     page.get_by_text(applied).first.wait_for(timeout=30_000)
-    preset = live_server.get(f"/api/presets/autotune-{tid}")
+    preset = server.get(f"/api/presets/autotune-{tid}")
     for path, value in job["best_values"].items():
         node: Any = preset["params"]
         for key in path.split("."):
             node = node[key]
         assert node == pytest.approx(value), path
-    new = [r for r in live_server.get(f"/api/sessions/{sid}/runs") if int(r["id"]) not in before]
+    new = [r for r in server.get(f"/api/sessions/{sid}/runs") if int(r["id"]) not in before]
     assert len(new) == 1
-    run = wait_run(live_server, int(new[0]["id"]))
+    run = wait_run(server, int(new[0]["id"]))
     assert run["params"] == preset["params"]
-    assert live_server.get(f"/api/autotune/{tid}")["applied_preset"] == f"autotune-{tid}"
+    assert server.get(f"/api/autotune/{tid}")["applied_preset"] == f"autotune-{tid}"
     open_tab(page, "View")
     shown = page.locator(f'[id="{control_id(page, "Run shown")}"]')
     poll(lambda: shown.input_value().startswith(f"run {run['id']} "), 60, f"run {run['id']} shown")

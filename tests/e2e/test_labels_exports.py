@@ -21,7 +21,7 @@ import pytest
 from tests.conftest import CHROME_ARGS, CHROMIUM
 from tests.e2e.conftest import LiveServer, screenshot
 from tests.e2e.test_dashboard import control_id, dismiss_notice, open_tab, poll, wait_viewer
-from tests.e2e.uploads import sample_zip, track_points, upload_session, wait_run
+from tests.e2e.uploads import private_server, sample_zip, track_points, upload_session, wait_run
 
 pytestmark = pytest.mark.e2e
 
@@ -31,31 +31,35 @@ LABELLING = {1: "pedestrian", 2: "noise", 3: "noise", 4: "unsure"}
 
 @dataclass
 class Labelled:
-    """The module's session (an upload of the sample's frames), its first run and one viewer
-    page on it (the tests below share it: a viewer load is the slow part)."""
+    """The module's own server, its session (an upload of the sample's frames), the session's
+    first run and one viewer page on it (the tests below share it: a viewer load is the slow
+    part)."""
 
+    server: LiveServer
     sid: int
     rid: int
     page: Any
 
 
 @pytest.fixture(scope="module")
-def labelled(live_server: LiveServer, playwright_sync: Any) -> Iterator[Labelled]:
-    sid, rid = upload_session(live_server, "labels-e2e", sample_zip(live_server))
-    d = tempfile.mkdtemp(prefix="echotrack-chromium-")
-    ctx = playwright_sync.chromium.launch_persistent_context(
-        d, executable_path=CHROMIUM, headless=True, args=CHROME_ARGS, viewport={"width": 1280, "height": 900}
-    )
-    try:
-        page = ctx.pages[0] if ctx.pages else ctx.new_page()
-        page.set_default_timeout(60_000)
-        page.goto(f"{live_server.url}/viser/s/{sid}/")
-        wait_viewer(page)
-        dismiss_notice(page)
-        yield Labelled(sid, rid, page)
-    finally:
-        ctx.close()
-        shutil.rmtree(d, ignore_errors=True)
+def labelled(live_server: LiveServer, playwright_sync: Any, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Labelled]:
+    frames = sample_zip(live_server)
+    with private_server(tmp_path_factory.mktemp("e2e-labels")) as own:
+        sid, rid = upload_session(own, "labels-e2e", frames)
+        d = tempfile.mkdtemp(prefix="echotrack-chromium-")
+        ctx = playwright_sync.chromium.launch_persistent_context(
+            d, executable_path=CHROMIUM, headless=True, args=CHROME_ARGS, viewport={"width": 1280, "height": 900}
+        )
+        try:
+            page = ctx.pages[0] if ctx.pages else ctx.new_page()
+            page.set_default_timeout(60_000)
+            page.goto(f"{own.url}/viser/s/{sid}/")
+            wait_viewer(page)
+            dismiss_notice(page)
+            yield Labelled(own, sid, rid, page)
+        finally:
+            ctx.close()
+            shutil.rmtree(d, ignore_errors=True)
 
 
 def select_track(page: Any, tid: int) -> None:
@@ -101,8 +105,8 @@ def download(page: Any, link_text: str) -> tuple[str, str]:
         return str(href), fh.read()
 
 
-def test_noise_share_agrees_and_exports_hold_every_row_with_its_label(live_server: LiveServer, labelled: Labelled) -> None:
-    rid, page = labelled.rid, labelled.page
+def test_noise_share_agrees_and_exports_hold_every_row_with_its_label(labelled: Labelled) -> None:
+    live_server, rid, page = labelled.server, labelled.rid, labelled.page
     pts = track_points(live_server, rid)
     assert sorted(pts) == [1, 2, 3, 4], sorted(pts)  # the sample's frames with the default params
     open_tab(page, "Label")
@@ -172,8 +176,8 @@ def test_noise_share_agrees_and_exports_hold_every_row_with_its_label(live_serve
     screenshot(page, "labels_exports")
 
 
-def test_labels_carried_to_a_rerun_from_the_tune_tab_then_accepted_or_changed(live_server: LiveServer, labelled: Labelled) -> None:
-    sid, rid, page = labelled.sid, labelled.rid, labelled.page
+def test_labels_carried_to_a_rerun_from_the_tune_tab_then_accepted_or_changed(labelled: Labelled) -> None:
+    live_server, sid, rid, page = labelled.server, labelled.sid, labelled.rid, labelled.page
     old = track_points(live_server, rid)
     # run 1 labelled in the GUI (the test above did it; alone, this test does it itself)
     open_tab(page, "Label")

@@ -12,6 +12,7 @@ import shutil
 import tempfile
 import zipfile
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -21,34 +22,47 @@ from tests.conftest import CHROME_ARGS, CHROMIUM
 from tests.e2e.conftest import LiveServer, screenshot
 from tests.e2e.test_dashboard import control_id, dismiss_notice, open_tab, poll, wait_viewer
 from tests.e2e.test_viewer_per_client import frame_number
-from tests.e2e.uploads import sample_zip, upload_session
+from tests.e2e.uploads import private_server, sample_zip, upload_session, with_ground_truth
 
 pytestmark = pytest.mark.e2e
 
 PROGRESS = re.compile(r"Default run (\d+): (queued|running) (\d+) % \((\d+)/(\d+|\?) frames\)")
 DONE = re.compile(r"Default run (\d+) done: shown in the viewer\.")
 UPLOAD_NAME = "upload-e2e"
+GT_NAME = "with-gt-e2e"
+
+
+@dataclass
+class Landing:
+    """The module's own server (`private_server`) with a session that has ground truth (8
+    uploaded frames), and one landing page on it, that session's viewer connected (the tests
+    share it: viewer loads are the slow part)."""
+
+    server: LiveServer
+    gt_sid: int
+    page: Any
 
 
 @pytest.fixture(scope="module")
-def landing(live_server: LiveServer, playwright_sync: Any) -> Iterator[Any]:
-    """One landing page for the module's tests (viewer loads are the slow part): loaded, the
-    sample session's viewer connected."""
-    d = tempfile.mkdtemp(prefix="echotrack-chromium-")
-    ctx = playwright_sync.chromium.launch_persistent_context(
-        d, executable_path=CHROMIUM, headless=True, args=CHROME_ARGS, viewport={"width": 1440, "height": 900}
-    )
-    try:
-        page = ctx.pages[0] if ctx.pages else ctx.new_page()
-        page.set_default_timeout(60_000)
-        page.goto(f"{live_server.url}/#session={live_server.session_id}")
-        page.get_by_text("lab-e2e").first.wait_for()
-        wait_viewer(page.frame_locator("#viewer"))
-        dismiss_notice(page.frame_locator("#viewer"))
-        yield page
-    finally:
-        ctx.close()
-        shutil.rmtree(d, ignore_errors=True)
+def landing(live_server: LiveServer, playwright_sync: Any, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Landing]:
+    gt_zip = with_ground_truth(sample_zip(live_server, 8))
+    with private_server(tmp_path_factory.mktemp("e2e-upload")) as own:
+        gt_sid, _ = upload_session(own, GT_NAME, gt_zip)
+        d = tempfile.mkdtemp(prefix="echotrack-chromium-")
+        ctx = playwright_sync.chromium.launch_persistent_context(
+            d, executable_path=CHROMIUM, headless=True, args=CHROME_ARGS, viewport={"width": 1440, "height": 900}
+        )
+        try:
+            page = ctx.pages[0] if ctx.pages else ctx.new_page()
+            page.set_default_timeout(60_000)
+            page.goto(f"{own.url}/#session={gt_sid}")
+            page.get_by_text(GT_NAME).first.wait_for()
+            wait_viewer(page.frame_locator("#viewer"))
+            dismiss_notice(page.frame_locator("#viewer"))
+            yield Landing(own, gt_sid, page)
+        finally:
+            ctx.close()
+            shutil.rmtree(d, ignore_errors=True)
 
 
 def show_session(page: Any, sid: int) -> Any:
@@ -75,9 +89,9 @@ def repeated_zip(data: bytes, times: int) -> bytes:
 
 
 def test_upload_form_starts_the_default_run_shows_progress_then_detections(
-    live_server: LiveServer, landing: Any, tmp_path: Path
+    live_server: LiveServer, landing: Landing, tmp_path: Path
 ) -> None:
-    page = landing
+    own, page = landing.server, landing.page
     zpath = tmp_path / f"{UPLOAD_NAME}.zip"
     zpath.write_bytes(repeated_zip(sample_zip(live_server), 3))  # 120 frames
     # every text the status line shows, in order
@@ -101,16 +115,16 @@ def test_upload_form_starts_the_default_run_shows_progress_then_detections(
     assert progress, f"no progress line among {texts}"
     assert all(int(m.group(1)) == rid for m in progress)
     assert page.locator("#upload-progress").evaluate("e => e.value") == 100
-    run = live_server.get(f"/api/runs/{rid}")
+    run = own.get(f"/api/runs/{rid}")
     assert (run["status"], run["name"], run["kind"], run["done"]) == ("done", "default", "batch", 120)
     # the default settings: those of the sample session's default run
     assert run["params"] == live_server.get(f"/api/runs/{live_server.run_id}")["params"]
     sid = int(run["session_id"])
-    assert live_server.get(f"/api/sessions/{sid}")["name"] == UPLOAD_NAME
+    assert own.get(f"/api/sessions/{sid}")["name"] == UPLOAD_NAME
 
     # the viewer shown is the new session's; at the frame with the most detections its header
     # shows that many (the run's results, not the raw frames' "0 detections")
-    frames = live_server.get(f"/api/runs/{rid}/results", params={"stop": 40})["frames"]
+    frames = own.get(f"/api/runs/{rid}/results", params={"stop": 40})["frames"]
     best = max(frames, key=lambda f: len(f["detections"]))
     n_det = len(best["detections"])
     assert n_det > 0
@@ -133,16 +147,16 @@ def key_response(page: Any, key: str) -> str:
 
 
 def test_preset_confirms_ground_truth_checkbox_only_with_ground_truth_and_space_plays_pauses(
-    live_server: LiveServer, landing: Any
+    live_server: LiveServer, landing: Landing
 ) -> None:
-    page = landing
+    own, page = landing.server, landing.page
     # a session without ground truth: the upload above (alone: 8 frames uploaded here)
-    sid = next((int(s["id"]) for s in live_server.get("/api/sessions") if s["name"] == UPLOAD_NAME), None)
+    sid = next((int(s["id"]) for s in own.get("/api/sessions") if s["name"] == UPLOAD_NAME), None)
     if sid is None:
-        sid, _ = upload_session(live_server, UPLOAD_NAME, sample_zip(live_server, 8))
-        page.reload()
-    assert live_server.get(f"/api/sessions/{sid}")["has_ground_truth"] is False
-    rid = int(live_server.get(f"/api/sessions/{sid}")["latest_run_id"])
+        sid, _ = upload_session(own, UPLOAD_NAME, sample_zip(live_server, 8))
+        page.locator(f"tr.session[data-id='{sid}']").wait_for()  # the list refreshes every 3 s
+    assert own.get(f"/api/sessions/{sid}")["has_ground_truth"] is False
+    rid = int(own.get(f"/api/sessions/{sid}")["latest_run_id"])
     frame = show_session(page, sid)
     # the layers, but no Ground truth checkbox
     frame.locator(f'[id="{control_id(frame, "Trails")}"]').wait_for(state="visible", timeout=30_000)
@@ -166,11 +180,12 @@ def test_preset_confirms_ground_truth_checkbox_only_with_ground_truth_and_space_
     name.press("Enter")
     frame.get_by_role("button", name="Save preset", exact=True).click()
     frame.get_by_text(re.compile(r"✓ Saved preset e2e-preset \(run \d+'s params as shown in Tune\)")).first.wait_for(timeout=30_000)
-    saved = live_server.get("/api/presets/e2e-preset")
-    assert saved["params"] == live_server.get(f"/api/runs/{rid}")["params"]
+    saved = own.get("/api/presets/e2e-preset")
+    assert saved["params"] == own.get(f"/api/runs/{rid}")["params"]
     dropdown = frame.locator(f'[id="{control_id(frame, "Saved presets")}"]')
     poll(lambda: dropdown.input_value() == "e2e-preset", 30, "the saved preset selected in the list")
 
-    # the sample session has ground truth: its checkbox is there (its viewer, kept warm)
-    sample = show_session(page, live_server.session_id)
-    sample.locator(f'[id="{control_id(sample, "Ground truth")}"]').wait_for(state="visible", timeout=30_000)
+    # a session with ground truth: its checkbox is there (its viewer, kept warm)
+    assert own.get(f"/api/sessions/{landing.gt_sid}")["has_ground_truth"] is True
+    with_gt = show_session(page, landing.gt_sid)
+    with_gt.locator(f'[id="{control_id(with_gt, "Ground truth")}"]').wait_for(state="visible", timeout=30_000)

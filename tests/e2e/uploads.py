@@ -1,16 +1,71 @@
-"""Sessions of their own for the browser tests that change data (labels, runs, presets): the
-shared sample session's frames zipped the way a user uploads a recording (no ground truth),
-and the REST upload of such a zip (which starts the default run, as the landing page's upload
-does). The sample's 40 frames with its default params give 4 tracks."""
+"""A server of their own for the browser tests that add sessions, labels, runs and presets
+(the shared ``live_server``'s other tests see its sessions unchanged: the landing page's
+pre-loaded viewers depend on how many there are): `private_server` runs the app over its own
+temp data dir with no sample session; `sample_zip` zips the shared sample session's frames the
+way a user uploads a recording (no ground truth; `with_ground_truth` adds a ground-truth file),
+`upload_session` uploads such a zip through REST (which starts the default run, as the landing
+page's upload does). The sample's 40 frames with the default params give 4 tracks."""
 
 from __future__ import annotations
 
 import io
+import threading
+import time
 import zipfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
 from typing import Any
 
-from tests.e2e.conftest import LiveServer
+import httpx
+
+from tests.e2e.conftest import LiveServer, _free_port
 from tests.e2e.test_dashboard import poll
+
+
+@contextmanager
+def private_server(root: Path) -> Iterator[LiveServer]:
+    """The app on a free port over ``root`` (data dir, empty samples dir), one job worker;
+    ``session_id`` / ``run_id`` are -1 (no sample session)."""
+    import uvicorn
+
+    from app.main import create_app
+    from app.settings import load_settings
+
+    (root / "samples").mkdir(parents=True, exist_ok=True)
+    port = _free_port()
+    settings = load_settings(data_dir=root / "data", samples_dir=root / "samples", port=port, workers=1)
+    server = uvicorn.Server(uvicorn.Config(create_app(settings), host="127.0.0.1", port=port, log_level="warning"))
+    thread = threading.Thread(target=server.run, name="e2e-private-uvicorn", daemon=True)
+    thread.start()
+    url = f"http://127.0.0.1:{port}"
+    client = httpx.Client(timeout=30.0)
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                if client.get(url + "/api/health").status_code == 200:
+                    break
+            except httpx.TransportError:
+                pass
+            if time.monotonic() > deadline:
+                raise RuntimeError("the private app did not start within 60 s")
+            time.sleep(0.1)
+        yield LiveServer(url=url, session_id=-1, run_id=-1, client=client)
+    finally:
+        server.should_exit = True
+        thread.join(timeout=15)
+        client.close()
+
+
+def with_ground_truth(data: bytes) -> bytes:
+    """The zip ``data`` plus a ground_truth.csv (one walker on its first frames): a recording
+    that has ground truth."""
+    buf = io.BytesIO(data)
+    with zipfile.ZipFile(buf, "a", zipfile.ZIP_STORED) as zf:
+        rows = ["frame,t,id,x,y,vx,vy,visible"] + [f"{i},{0.25 * i},1,0.0,{1.5 + 0.25 * i},0.0,1.0,1" for i in range(4)]
+        zf.writestr("ground_truth.csv", "\n".join(rows) + "\n")
+    return buf.getvalue()
 
 
 def sample_zip(live: LiveServer, frames: int | None = None) -> bytes:
