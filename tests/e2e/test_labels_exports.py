@@ -145,7 +145,7 @@ def test_noise_share_agrees_and_exports_hold_every_row_with_its_label(labelled: 
     assert shares(label_text) == ["66.7"], label_text
     open_tab(page, "Metrics")
     metrics = poll(
-        lambda: (t := page.get_by_text(re.compile("labelled noise-ID share")).first).count() and t.inner_text(),
+        lambda: (t := page.get_by_text(re.compile(r"^Labels: \d+ tracks .*labelled noise-ID share")).first).count() and t.inner_text(),
         30, "the Metrics tab's label line",
     )
     assert "1 pedestrian · 2 noise · 1 unsure" in metrics
