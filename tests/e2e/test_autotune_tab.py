@@ -45,8 +45,10 @@ def start(page: Any, objective: str, trials: int) -> int:
 
 
 def progress_value(page: Any) -> float:
-    bars = page.locator("[role=progressbar]")
-    return max(float(bars.nth(i).get_attribute("aria-valuenow") or 0) for i in range(bars.count()))
+    """The Auto-tune progress bar's value (%): the bar right after *Start auto-tune*."""
+    start = page.get_by_role("button", name="Start auto-tune", exact=True)
+    bar = start.locator("xpath=following::*[@role='progressbar'][1]")
+    return float(bar.get_attribute("aria-valuenow") or "nan")
 
 
 def test_autotune_start_progress_cancel_and_apply_best(
@@ -62,8 +64,6 @@ def test_autotune_start_progress_cancel_and_apply_best(
 
 
 def autotune_in_the_tune_tab(server: LiveServer, page: Any, frames: bytes) -> None:
-
-
     sid, rid = upload_session(server, "autotune-e2e", frames)
     r = server.client.put(
         f"{server.url}/api/runs/{rid}/labels", json={"labels": {"1": "pedestrian", "2": "noise", "3": "noise"}}
@@ -81,6 +81,10 @@ def autotune_in_the_tune_tab(server: LiveServer, page: Any, frames: bytes) -> No
     long_id = start(page, "labels", 50)
     poll(lambda: (s := status(page)) and s.group(3) == "running" and int(s.group(4)) >= 1 and s.group(6), 120,
          "the long job running with a best so far")
+    # its progress bar: the trials done of the budget (the status line and the bar move together)
+    poll(lambda: (s := status(page)) and progress_value(page) == pytest.approx(100 * int(s.group(4)) / 50), 30,
+         "the progress bar at the trials done / 50")
+    assert 0 < progress_value(page) < 100
     cancel = page.get_by_role("button", name="Cancel auto-tune", exact=True)
     cancel.click()
     m = poll(lambda: (s := status(page)) and s.group(3) == "cancelled" and s, 60, "the job cancelled")
