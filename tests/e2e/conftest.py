@@ -10,6 +10,7 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -44,12 +45,44 @@ class LiveServer:
         return r.json()
 
 
-@pytest.fixture(scope="session")
-def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+@contextmanager
+def running_app(data_dir: Path, samples_dir: Path, name: str) -> Iterator[tuple[str, httpx.Client, Any]]:
+    """The real app (uvicorn in a thread named ``name``) on a free port over ``data_dir``, with
+    the sample sessions in ``samples_dir``, one job worker; yields (url, client, app) once
+    ``/api/health`` answers, stops the server after."""
     import uvicorn
 
     from app.main import create_app
     from app.settings import load_settings
+
+    port = _free_port()
+    settings = load_settings(data_dir=data_dir, samples_dir=samples_dir, port=port, workers=1)
+    app = create_app(settings)
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
+    thread = threading.Thread(target=server.run, name=name, daemon=True)
+    thread.start()
+    url = f"http://127.0.0.1:{port}"
+    client = httpx.Client(timeout=30.0)
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                if client.get(url + "/api/health").status_code == 200:
+                    break
+            except httpx.TransportError:
+                pass
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"the app ({name}) did not start within 60 s")
+            time.sleep(0.1)
+        yield url, client, app
+    finally:
+        server.should_exit = True
+        thread.join(timeout=15)
+        client.close()
+
+
+@pytest.fixture(scope="session")
+def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
     from pipeline.sim.scenes import load_scene
     from pipeline.sim.session import simulate_session
 
@@ -57,38 +90,17 @@ def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer
     samples = root / "samples"
     # 10 s of the lab scene (40 frames): a walker, the car and the near-field splash.
     simulate_session(load_scene("lab"), 10.0, 11, samples / "lab-e2e")
-    port = _free_port()
-    settings = load_settings(data_dir=root / "data", samples_dir=samples, port=port, workers=1)
-    app = create_app(settings)
-    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
-    thread = threading.Thread(target=server.run, name="e2e-uvicorn", daemon=True)
-    thread.start()
-    url = f"http://127.0.0.1:{port}"
-    client = httpx.Client(timeout=30.0)
-    deadline = time.monotonic() + 60
-    while True:
-        try:
-            if client.get(url + "/api/health").status_code == 200:
-                break
-        except httpx.TransportError:
-            pass
-        if time.monotonic() > deadline:
-            raise RuntimeError("the app did not start within 60 s")
-        time.sleep(0.1)
-    sessions = client.get(url + "/api/sessions").json()
-    assert sessions, "the sample session was not registered"
-    sid = int(sessions[0]["id"])
-    rid = int(sessions[0]["latest_run_id"])
-    while client.get(f"{url}/api/runs/{rid}").json()["status"] in ("queued", "running"):
-        if time.monotonic() > deadline:
-            raise RuntimeError("the sample run did not finish")
-        time.sleep(0.1)
-    try:
+    with running_app(root / "data", samples, "e2e-uvicorn") as (url, client, app):
+        deadline = time.monotonic() + 120
+        sessions = client.get(url + "/api/sessions").json()
+        assert sessions, "the sample session was not registered"
+        sid = int(sessions[0]["id"])
+        rid = int(sessions[0]["latest_run_id"])
+        while client.get(f"{url}/api/runs/{rid}").json()["status"] in ("queued", "running"):
+            if time.monotonic() > deadline:
+                raise RuntimeError("the sample run did not finish")
+            time.sleep(0.1)
         yield LiveServer(url=url, session_id=sid, run_id=rid, client=client, app=app)
-    finally:
-        server.should_exit = True
-        thread.join(timeout=15)
-        client.close()
 
 
 @pytest.fixture

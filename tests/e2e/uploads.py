@@ -9,17 +9,13 @@ page's upload does). The sample's 40 frames with the default params give 4 track
 from __future__ import annotations
 
 import io
-import threading
-import time
 import zipfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-import httpx
-
-from tests.e2e.conftest import LiveServer, _free_port
+from tests.e2e.conftest import LiveServer, running_app
 from tests.e2e.test_dashboard import poll
 
 
@@ -27,35 +23,9 @@ from tests.e2e.test_dashboard import poll
 def private_server(root: Path) -> Iterator[LiveServer]:
     """The app on a free port over ``root`` (data dir, empty samples dir), one job worker;
     ``session_id`` / ``run_id`` are -1 (no sample session)."""
-    import uvicorn
-
-    from app.main import create_app
-    from app.settings import load_settings
-
     (root / "samples").mkdir(parents=True, exist_ok=True)
-    port = _free_port()
-    settings = load_settings(data_dir=root / "data", samples_dir=root / "samples", port=port, workers=1)
-    server = uvicorn.Server(uvicorn.Config(create_app(settings), host="127.0.0.1", port=port, log_level="warning"))
-    thread = threading.Thread(target=server.run, name="e2e-private-uvicorn", daemon=True)
-    thread.start()
-    url = f"http://127.0.0.1:{port}"
-    client = httpx.Client(timeout=30.0)
-    try:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                if client.get(url + "/api/health").status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            if time.monotonic() > deadline:
-                raise RuntimeError("the private app did not start within 60 s")
-            time.sleep(0.1)
-        yield LiveServer(url=url, session_id=-1, run_id=-1, client=client)
-    finally:
-        server.should_exit = True
-        thread.join(timeout=15)
-        client.close()
+    with running_app(root / "data", root / "samples", "e2e-private-uvicorn") as (url, client, app):
+        yield LiveServer(url=url, session_id=-1, run_id=-1, client=client, app=app)
 
 
 def with_ground_truth(data: bytes) -> bytes:

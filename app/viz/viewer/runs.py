@@ -158,7 +158,13 @@ class RunsMixin(PanelsMixin):
                 else f"Re-running (run {ev.run_id}): starting"  # run_started has no total
             )
         elif kind in ("run_done", "run_cancelled", "run_failed") and ev.run_id is not None and ev.run_id == self.run_id and ev.run_id != self.pending_run_id:
-            self._refresh_tables()  # the run shown (a live one) ended: its final tracks
+            if kind == "run_done" and self.run.get("kind") != "live":
+                # a batch run shown while it ran (e.g. an upload's default run, opened at once):
+                # its results were read part-way, load them all
+                self.show_run(int(ev.run_id))
+                self._refresh_run_dropdown()
+            else:
+                self._refresh_tables()  # the run shown (a live one) ended: its final tracks
         elif kind == "run_done":
             if ev.run_id == self.pending_run_id:
                 self.pending_run_id = None
