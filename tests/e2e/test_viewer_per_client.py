@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from tests.e2e.conftest import LiveServer
+from tests.e2e.conftest import LiveServer, screenshot
 from tests.e2e.test_dashboard import control_id, dismiss_notice, poll, wait_viewer
 
 pytestmark = pytest.mark.e2e
@@ -54,10 +54,14 @@ def checkbox(scope: Any, label: str) -> Any:
 
 def test_map_fills_the_canvas_on_load_resize_and_in_presenter_mode(live_server: LiveServer, open_browser: Callable[..., Any]) -> None:
     page = open_browser(1440, 900)
-    page.goto(live_server.url + "/")
+    # the sample session (other tests add sessions: the newest would be shown otherwise)
+    page.goto(f"{live_server.url}/#session={live_server.session_id}")
     frame = page.frame_locator("#viewer")
     wait_viewer(frame)
     dismiss_notice(frame)
+    assert page.locator("#viewer").get_attribute("data-sid") == str(live_server.session_id)
+    # the server fits the camera once the client has reported its canvas: wait for that
+    poll(lambda: page.locator("#viewer").evaluate("f => (f.contentWindow.__echotrackFitted || 0) >= 1"), 60, "the first camera fit")
 
     def iframe_fills(panel: int) -> tuple[int, int] | None:
         box = page.locator("#viewer").bounding_box()
@@ -65,7 +69,11 @@ def test_map_fills_the_canvas_on_load_resize_and_in_presenter_mode(live_server: 
         return fills(page.locator("#viewer").screenshot(), box["width"] - panel, box["height"])
 
     # on load: the map spans >= 80 % of the canvas left of the GUI panel
-    w0, _ = poll(lambda: iframe_fills(PANEL_PX), 60, "the map fitted to the embedded canvas", step=0.5)
+    try:
+        w0, _ = poll(lambda: iframe_fills(PANEL_PX), 60, "the map fitted to the embedded canvas", step=0.5)
+    except AssertionError:
+        screenshot(page, "map-fit-failed")
+        raise
     # the side panel hidden (menu button): the canvas grows and the map is refitted to it
     page.click("#toggle-side")
     assert not page.locator("#side").is_visible()
