@@ -10,7 +10,7 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -103,28 +103,33 @@ def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer
         yield LiveServer(url=url, session_id=sid, run_id=rid, client=client, app=app)
 
 
-@pytest.fixture
-def open_browser(playwright_sync: Any) -> Iterator[Callable[[], Any]]:
-    """Factory of fresh Chromium browsers (each its own profile); returns a page."""
-    contexts: list[Any] = []
-    dirs: list[str] = []
-
-    def make(width: int = 1280, height: int = 760) -> Any:
-        d = tempfile.mkdtemp(prefix="echotrack-chromium-")
-        dirs.append(d)
+@contextmanager
+def chromium_page(playwright_sync: Any, width: int = 1280, height: int = 760) -> Iterator[Any]:
+    """A page of a fresh headless Chromium (its own profile in a temp dir, removed after)."""
+    d = tempfile.mkdtemp(prefix="echotrack-chromium-")
+    try:
         ctx = playwright_sync.chromium.launch_persistent_context(
             d, executable_path=CHROMIUM, headless=True, args=CHROME_ARGS, viewport={"width": width, "height": height}
         )
-        contexts.append(ctx)
-        page = ctx.pages[0] if ctx.pages else ctx.new_page()
-        page.set_default_timeout(60_000)
-        return page
-
-    yield make
-    for ctx in contexts:
-        ctx.close()
-    for d in dirs:
+        try:
+            page = ctx.pages[0] if ctx.pages else ctx.new_page()
+            page.set_default_timeout(60_000)
+            yield page
+        finally:
+            ctx.close()
+    finally:
         shutil.rmtree(d, ignore_errors=True)
+
+
+@pytest.fixture
+def open_browser(playwright_sync: Any) -> Iterator[Callable[[], Any]]:
+    """Factory of fresh Chromium browsers (each its own profile); returns a page."""
+    with ExitStack() as stack:
+
+        def make(width: int = 1280, height: int = 760) -> Any:
+            return stack.enter_context(chromium_page(playwright_sync, width, height))
+
+        yield make
 
 
 def screenshot(page: Any, name: str) -> Path:

@@ -10,16 +10,13 @@ from __future__ import annotations
 import csv
 import io
 import re
-import shutil
-import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
 import pytest
 
-from tests.conftest import CHROME_ARGS, CHROMIUM
-from tests.e2e.conftest import LiveServer, screenshot
+from tests.e2e.conftest import LiveServer, chromium_page, screenshot
 from tests.e2e.test_dashboard import control_id, dismiss_notice, open_tab, poll, wait_viewer
 from tests.e2e.uploads import private_server, sample_zip, track_points, upload_session, wait_run
 
@@ -46,20 +43,11 @@ def labelled(live_server: LiveServer, playwright_sync: Any, tmp_path_factory: py
     frames = sample_zip(live_server)
     with private_server(tmp_path_factory.mktemp("e2e-labels")) as own:
         sid, rid = upload_session(own, "labels-e2e", frames)
-        d = tempfile.mkdtemp(prefix="echotrack-chromium-")
-        ctx = playwright_sync.chromium.launch_persistent_context(
-            d, executable_path=CHROMIUM, headless=True, args=CHROME_ARGS, viewport={"width": 1280, "height": 900}
-        )
-        try:
-            page = ctx.pages[0] if ctx.pages else ctx.new_page()
-            page.set_default_timeout(60_000)
+        with chromium_page(playwright_sync, 1280, 900) as page:
             page.goto(f"{own.url}/viser/s/{sid}/")
             wait_viewer(page)
             dismiss_notice(page)
             yield Labelled(own, sid, rid, page)
-        finally:
-            ctx.close()
-            shutil.rmtree(d, ignore_errors=True)
 
 
 def select_track(page: Any, tid: int) -> None:

@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import io
 import re
-import shutil
-import tempfile
 import zipfile
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -18,8 +16,7 @@ from typing import Any
 
 import pytest
 
-from tests.conftest import CHROME_ARGS, CHROMIUM
-from tests.e2e.conftest import LiveServer, screenshot
+from tests.e2e.conftest import LiveServer, chromium_page, screenshot
 from tests.e2e.test_dashboard import control_id, dismiss_notice, open_tab, poll, wait_viewer
 from tests.e2e.test_viewer_per_client import frame_number
 from tests.e2e.uploads import private_server, sample_zip, upload_session, with_ground_truth
@@ -48,21 +45,12 @@ def landing(live_server: LiveServer, playwright_sync: Any, tmp_path_factory: pyt
     gt_zip = with_ground_truth(sample_zip(live_server, 8))
     with private_server(tmp_path_factory.mktemp("e2e-upload")) as own:
         gt_sid, _ = upload_session(own, GT_NAME, gt_zip)
-        d = tempfile.mkdtemp(prefix="echotrack-chromium-")
-        ctx = playwright_sync.chromium.launch_persistent_context(
-            d, executable_path=CHROMIUM, headless=True, args=CHROME_ARGS, viewport={"width": 1440, "height": 900}
-        )
-        try:
-            page = ctx.pages[0] if ctx.pages else ctx.new_page()
-            page.set_default_timeout(60_000)
+        with chromium_page(playwright_sync, 1440, 900) as page:
             page.goto(f"{own.url}/#session={gt_sid}")
             page.get_by_text(GT_NAME).first.wait_for()
             wait_viewer(page.frame_locator("#viewer"))
             dismiss_notice(page.frame_locator("#viewer"))
             yield Landing(own, gt_sid, page)
-        finally:
-            ctx.close()
-            shutil.rmtree(d, ignore_errors=True)
 
 
 def show_session(page: Any, sid: int) -> Any:

@@ -23,6 +23,7 @@ from tests.e2e.test_dashboard import (
     wait_viewer,
 )
 from tests.e2e.test_viewer_per_client import frame_number
+from tests.e2e.uploads import sample_zip, upload_session
 
 pytestmark = pytest.mark.e2e
 
@@ -97,13 +98,7 @@ def test_compare_overlay_labels_do_not_overlap_marker_and_seek(live_server: Live
 def test_switching_to_a_session_shows_its_preloaded_viewer(live_server: LiveServer, open_browser: Callable[..., Any]) -> None:
     sid = live_server.session_id
     # a second session: the first 8 frames of the sample uploaded again
-    pngs = [live_server.client.get(f"{live_server.url}/api/sessions/{sid}/frames/{i}").content for i in range(8)]
-    r = live_server.client.post(
-        f"{live_server.url}/api/sessions/upload", data={"name": "second"},
-        files=[("files", (f"{i:03d}.png", p, "image/png")) for i, p in enumerate(pngs)],
-    )
-    r.raise_for_status()
-    sid2 = int(r.json()["session"]["id"])
+    sid2, _ = upload_session(live_server, "second", sample_zip(live_server, 8))
     page = open_browser(1440, 900)
     # the background pre-loading (which picks the sessions in list order) started by hand below
     page.add_init_script("window.viewerPolicy = { prewarm: false };")
@@ -138,13 +133,7 @@ def test_switching_to_a_session_not_preloaded_moves_the_booted_viewer_to_it(
 ) -> None:
     sid = live_server.session_id
     frames = int(live_server.get(f"/api/sessions/{sid}")["frame_count"])
-    pngs = [live_server.client.get(f"{live_server.url}/api/sessions/{sid}/frames/{i}").content for i in range(6)]
-    r = live_server.client.post(
-        f"{live_server.url}/api/sessions/upload", data={"name": "not-preloaded"},
-        files=[("files", (f"{i:03d}.png", p, "image/png")) for i, p in enumerate(pngs)],
-    )
-    r.raise_for_status()
-    sid3 = int(r.json()["session"]["id"])
+    sid3, _ = upload_session(live_server, "not-preloaded", sample_zip(live_server, 6))
     page = open_browser(1440, 900)
     page.add_init_script("window.viewerPolicy = { prewarm: false };")  # nothing pre-loaded
     page.goto(f"{live_server.url}/#session={sid}")
